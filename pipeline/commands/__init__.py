@@ -1,0 +1,8 @@
+"""Extra CLI sub-commands, one module each, every module exposing ``register(subparsers)``.
+
+``register`` adds a sub-parser whose ``func(args) -> int`` does the work,
+importing heavy libraries inside ``func`` so ``orchard --help`` stays fast.
+"""
+
+COMMANDS: list[str] = []
+"""module names (in this package) whose sub-commands the CLI adds"""

@@ -1,0 +1,73 @@
+"""The run config: one section per stage, loaded from ``data/runs/<RUN>.yaml``.
+
+Every section is that stage's own frozen model with ``extra="forbid"``, so a
+mistyped key is an error naming the file and the key, never a silent default.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from pipeline.errors import ConfigError, InputNotFoundError
+from pipeline.runs import RunPaths, available_runs
+from stages.georef.config import GeorefConfig
+from stages.ingest.config import IngestConfig
+
+
+class RunConfig(BaseModel):
+    """The whole configuration of a run."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+
+    description: str = ""
+    """free text shown in reports"""
+    ingest: IngestConfig = IngestConfig()
+    georef: GeorefConfig = GeorefConfig()
+
+    def section(self, name: str) -> BaseModel:
+        return getattr(self, name)
+
+
+def load_run_config(paths: RunPaths) -> RunConfig:
+    """Load and validate the config of ``paths.run``; errors name the file and the offending key."""
+    f = paths.config
+    if not f.is_file():
+        runs = ", ".join(available_runs(paths.root)) or "none"
+        raise InputNotFoundError(f"no run config {paths.rel(f)} for run {paths.run!r} (available runs: {runs})")
+    return parse_run_config(f.read_text(), where=paths.rel(f))
+
+
+def parse_run_config(text: str, where: str = "<config>") -> RunConfig:
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{where}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: a run config is a mapping of stage sections, got {type(data).__name__}")
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
+        value = err.get("input")
+        if err["type"] == "extra_forbidden":
+            msg = f"unknown key {loc!r}"
+        else:
+            msg = f"{loc}: {err['msg']} (got {value!r})"
+        more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+        raise ConfigError(f"{where}: {msg}{more}") from None
+
+
+_UNION_TAGS = {"bag", "folder", "synthetic"}
+
+
+def dump_config(cfg: RunConfig) -> str:
+    """The effective config as YAML (defaults filled in)."""
+    return yaml.safe_dump(cfg.model_dump(mode="json", by_alias=True), sort_keys=False)
+
+
+def write_resolved(cfg: RunConfig, path: Path) -> None:
+    path.write_text(dump_config(cfg))

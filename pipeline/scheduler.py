@@ -1,0 +1,123 @@
+"""Dask scheduling of a stage's partitions: local threads/processes by default, or a cluster.
+
+The engine hands a stage a :class:`DaskMap` as its ``pmap``. The local default
+needs no cluster start-up; ``--scheduler tcp://host:8786`` (or Dask's
+``scheduler-address`` config) sends partitions to an existing Dask cluster,
+``--scheduler local-cluster`` starts a ``LocalCluster`` of ``--workers``
+processes for the run. Stage functions must be importable on the workers
+(install the project there) and read shared paths for lazy tables.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from typing import Callable, Sequence, TypeVar
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+R = TypeVar("R")
+
+LOCAL = ("threads", "processes", "synchronous")
+
+
+@dataclass(frozen=True)
+class SchedulerSpec:
+    """Which Dask scheduler to use and how many workers."""
+
+    scheduler: str | None = None
+    """threads (default), processes, synchronous, local-cluster, or a scheduler address tcp://host:port"""
+    workers: int | None = None
+    """worker threads/processes for the local schedulers (default: CPU count)"""
+
+    def resolved(self) -> tuple[str, int]:
+        import dask
+
+        name = self.scheduler or dask.config.get("scheduler-address", None) or "threads"
+        workers = self.workers or os.cpu_count() or 1
+        return name, workers
+
+    def describe(self) -> str:
+        name, workers = self.resolved()
+        return f"{name}:{workers}" if name in LOCAL + ("local-cluster",) else name
+
+
+class DaskMap:
+    """A :class:`stages.parallel.PartitionMap` running each item as a Dask task.
+
+    The distributed client (or local cluster) is created on first use, so a run
+    in which every stage is up to date starts nothing.
+    """
+
+    def __init__(self, spec: SchedulerSpec, progress: bool = False):
+        self.spec = spec
+        self.progress = progress
+        self._client = None
+        self._cluster = None
+        self.label = ""
+
+    def __call__(self, fn: Callable[[T], R], items: Sequence[T], /) -> list[R]:
+        items = list(items)
+        name, workers = self.spec.resolved()
+        if len(items) <= 1 or name == "synchronous":
+            return [fn(x) for x in items]
+        if name in ("threads", "processes"):
+            import dask
+
+            tasks = [dask.delayed(fn, pure=False)(x) for x in items]
+            with self._progress(len(items)):
+                return list(dask.compute(*tasks, scheduler=name, num_workers=workers))
+        client = self.client()
+        futures = client.map(fn, items, pure=False)
+        if self.progress:
+            from distributed import as_completed
+            from tqdm import tqdm
+
+            for _ in tqdm(as_completed(futures), total=len(futures), desc=self.label, leave=False):
+                pass
+        return client.gather(futures)
+
+    def client(self):
+        if self._client is None:
+            from distributed import Client, LocalCluster
+
+            name, workers = self.spec.resolved()
+            if name == "local-cluster":
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None)
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(name)
+            log.info("dask: connected to %s", self._client.scheduler.address)
+        return self._client
+
+    def _progress(self, total: int):
+        import contextlib
+
+        if not self.progress:
+            return contextlib.nullcontext()
+        from dask.callbacks import Callback
+        from tqdm import tqdm
+
+        label = self.label
+
+        class _Bar(Callback):
+            def _start(self, dsk):
+                self.bar = tqdm(total=total, desc=label, leave=False)
+
+            def _posttask(self, key, result, dsk, state, id):
+                self.bar.update(1)
+
+            def _finish(self, dsk, state, errored):
+                self.bar.close()
+
+        return _Bar()
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
