@@ -25,7 +25,9 @@ class RunConfig(BaseModel):
     description: str = ""
     """free text shown in reports"""
     ingest: IngestConfig = IngestConfig()
+    """ingest: recording -> sensor tables"""
     georef: GeorefConfig = GeorefConfig()
+    """georef: GNSS -> ENU, trajectory alignment, ENU priors, CRS"""
 
     def section(self, name: str) -> BaseModel:
         return getattr(self, name)

@@ -24,16 +24,11 @@ def enu_to_geodetic(enu: np.ndarray, origin: tuple[float, float, float]) -> np.n
 
 
 def utm_epsg(lat_deg: float, lon_deg: float) -> int:
-    """EPSG code of the WGS84 / UTM zone containing the point (Norway and Svalbard exceptions included)."""
-    from pyproj.aoi import AreaOfInterest
-    from pyproj.database import query_utm_crs_info
-
-    infos = query_utm_crs_info(datum_name="WGS 84",
-                               area_of_interest=AreaOfInterest(lon_deg, lat_deg, lon_deg, lat_deg))
-    codes = sorted(int(i.code) for i in infos if i.auth_name == "EPSG" and i.name.startswith("WGS 84 / UTM"))
-    if codes:
-        hemi = 32600 if lat_deg >= 0 else 32700
-        same = [c for c in codes if c // 100 * 100 == hemi]
-        return (same or codes)[0]
-    zone = int((lon_deg + 180.0) // 6.0) % 60 + 1
-    return (32600 if lat_deg >= 0 else 32700) + zone
+    """EPSG code of the WGS84 / UTM zone containing the point, with the Norway and Svalbard exceptions."""
+    lon = (lon_deg + 180.0) % 360.0 - 180.0
+    zone = int((lon + 180.0) // 6.0) + 1
+    if 56.0 <= lat_deg < 64.0 and 3.0 <= lon < 12.0:
+        zone = 32
+    elif 72.0 <= lat_deg < 84.0 and 0.0 <= lon < 42.0:
+        zone = 31 if lon < 9.0 else 33 if lon < 21.0 else 35 if lon < 33.0 else 37
+    return (32600 if lat_deg >= 0 else 32700) + min(zone, 60)

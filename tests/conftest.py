@@ -1,0 +1,88 @@
+"""Shared fixtures: a throw-away project root, the CLI, and the real sample data (skipped when absent)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+HUSKY_BAG = SHARED_DATA / "ros1_bag_robot_localization" / "test1.bag"
+
+
+def shared_file(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"real sample data not available at {path} (see ../shared/data/README.md)")
+    return path
+
+
+@pytest.fixture
+def husky_bag() -> Path:
+    return shared_file(HUSKY_BAG)
+
+
+@dataclass
+class Project:
+    """A project root in a temporary folder, with helpers to write run configs and call the CLI."""
+
+    root: Path
+    capsys: pytest.CaptureFixture
+
+    def write_run(self, name: str, text: str) -> Path:
+        f = self.root / "data" / "runs" / f"{name}.yaml"
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+        return f
+
+    def cli(self, *args: str) -> tuple[int, str, str]:
+        from pipeline.cli import main
+
+        self.capsys.readouterr()
+        rc = main([*args, "--root", str(self.root)])
+        out = self.capsys.readouterr()
+        return rc, out.out, out.err
+
+    def manifest(self, run: str, stage: str) -> dict:
+        return json.loads((self.root / "data" / "artifacts" / run / stage / "manifest.json").read_text())
+
+    def stage_dir(self, run: str, stage: str) -> Path:
+        return self.root / "data" / "artifacts" / run / stage
+
+    def snapshot(self, run: str) -> dict[str, bytes]:
+        """Every file under the run's artifacts, by relative path (to prove nothing changed)."""
+        base = self.root / "data" / "artifacts" / run
+        return {str(p.relative_to(base)): p.read_bytes() for p in sorted(base.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def project(tmp_path, capsys) -> Project:
+    return Project(tmp_path / "proj", capsys)
+
+
+HUSKY_RUN = """
+ingest:
+  source:
+    kind: bag
+    paths: ["{bag}"]
+    topics:
+      gnss: /fix
+      poses: /husky_velocity_controller/odom
+      imu: /imu/data
+georef:
+  align: se3
+  rotation: yaw
+"""
+
+
+@pytest.fixture
+def husky_project(project, husky_bag) -> Project:
+    """A project whose run ``husky`` reads the real Husky bag (copied so tests may corrupt it)."""
+    raw = project.root / "data" / "raw" / "husky"
+    raw.mkdir(parents=True)
+    shutil.copy(husky_bag, raw / "test1.bag")
+    project.write_run("husky", HUSKY_RUN.format(bag="test1.bag"))
+    return project
