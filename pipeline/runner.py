@@ -174,6 +174,7 @@ class Runner:
             for name in selected:
                 fresh = self.check(name, opts.verify)
                 if fresh.ok and not opts.force:
+                    self._publish(self.dag[name], only_changed=True)
                     log.info("%-12s up to date", name)
                     outcomes.append(StageOutcome(name, "up to date", fresh.wall_s or 0.0))
                     continue
@@ -298,10 +299,13 @@ class Runner:
         if missing:
             raise SchemaError(f"stage {spec.name} did not produce output(s) {sorted(missing)}")
 
-    def _publish(self, spec: StageSpec) -> None:
+    def _publish(self, spec: StageSpec, only_changed: bool = False) -> None:
+        """Copy published outputs into reports/<RUN>/ (atomically; ``only_changed``: where missing or differing)."""
         import os
         import shutil
 
+        if not any(o.publish for o in spec.outputs):
+            return
         man = self.store.manifest(spec.name) or {}
         for out in spec.outputs:
             if not out.publish:
@@ -309,6 +313,8 @@ class Runner:
             src = self.store.output_path(spec.name, man["outputs"][out.name])
             self.paths.reports.mkdir(parents=True, exist_ok=True)
             dst = self.paths.reports / src.name
+            if only_changed and dst.exists() and stat_of(dst) == stat_of(src):
+                continue
             tmp = dst.with_name(f".{dst.name}.tmp-{uuid.uuid4().hex[:8]}")
             if src.is_dir():
                 shutil.copytree(src, tmp)
