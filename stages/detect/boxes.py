@@ -1,0 +1,111 @@
+"""Axis-aligned boxes in image pixels: the ``Detections`` value type, IoU, greedy NMS, clipping.
+
+Boxes are ``(x1, y1, x2, y2)`` in pixels of the image they were found in
+(x right, y down, origin at the top-left corner of the top-left pixel), with
+``x2 >= x1`` and ``y2 >= y1``. Every function is vectorised over boxes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Boxes and scores of one image, in descending score order after :func:`finalize`.
+
+    ``boxes``: ``(N, 4)`` float32 ``x1, y1, x2, y2`` [px, image frame];
+    ``scores``: ``(N,)`` float32 confidence in ``[0, 1]``.
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+
+    def __post_init__(self) -> None:
+        b = np.asarray(self.boxes, np.float32).reshape(-1, 4)
+        s = np.asarray(self.scores, np.float32).reshape(-1)
+        if len(b) != len(s):
+            raise ValueError(f"Detections: {len(b)} boxes but {len(s)} scores")
+        object.__setattr__(self, "boxes", b)
+        object.__setattr__(self, "scores", s)
+
+    @classmethod
+    def empty(cls) -> "Detections":
+        return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    def take(self, index: np.ndarray) -> "Detections":
+        """The detections selected by an index array or boolean mask."""
+        return Detections(self.boxes[index], self.scores[index])
+
+
+def box_area(boxes: np.ndarray) -> np.ndarray:
+    """Areas ``(N,)`` [px^2] of ``(N, 4)`` boxes; degenerate boxes have area 0."""
+    b = np.asarray(boxes, np.float64).reshape(-1, 4)
+    return np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
+
+
+def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection over union ``(N, M)`` of boxes ``a (N, 4)`` and ``b (M, 4)``; 0 where the union is empty."""
+    a = np.asarray(a, np.float64).reshape(-1, 4)
+    b = np.asarray(b, np.float64).reshape(-1, 4)
+    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
+    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
+    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
+    union = box_area(a)[:, None] + box_area(b)[None, :] - inter
+    return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+
+
+_NMS_MATRIX = 1024
+"""up to this many boxes NMS works on the full IoU matrix (8 MB); beyond, box by box"""
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: int | None = None) -> np.ndarray:
+    """Greedy non-maximum suppression: indices of the kept boxes, highest score first.
+
+    A box is dropped when its IoU with an already kept, higher-scoring box is
+    strictly greater than ``iou_threshold`` (the YOLO/torchvision convention).
+    Ties in score keep the lower index first, so the result is deterministic.
+    """
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+    order = np.lexsort((np.arange(len(scores)), -np.asarray(scores, np.float64)))
+    limit = len(order) if max_keep is None else int(max_keep)
+    if len(order) <= _NMS_MATRIX:
+        # one IoU matrix, then a pass over the boxes that survive (cheap for the usual few hundred)
+        over = np.triu(iou_matrix(boxes[order], boxes[order]) > iou_threshold, 1)
+        alive = np.ones(len(order), bool)
+        for i in range(len(order)):
+            if alive[i]:
+                alive &= ~over[i]
+        return order[alive][:limit].astype(np.int64)
+    keep: list[int] = []
+    while len(order) and len(keep) < limit:
+        i = order[0]
+        keep.append(int(i))
+        rest = order[1:]
+        if not len(rest):
+            break
+        ious = iou_matrix(boxes[i:i + 1], boxes[rest])[0]
+        order = rest[ious <= iou_threshold]
+    return np.asarray(keep, np.int64)
+
+
+def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Boxes clipped to the image ``[0, width] x [0, height]`` [px]."""
+    b = np.array(boxes, np.float32).reshape(-1, 4)
+    b[:, [0, 2]] = np.clip(b[:, [0, 2]], 0, width)
+    b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, height)
+    return b
+
+
+def finalize(dets: Detections, conf_threshold: float, iou_threshold: float, max_detections: int) -> Detections:
+    """Score threshold (``score >= conf_threshold``), then NMS, then at most ``max_detections``, best first."""
+    keep = dets.scores >= conf_threshold
+    kept = dets.take(keep)
+    if not len(kept):
+        return Detections.empty()
+    return kept.take(nms(kept.boxes, kept.scores, iou_threshold, max_detections))

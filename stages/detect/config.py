@@ -1,0 +1,108 @@
+"""Configuration of the detect stage: which detector, the paper's thresholds, and each backend's parameters."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from stages.config import StageConfig
+
+BackendName = Literal["color", "onnx"]
+
+
+class ColorConfig(StageConfig):
+    """The classical colour/shape detector (no weights): blush mask, distance-transform split, scored shape.
+
+    Tuned on the AppleBBCH81 training split (``../shared/data/apple_images_applebbch81_train``), never on
+    its evaluation split. Redness is the normalised red-green difference ``q = (R - G) / (R + G + 1)``,
+    measured relative to the image's foliage (the median ``q`` of green-dominant pixels), so a white-balance
+    or exposure change shifts foliage and fruit together and the thresholds keep their meaning.
+    """
+
+    apple_diameter_px: float | None = Field(None, gt=0)
+    """expected apple diameter in the full image [px]; unset: fx * fruit_diameter_m / canopy_distance_m from
+    the run's camera, or fallback_diameter_px when there is no camera (image folders in eval-detect)"""
+    fruit_diameter_m: float = Field(0.080, gt=0)
+    """typical fruit diameter [m] (the paper's 8.0 cm reference fruit)"""
+    canopy_distance_m: float = Field(1.75, gt=0)
+    """camera-to-canopy distance [m]: half the paper site's 3.5 m row spacing (the camera drives between rows)"""
+    fallback_diameter_px: float = Field(59.0, gt=0)
+    """expected diameter when neither apple_diameter_px nor a camera is given [px]: the median sqrt(w h) of
+    the 9,813 boxes of the AppleBBCH81 training split (``orchard eval-detect`` prints this statistic)"""
+    work_diameter_px: float = Field(15.0, gt=0)
+    """the image is resized so the expected apple spans this many pixels before detection [px]; AP50 on the
+    training split is flat from 12 to 18 px and drops by 0.07 at 9 px, and the work grows with its square"""
+    max_scale: float = Field(3.0, gt=0)
+    """the working image is at most this many times the frame's size [-]: frames whose apples are smaller
+    than work_diameter_px are upsampled (on the twin's 256x160 tiny preset, 6 px apples, AP50 rises from
+    0.20 to 0.27), up to this cap on the cost"""
+    seed_redness: float = Field(0.30, gt=0)
+    """redness above the foliage reference that marks a blush seed pixel [-] (hysteresis high threshold)"""
+    grow_redness: float = Field(0.15, gt=0)
+    """redness above the foliage reference of pixels joined to a seed's region [-] (hysteresis low threshold)"""
+    reference_range: tuple[float, float] = (-0.15, 0.05)
+    """the foliage redness reference is clamped to this range [-] (a frame full of fruit cannot raise it)"""
+    reference_default: float = -0.05
+    """foliage redness reference used when under 5 % of the pixels are green-dominant (sky, close-ups) [-]"""
+    peak_separation: float = Field(1.0, gt=0)
+    """a distance-transform peak closer than this many inscribed radii to a stronger peak is the same fruit"""
+    disc_grow: float = Field(1.25, gt=0)
+    """a fruit's box covers its blob within this many inscribed radii of its peak [-]: a touching
+    neighbour or an attached branch adds at most a quarter radius"""
+    ring_outer: float = Field(1.3, gt=1)
+    """outer radius of the isolation ring around a fruit's disc, in disc radii [-]: an isolated fruit has an
+    empty ring, a branch or a leaf-split blob continues through it"""
+    box_scale: float = Field(1.1, gt=0)
+    """boxes are scaled about their centre by this factor: the blush mask stops short of the darker rim that
+    annotators include (median true/mask box size 1.11 on the training split) [-]"""
+    min_diameter: float = Field(0.27, ge=0)
+    """candidates smaller than this fraction of the expected diameter are dropped [-] (0.4 % of the
+    training split's true boxes are smaller: fruit cut by the tile border)"""
+    max_diameter: float = Field(3.0, gt=0)
+    """candidates larger than this multiple of the expected diameter are dropped [-] (the training split's
+    largest true box is 2.26 times its median)"""
+    score_weights: tuple[float, float, float, float, float, float, float] = (
+        4.0452, 7.7447, -3.1581, -6.5571, -1.8155, 3.8842, -3.5904)
+    """logistic weights of the score: bias, then mean redness, disc fill, ring occupancy, aspect ratio,
+    log(diameter / expected), its square; fitted with ``orchard eval-detect TRAIN --fit-score`` (logistic
+    regression of IoU >= 0.5 hits, bias shifted so the F1-optimal threshold of the fit set is 0.55)"""
+
+
+class OnnxConfig(StageConfig):
+    """A YOLO v5 / v8 / v9 detector exported to ONNX (no model is shipped or downloaded)."""
+
+    model_path: str | None = None
+    """path of the .onnx file (required when detect.backend is 'onnx')"""
+    runtime: Literal["opencv", "onnxruntime"] = "opencv"
+    """inference engine: OpenCV DNN (cv2.dnn.readNetFromONNX) or onnxruntime (CPU)"""
+    yolo_version: Literal["auto", "v5", "v8", "v9"] = "auto"
+    """output layout: v5 (1, N, 5 + nc) with objectness; v8/v9 (1, 4 + nc, N) without; auto: from the shape"""
+    class_id: int = Field(0, ge=0)
+    """class index of apples in the model (0 for a one-class apple model, 47 for COCO-80 models)"""
+    num_classes: int | None = Field(None, ge=1)
+    """number of classes of the model; unset: inferred from the output shape"""
+    input_size: int = Field(640, ge=32)
+    """side of the square letterboxed network input [px] (paper: 640)"""
+    pad_value: int = Field(114, ge=0, le=255)
+    """grey level of the letterbox padding (the YOLO convention)"""
+    threads: int = Field(1, ge=1)
+    """onnxruntime intra-op threads per task (tasks already run in parallel on the Dask workers); OpenCV DNN
+    uses OpenCV's process-wide thread pool instead"""
+
+
+class DetectConfig(StageConfig):
+    """Detect: frames -> apple boxes (x1, y1, x2, y2, score) per frame, after threshold and NMS."""
+
+    backend: BackendName = "color"
+    """detector: 'color' (classical, embedded default, no weights) or 'onnx' (YOLO exported to ONNX)"""
+    conf_threshold: float = Field(0.55, ge=0, le=1)
+    """detections with a lower score are dropped (paper: tau_conf = 0.55)"""
+    nms_iou: float = Field(0.45, gt=0, le=1)
+    """non-maximum suppression IoU threshold (paper: tau_nms = 0.45)"""
+    max_detections: int = Field(1000, ge=1)
+    """at most this many detections per frame, best first [count]"""
+    row_groups_per_task: int = Field(1, ge=1)
+    """frames row groups (64 frames each by default) read and processed by one partition task [count]"""
+    color: ColorConfig = ColorConfig()
+    onnx: OnnxConfig = OnnxConfig()

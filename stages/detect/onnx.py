@@ -1,0 +1,97 @@
+"""Backend ``onnx``: a YOLO v5 / v8 / v9 model exported to ONNX, run by OpenCV DNN or onnxruntime.
+
+Per frame: letterbox to ``input_size`` (keep the aspect ratio, pad with grey 114), BGR -> RGB,
+scale to ``[0, 1]``, NCHW float32; run the model; decode the first output
+(:mod:`stages.detect.yolo_decode`); score threshold, NMS at IoU 0.45 and the cap of 1000
+detections in network pixels; map the boxes back to frame pixels. No model is shipped or
+downloaded: ``detect.onnx.model_path`` names a file the user exported (for example with
+``yolo export format=onnx``; Ultralytics weights are AGPL and never a default of this project).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from schemas.errors import ConfigError, InputNotFoundError, StageError
+from stages.detect.boxes import Detections, finalize
+from stages.detect.config import DetectConfig
+from stages.detect.letterbox import letterbox
+from stages.detect.yolo_decode import decode_yolo
+
+log = logging.getLogger(__name__)
+
+
+class OpenCvRunner:
+    """Inference with ``cv2.dnn.readNetFromONNX`` (the process-wide OpenCV thread pool)."""
+
+    def __init__(self, path: str, threads: int):
+        import cv2
+
+        try:
+            self.net = cv2.dnn.readNetFromONNX(path)
+        except cv2.error as exc:
+            raise StageError(f"{path}: OpenCV DNN cannot load the ONNX model: {str(exc).strip()}") from None
+
+    def __call__(self, blob: np.ndarray) -> np.ndarray:
+        self.net.setInput(blob)
+        return np.asarray(self.net.forward())
+
+
+class OrtRunner:
+    """Inference with an onnxruntime CPU session of ``threads`` intra-op threads."""
+
+    def __init__(self, path: str, threads: int):
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise ConfigError("detect.onnx.runtime is 'onnxruntime' but the onnxruntime package is not installed "
+                              "(pip install onnxruntime, or use runtime: opencv)") from None
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own untyped errors for bad models
+            raise StageError(f"{path}: onnxruntime cannot load the ONNX model: {exc}") from None
+        self.input = self.session.get_inputs()[0].name
+
+    def __call__(self, blob: np.ndarray) -> np.ndarray:
+        return np.asarray(self.session.run(None, {self.input: blob})[0])
+
+
+RUNTIMES = {"opencv": OpenCvRunner, "onnxruntime": OrtRunner}
+"""inference engines by ``detect.onnx.runtime``"""
+
+
+def to_blob(canvas: np.ndarray) -> np.ndarray:
+    """A letterboxed BGR uint8 ``(S, S, 3)`` image as the network input: RGB, ``[0, 1]``, ``(1, 3, S, S)`` float32."""
+    rgb = canvas[..., ::-1].transpose(2, 0, 1)
+    return np.ascontiguousarray(rgb, dtype=np.float32)[None] / np.float32(255.0)
+
+
+class OnnxDetector:
+    """YOLO-ONNX apple detector; ``detect(image_bgr) -> Detections`` in full-image pixels."""
+
+    def __init__(self, config: DetectConfig):
+        self.config = config
+        oc = config.onnx
+        if not oc.model_path:
+            raise ConfigError("detect.backend is 'onnx' but detect.onnx.model_path is not set (path of a .onnx file)")
+        path = Path(oc.model_path).expanduser()
+        if not path.is_file():
+            raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found")
+        self.where = str(path)
+        self.run = RUNTIMES[oc.runtime](str(path), oc.threads)
+        log.info("onnx detector: %s on %s, input %d px, class %d", path.name, oc.runtime, oc.input_size, oc.class_id)
+
+    def detect(self, image: np.ndarray) -> Detections:
+        oc, cfg = self.config.onnx, self.config
+        canvas, lb = letterbox(image, oc.input_size, oc.pad_value)
+        out = self.run(to_blob(canvas))
+        boxes, scores = decode_yolo(out, version=oc.yolo_version, class_id=oc.class_id, num_classes=oc.num_classes,
+                                    conf_threshold=cfg.conf_threshold, where=self.where)
+        kept = finalize(Detections(boxes, scores), cfg.conf_threshold, cfg.nms_iou, cfg.max_detections)
+        return Detections(lb.to_source(kept.boxes), kept.scores)

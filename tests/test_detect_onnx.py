@@ -1,0 +1,229 @@
+"""The ONNX backend is exact: a tiny exported model's known boxes come back within 1 px after letterbox + NMS.
+
+The test model emits YOLO-shaped output (v5: (1, N, 5 + nc) with objectness; v8/v9: (1, 4 + nc, N)):
+fixed boxes in letterboxed network pixels, computed here by hand from the letterbox arithmetic, and
+class scores read from the network input at each box centre. The frame has a pure red patch at every
+true box centre, so a score survives only if the detector letterboxes, swaps BGR -> RGB and scales to
+[0, 1] exactly as YOLO does; a wrong offset, gain or channel order reads black (0) or grey (0.45).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from schemas.errors import ConfigError, InputNotFoundError
+from stages.detect.backends import make_detector
+from stages.detect.boxes import iou_matrix
+from stages.detect.config import DetectConfig, OnnxConfig
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("onnx")
+
+NC = 3
+APPLE = 1
+"""the apple class of the test model is 1 of 3, so decoding must pick the configured column"""
+
+# (x1, y1, x2, y2) in frame pixels, class-score scale, best class
+TRUE = [((100, 100, 180, 170), 0.9), ((400, 250, 500, 370), 0.8), ((700, 380, 800, 480), 0.7),
+        ((730, 400, 830, 500), 0.6)]
+"""kept: the fourth overlaps the third by 70*80 / (2*100*100 - 70*80) = 0.389 <= 0.45, so NMS keeps it"""
+DROPPED = [((104, 100, 184, 170), 0.85, APPLE),   # duplicate of box 0: IoU 76*70/(2*80*70 - 76*70) = 0.905
+           ((300, 200, 360, 260), 0.40, APPLE),   # below conf 0.55
+           ((800, 100, 860, 160), 0.95, 2)]       # best class is not the apple class
+
+
+def _centre_px(box, gain, left, top):
+    """Letterboxed network pixel (row, col) holding the box centre: x' = x * gain + left."""
+    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+    return int(cy * gain + top), int(cx * gain + left)
+
+
+class FakeYolo(torch.nn.Module):
+    """Fixed letterboxed boxes; class scores = scale * R channel of the input at the box centre."""
+
+    def __init__(self, xywh, scale, flat_index, layout):
+        super().__init__()
+        self.register_buffer("xywh", torch.tensor(xywh, dtype=torch.float32))
+        self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
+        self.register_buffer("index", torch.tensor(flat_index, dtype=torch.int64))
+        self.layout = layout
+
+    def forward(self, x):
+        red = torch.index_select(x[:, 0].reshape(-1), 0, self.index)
+        cls = self.scale * red[:, None]
+        if self.layout == "v5":
+            obj = torch.ones_like(red)[:, None] * 0.5 + 0.5  # objectness 1.0, times the class probability
+            return torch.cat([self.xywh, obj, cls], 1)[None]
+        return torch.cat([self.xywh, cls], 1).T[None]
+
+
+def _world(width, height, size=640):
+    gain = min(size / width, size / height)
+    iw, ih = round(width * gain), round(height * gain)
+    left, top = round((size - iw) / 2 - 0.1), round((size - ih) / 2 - 0.1)
+    frame = np.zeros((height, width, 3), np.uint8)
+    xywh, scale, index = [], [], []
+    anchors = [(b, s, APPLE) for b, s in TRUE] + DROPPED
+    for box, s, best in anchors:
+        x1, y1, x2, y2 = (np.array(box, float) * gain + [left, top, left, top])
+        xywh.append([(x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1])
+        row = np.zeros(NC)
+        row[best] = s
+        if best != APPLE:
+            row[APPLE] = s * 0.9
+        scale.append(row)
+        r, c = _centre_px(box, gain, left, top)
+        index.append(r * size + c)
+        cx, cy = int((box[0] + box[2]) / 2), int((box[1] + box[3]) / 2)
+        frame[cy - 8:cy + 9, cx - 8:cx + 9] = (0, 0, 255)  # BGR red
+    # padding anchors: zero boxes read from the top-left corner (padding or black): score <= 0.45
+    for k in range(40):
+        xywh.append([5.0 + k, 5.0, 4.0, 4.0])
+        scale.append(np.full(NC, 1.0))
+        index.append(k)
+    return frame, np.array(xywh), np.array(scale), np.array(index)
+
+
+@pytest.fixture(scope="module", params=[(1280, 720), (1000, 563)], ids=["1280x720", "1000x563"])
+def world(request, tmp_path_factory):
+    w, h = request.param
+    frame, xywh, scale, index = _world(w, h)
+    models = {}
+    for layout in ("v5", "v8"):
+        path = tmp_path_factory.mktemp("onnx") / f"fake_{layout}_{w}.onnx"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+            torch.onnx.export(FakeYolo(xywh, scale, index, layout), (torch.zeros(1, 3, 640, 640),), str(path),
+                              dynamo=False, input_names=["images"], output_names=["output0"], opset_version=17)
+        models[layout] = path
+    return frame, models
+
+
+def _config(path, runtime, version, **kw):
+    return DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(path), runtime=runtime, yolo_version=version,
+                                                        class_id=APPLE), **kw)
+
+
+@pytest.mark.parametrize("runtime", ["opencv", "onnxruntime"])
+@pytest.mark.parametrize("layout,version", [("v5", "v5"), ("v8", "v8"), ("v8", "v9"), ("v5", "auto"), ("v8", "auto")])
+def test_known_boxes_come_back_within_one_pixel(world, runtime, layout, version):
+    if runtime == "onnxruntime":
+        pytest.importorskip("onnxruntime")
+    frame, models = world
+    d = make_detector(_config(models[layout], runtime, version)).detect(frame)
+    want = np.array([b for b, _ in TRUE], float)
+    assert len(d) == len(TRUE), f"kept {d.boxes.round(1).tolist()}"
+    # best first: scores are the class-score scales (objectness 1 for v5) times a red value of 1.0
+    np.testing.assert_allclose(d.scores, [s for _, s in TRUE], atol=1e-5)
+    np.testing.assert_allclose(d.boxes, want, atol=1.0)
+
+
+def test_detection_cap_keeps_the_best(world):
+    frame, models = world
+    d = make_detector(_config(models["v8"], "opencv", "v8", max_detections=2)).detect(frame)
+    np.testing.assert_allclose(d.boxes, np.array([b for b, _ in TRUE[:2]], float), atol=1.0)
+
+
+def test_nms_threshold_is_the_configured_one(world):
+    frame, models = world
+    # at IoU 0.3 the fourth box (IoU 0.389 with the third, lower score) is suppressed too
+    d = make_detector(_config(models["v8"], "opencv", "v8", nms_iou=0.3)).detect(frame)
+    assert len(d) == 3
+    assert iou_matrix(d.boxes, np.array([TRUE[3][0]], float)).max() < 0.5
+
+
+def test_config_errors_name_the_field(world, tmp_path):
+    _, models = world
+    with pytest.raises(ConfigError, match="model_path"):
+        make_detector(DetectConfig(backend="onnx"))
+    with pytest.raises(InputNotFoundError, match="missing.onnx"):
+        make_detector(_config(tmp_path / "missing.onnx", "opencv", "auto"))
+    frame = np.zeros((720, 1280, 3), np.uint8)
+    bad = DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(models["v8"]), class_id=NC))
+    with pytest.raises(ConfigError, match="class_id"):
+        make_detector(bad).detect(frame)
+    wrong_nc = DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(models["v8"]), num_classes=80))
+    with pytest.raises(ConfigError, match="num_classes"):
+        make_detector(wrong_nc).detect(frame)
+
+
+def test_eval_detect_with_an_onnx_model(world, tmp_path, capsys):
+    """``orchard eval-detect --model``: the fake model's boxes score P = R = AP = 1 against YOLO labels."""
+    import json
+
+    import cv2
+
+    from pipeline.cli import main
+
+    frame, models = world
+    h, w = frame.shape[:2]
+    (tmp_path / "images").mkdir()
+    (tmp_path / "labels").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "f0.png"), frame)
+    lines = [f"{APPLE} {(x1 + x2) / 2 / w} {(y1 + y2) / 2 / h} {(x2 - x1) / w} {(y2 - y1) / h}"
+             for (x1, y1, x2, y2), _ in TRUE]
+    (tmp_path / "labels" / "f0.txt").write_text("\n".join(lines) + "\n")
+    out_json = tmp_path / "m.json"
+    capsys.readouterr()
+    rc = main(["eval-detect", str(tmp_path), "--model", str(models["v5"]), "--class-id", str(APPLE),
+               "--runtime", "onnxruntime", "--json", str(out_json)])
+    assert rc == 0, capsys.readouterr().err
+    m = json.loads(out_json.read_text())
+    assert (m["tp"], m["fp"], m["fn"]) == (len(TRUE), 0, 0)
+    assert m["ap"] == pytest.approx(1.0)
+
+
+class YoloLike(torch.nn.Module):
+    """A randomly initialised network with the op set of a YOLOv8 export: Conv, SiLU, MaxPool, Resize, Concat,
+    Split, a DFL (Softmax over 16 bins, weighted sum), Sigmoid, Reshape and Transpose; output (1, 4 + nc, N)."""
+
+    def __init__(self, nc=2, bins=16):
+        super().__init__()
+        torch.manual_seed(0)
+        self.stem = torch.nn.Conv2d(3, 8, 3, stride=8, padding=1)
+        self.down = torch.nn.Conv2d(8, 16, 3, stride=2, padding=1)
+        self.pool = torch.nn.MaxPool2d(5, stride=1, padding=2)
+        self.head = torch.nn.Conv2d(24, 4 * bins + nc, 1)
+        self.nc, self.bins = nc, bins
+        self.register_buffer("proj", torch.arange(bins, dtype=torch.float32))
+        g = (torch.arange(80, dtype=torch.float32) + 0.5) * 8.0  # anchor centres of the stride-8 grid
+        self.register_buffer("anchor", torch.stack([g.repeat(80), g.repeat_interleave(80)])[None])
+
+    def forward(self, x):
+        a = torch.nn.functional.silu(self.stem(x))                     # (1, 8, 80, 80)
+        b = self.pool(torch.nn.functional.silu(self.down(a)))          # (1, 16, 40, 40)
+        up = torch.nn.functional.interpolate(b, scale_factor=2.0, mode="nearest")
+        y = self.head(torch.cat([a, up], 1)).flatten(2)                # (1, 64 + nc, 6400)
+        box, cls = y.split([4 * self.bins, self.nc], 1)
+        dist = (box.view(1, 4, self.bins, -1).softmax(2) * self.proj.view(1, 1, -1, 1)).sum(2)  # (1, 4, N)
+        xy = self.anchor + 4.0 * (dist[:, 2:] - dist[:, :2])
+        wh = 8.0 * (dist[:, :2] + dist[:, 2:]) + 16.0
+        return torch.cat([xy, wh, cls.sigmoid()], 1)
+
+
+def test_opencv_and_onnxruntime_agree_on_a_yolo_like_graph(tmp_path):
+    """OpenCV 5 DNN parses the op set of real YOLOv8 exports and matches onnxruntime on it."""
+    pytest.importorskip("onnxruntime")
+    path = tmp_path / "yolo_like.onnx"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(YoloLike().eval(), (torch.zeros(1, 3, 640, 640),), str(path), dynamo=False,
+                          input_names=["images"], output_names=["output0"], opset_version=17)
+    from stages.detect.onnx import OpenCvRunner, OrtRunner
+
+    blob = np.random.default_rng(0).uniform(0, 1, (1, 3, 640, 640)).astype(np.float32)
+    with torch.no_grad():
+        want = YoloLike().eval()(torch.from_numpy(blob)).numpy()
+    a, b = OpenCvRunner(str(path), 1)(blob), OrtRunner(str(path), 1)(blob)
+    assert a.shape == b.shape == want.shape == (1, 4 + 2, 6400)
+    np.testing.assert_allclose(a, want, atol=1e-3)
+    np.testing.assert_allclose(b, want, atol=1e-3)
+    frame = np.random.default_rng(1).integers(0, 255, (480, 640, 3), np.uint8)
+    dets = [make_detector(DetectConfig(backend="onnx", conf_threshold=0.5, onnx=OnnxConfig(
+        model_path=str(path), runtime=rt, class_id=1))).detect(frame) for rt in ("opencv", "onnxruntime")]
+    assert len(dets[0]) == len(dets[1]) >= 10  # anchors all over the grid survive NMS
+    np.testing.assert_allclose(dets[0].boxes, dets[1].boxes, atol=0.05)
+    np.testing.assert_allclose(dets[0].scores, dets[1].scores, atol=1e-4)
