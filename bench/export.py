@@ -1,0 +1,81 @@
+"""Benchmark: yield + export at paper scale (~10,000 apples, generated), target <= 30 s together.
+
+Generates a synthetic orchard with the tests' world builder (rows of trees, a
+camera driving every corridor, exact boxes plus noise, landmark covariances),
+then times the yield stage and every exporter on it. Prints one line per
+phase and the total; the generation is not timed.
+
+    python bench/export.py                      # ~10,000 apples
+    python bench/export.py --apples 2000 --out /tmp/bench_export
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the synthetic world lives with the tests that share it
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--apples", type=int, default=10_000, help="approximate number of apples (default 10000)")
+    ap.add_argument("--rows", type=int, default=8, help="fruit rows (default 8)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=None, help="folder for the deliverables (default: a temp folder)")
+    args = ap.parse_args(argv)
+
+    from stages.export import ExportConfig
+    from stages.export.base import ExportBundle
+    from stages.export.registry import EXPORTERS
+    from stages.yieldmap import YieldConfig, yield_map
+    from stages.yieldmap.geo import RunFrames
+    from test_yield_world import make_world
+
+    per_tree = 12.0
+    # about a tenth of the generated apples are seen in fewer than 5 frames and never become landmarks
+    trees = max(2, math.ceil(args.apples / (0.9 * args.rows * per_tree)))
+    t0 = time.perf_counter()
+    w = make_world(rows=args.rows, trees_per_row=trees, apples_per_tree=per_tree, seed=args.seed, box_sigma_px=1.5,
+                   position_sigma_m=0.02, displace=True)
+    gen = time.perf_counter() - t0
+    print(f"generated: {w.landmarks_refined.num_rows} landmarks, {w.observations.num_rows} observations, "
+          f"{w.poses_refined.num_rows} poses in {gen:.1f} s (not counted)")
+
+    t0 = time.perf_counter()
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
+    t_yield = time.perf_counter() - t0
+    s = y["yield_summary"]
+    print(f"yield:        {t_yield:6.2f} s  ({s['count']} apples, {s['mass_kg']['nominal']:.1f} kg, "
+          f"{y['grid'].num_rows} cells, {y['rows'].num_rows} rows, {y['trees'].num_rows} trees)")
+
+    out = args.out or Path(tempfile.mkdtemp(prefix="bench_export_"))
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = ExportConfig()
+    import numpy as np
+
+    def centres(t):
+        return np.stack([t.sort_by("frame_id").column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+
+    t0 = time.perf_counter()
+    bundle = ExportBundle(y["apples"], y["grid"], y["rows"], y["trees"], centres(w.frame_poses),
+                          centres(w.poses_refined), w.tracks, s, RunFrames.from_georef(w.georef), cfg)
+    t_export = time.perf_counter() - t0
+    for name, exporter in EXPORTERS.items():
+        t1 = time.perf_counter()
+        path = exporter.write(bundle, out / exporter.filename)
+        dt = time.perf_counter() - t1
+        t_export += dt
+        print(f"export {name:<12s} {dt:6.2f} s  {path.stat().st_size / 1e6:7.2f} MB")
+    total = t_yield + t_export
+    print(f"total yield + export: {total:.2f} s (target <= 30 s) -> {out}")
+    return 0 if total <= 30.0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""What every exporter receives and the interface it implements.
+
+An exporter turns the :class:`ExportBundle` (the yield tables, the two
+trajectories, the tracks and the run's frames) into one deliverable file.
+Exporters are registered in :data:`stages.export.registry.EXPORTERS` under the
+name of the stage output they produce.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import pyarrow as pa
+
+from stages.export.config import ExportConfig
+from stages.yieldmap.geo import RunFrames
+
+
+@dataclass(frozen=True)
+class ExportBundle:
+    """Inputs of the exporters.
+
+    ``apples``/``grid``/``rows``/``trees``: the yield tables (:mod:`schemas.yieldmap`);
+    ``trajectory_fused_enu``/``trajectory_refined_enu``: camera centres ``(M, 3)`` ENU [m]
+    in frame order; ``tracks``: the tracker's table (:data:`schemas.perception.TRACKS`);
+    ``summary``: ``yield_summary.json``; ``frames``: origin and projected CRS.
+    """
+
+    apples: pa.Table
+    grid: pa.Table
+    rows: pa.Table
+    trees: pa.Table
+    trajectory_fused_enu: np.ndarray
+    trajectory_refined_enu: np.ndarray
+    tracks: pa.Table
+    summary: dict
+    frames: RunFrames
+    config: ExportConfig
+
+
+class Exporter(Protocol):
+    """Writes one deliverable."""
+
+    filename: str
+    """file name of the deliverable (the name it gets in reports/<RUN>/)"""
+
+    def write(self, bundle: ExportBundle, path: Path) -> Path:
+        """Write the deliverable to ``path`` and return it."""
+        ...

@@ -1,0 +1,26 @@
+"""Configuration of the export stage."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from stages.config import StageConfig
+
+
+class ExportConfig(StageConfig):
+    """GIS and data deliverables: GeoPackage, KML, GeoTIFF, PLY, summary CSV and MOT tracks."""
+
+    gpkg_version: Literal["1.2", "1.3"] = "1.3"
+    """GeoPackage version written (GDAL >= 3.9 defaults to 1.4, which GDAL 3.6 / QGIS 3.22 warn about)"""
+    classes: int = Field(5, ge=2, le=12)
+    """graduated-colour classes of the styled layers (quantiles of the non-zero values) [-]"""
+    colormap: str = "YlOrRd"
+    """matplotlib colour map of the graduated styles, the rendered raster and the KML cells"""
+    nodata: float = -9999.0
+    """no-data value of the rasters (cells outside the surveyed area) [kg]"""
+    kml_cells: Literal["with_apples", "surveyed"] = "with_apples"
+    """grid cells written to the KML: those holding apples (smaller file) or every surveyed cell"""
+    mot_visible_only: bool = True
+    """MOT export: only rows where the tracker saw the apple (False: propagated rows too)"""

@@ -1,0 +1,56 @@
+"""CSV deliverable ``summary.csv``: one line per row, one for apples outside every row, and the total.
+
+Columns: scope (row / unassigned / total), row_id, name, count, mass_kg,
+mass_lo_kg, mass_hi_kg (interval of that line), length_m, kg_per_m,
+harvest_count, harvest_kg, calibrated_count, calibrated_kg (empty when not
+available). The row masses and the unassigned line add up to the total.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from stages.export.base import ExportBundle
+
+log = logging.getLogger(__name__)
+
+COLUMNS = ("scope", "row_id", "name", "count", "mass_kg", "mass_lo_kg", "mass_hi_kg", "length_m", "kg_per_m",
+           "harvest_count", "harvest_kg", "calibrated_count", "calibrated_kg")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}" if np.isfinite(v) else ""
+    return str(v)
+
+
+class SummaryCsvExporter:
+    """``summary.csv``."""
+
+    filename = "summary.csv"
+
+    def write(self, bundle: ExportBundle, path: Path) -> Path:
+        rows = bundle.rows.select([c for c in COLUMNS if c in bundle.rows.column_names]).to_pylist()
+        a = bundle.apples
+        unassigned = np.asarray(a.column("row_id").is_null().to_numpy(zero_copy_only=False))
+        mass = a.column("mass_g").to_numpy() / 1000.0
+        s = bundle.summary
+        total = s.get("mass_kg", {})
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            for r in rows:
+                w.writerow(["row"] + [_fmt(r.get(c)) for c in COLUMNS[1:]])
+            w.writerow(["unassigned", "", "", int(unassigned.sum()), _fmt(float(mass[unassigned].sum()))]
+                       + [""] * (len(COLUMNS) - 5))
+            iv = total.get("interval") or [None, None]
+            w.writerow(["total", "", "", s.get("count", 0), _fmt(total.get("nominal")), _fmt(iv[0]), _fmt(iv[1])]
+                       + [""] * (len(COLUMNS) - 7))
+        log.info("export: wrote %s (%d rows)", Path(path).name, len(rows))
+        return Path(path)

@@ -1,0 +1,181 @@
+"""GeoPackage deliverable ``yield_map.gpkg``: styled vector layers and mass rasters in the projected CRS.
+
+Layers: ``apples`` (points, graduated by ``mass_g``, marker size from
+``radius_mm``), ``grid`` (square polygons, graduated by ``mass_kg``), ``rows``
+(lines, graduated by ``mass_kg``), ``trees`` (points, graduated by
+``mass_kg``), ``trajectory_fused`` and ``trajectory_refined`` (one line each),
+the attribute table ``layer_styles`` (QGIS reads each layer's default style
+from it), and two rasters: ``mass_kg`` (Float32 gridded coverage, kg per cell,
+no-data outside the surveyed cells) and ``mass_kg_rendered`` (RGBA picture of
+it, so viewers that do not read raster styles from the GeoPackage still show
+it coloured). Written with GeoPackage version 1.2 or 1.3 (``VERSION``).
+"""
+
+from __future__ import annotations
+
+import logging
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from stages.export.base import ExportBundle
+from stages.export.colors import quantile_classes
+from stages.export.raster import grid_raster
+from stages.export.styles import Symbol, graduated_qml, graduated_sld, single_qml, single_sld
+
+log = logging.getLogger(__name__)
+
+GEOM = "geom"
+RASTER = "mass_kg"
+RASTER_RENDERED = "mass_kg_rendered"
+
+
+def _wkb_points(x: np.ndarray, y: np.ndarray) -> pa.Array:
+    import shapely
+
+    return pa.array(shapely.to_wkb(shapely.points(x, y)), pa.binary())
+
+
+def _cells(grid: pa.Table) -> pa.Array:
+    import shapely
+
+    x0 = grid.column("easting_min_m").to_numpy()
+    y0 = grid.column("northing_min_m").to_numpy()
+    d = grid.column("size_m").to_numpy()
+    return pa.array(shapely.to_wkb(shapely.box(x0, y0, x0 + d, y0 + d)), pa.binary())
+
+
+def _line(en: np.ndarray) -> pa.Array:
+    import shapely
+
+    en = en[np.isfinite(en).all(axis=1)]
+    if len(en) < 2:
+        return pa.array([None], pa.binary())
+    return pa.array([shapely.to_wkb(shapely.linestrings(en))], pa.binary())
+
+
+def _with_geometry(table: pa.Table, geom: pa.Array, drop: tuple[str, ...] = ()) -> pa.Table:
+    cols = [c for c in table.column_names if c not in drop]
+    t = table.select(cols)
+    return t.append_column(pa.field(GEOM, pa.binary(), metadata={b"ARROW:extension:name": b"geoarrow.wkb"}),
+                           geom)
+
+
+def _write_layer(path: Path, name: str, table: pa.Table, geometry_type: str, crs: str, first: bool,
+                 version: str) -> None:
+    import pyogrio
+
+    opts = {"VERSION": version} if first else None
+    pyogrio.write_arrow(table, path, layer=name, driver="GPKG", geometry_name=GEOM if GEOM in table.column_names
+                        else None, geometry_type=geometry_type, crs=crs, append=not first, dataset_options=opts,
+                        layer_options={"FID": "fid"})
+
+
+def _trajectory_table(frames, enu: np.ndarray, kind: str) -> tuple[pa.Table, pa.Array]:
+    en = frames.enu_to_projected(enu) if len(enu) else np.zeros((0, 2))
+    fin = np.isfinite(en).all(axis=1)
+    length = float(np.linalg.norm(np.diff(en[fin], axis=0), axis=1).sum()) if fin.sum() > 1 else 0.0
+    t = pa.table({"name": [kind], "poses": pa.array([int(fin.sum())], pa.int64()),
+                  "length_m": pa.array([length], pa.float64())})
+    return t, _line(en)
+
+
+def _styles(b: ExportBundle) -> list[dict]:
+    cfg = b.config
+    out = []
+    apples_cls = quantile_classes(b.apples.column("mass_g").to_numpy(), cfg.classes, cfg.colormap)
+    # marker diameter [mm on screen] grows with the fruit radius: 1.2 mm at 30 mm radius, 4.4 mm at 50 mm
+    size_expr = 'scale_linear("radius_mm", 30, 50, 1.2, 4.4)'
+    out.append(("apples", graduated_qml("mass_g", apples_cls, "marker", size_expression=size_expr, label_unit="g"),
+                graduated_sld("apples", "mass_g", apples_cls, "marker"), "apples: colour by mass, size by radius"))
+    for layer, kind, unit in (("grid", "fill", "kg"), ("rows", "line", "kg"), ("trees", "marker", "kg")):
+        tab = {"grid": b.grid, "rows": b.rows, "trees": b.trees}[layer]
+        cls = quantile_classes(tab.column("mass_kg").to_numpy(), cfg.classes, cfg.colormap)
+        size = {"fill": 0.2, "line": 1.2, "marker": 3.0}[kind]
+        outline = (0, 0, 0, 0) if kind == "fill" else (35, 35, 35, 255)
+        out.append((layer, graduated_qml("mass_kg", cls, kind, size_mm=size, label_unit=unit, outline=outline),
+                    graduated_sld(layer, "mass_kg", cls, kind, size), f"{layer}: graduated colours by mass_kg"))
+    fused = Symbol("line", (120, 120, 120, 255), 0.4, dashed=True)
+    refined = Symbol("line", (31, 119, 180, 255), 0.5)
+    out.append(("trajectory_fused", single_qml(fused), single_sld("trajectory_fused", fused),
+                "fused GNSS-VIO camera trajectory (dashed grey)"))
+    out.append(("trajectory_refined", single_qml(refined), single_sld("trajectory_refined", refined),
+                "refined camera trajectory (blue)"))
+    now = datetime.now(timezone.utc).replace(microsecond=0)
+    return [{"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer, "f_geometry_column": GEOM,
+             "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": True, "description": desc,
+             "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc in out]
+
+
+def _write_rasters(b: ExportBundle, path: Path, version: str) -> None:
+    import sqlite3
+
+    import rasterio
+
+    cfg = b.config
+    gr = grid_raster(b.grid, ("mass_kg",), cfg.nodata)
+    crs = f"EPSG:{b.frames.crs_epsg}"
+    _, h, w = gr.bands.shape
+    common = dict(driver="GPKG", width=w, height=h, crs=crs, transform=gr.transform, APPEND_SUBDATASET="YES",
+                  VERSION=version)
+    with rasterio.open(path, "w", count=1, dtype="float32", RASTER_TABLE=RASTER,
+                       RASTER_IDENTIFIER="mass per cell [kg]",
+                       RASTER_DESCRIPTION="nominal apple mass per grid cell; no-data outside the surveyed cells",
+                       **common) as ds:
+        ds.write(gr.bands[0], 1)
+    # The GPKG driver stores a Float32 coverage's no-data in the coverage metadata (data_null), which it only
+    # fills through CreateCopy; the column is the extension's own, so set it directly.
+    con = sqlite3.connect(path)
+    try:
+        with con:
+            con.execute("UPDATE gpkg_2d_gridded_coverage_ancillary SET data_null = ? WHERE tile_matrix_set_name = ?",
+                        (float(cfg.nodata), RASTER))
+    finally:
+        con.close()
+    vals = gr.bands[0]
+    cls = quantile_classes(vals[gr.surveyed], cfg.classes, cfg.colormap)
+    rgba = np.zeros((4, h, w), np.uint8)
+    colours = cls.rgba.astype(np.uint8)
+    rgba[:] = np.moveaxis(colours[cls.index(vals)], -1, 0)
+    zero = gr.surveyed & (vals <= 0)
+    rgba[:3, zero] = 240
+    rgba[3] = np.where(gr.surveyed, 255, 0)
+    with rasterio.open(path, "w", count=4, dtype="uint8", RASTER_TABLE=RASTER_RENDERED, TILE_FORMAT="PNG",
+                       RASTER_IDENTIFIER="mass per cell, rendered", **common) as ds:
+        ds.write(rgba)
+
+
+class GeoPackageExporter:
+    """``yield_map.gpkg``."""
+
+    filename = "yield_map.gpkg"
+
+    def write(self, bundle: ExportBundle, path: Path) -> Path:
+        b = bundle
+        path = Path(path)
+        crs = f"EPSG:{b.frames.crs_epsg}"
+        v = b.config.gpkg_version
+        a = b.apples
+        layers = [
+            ("apples", _with_geometry(a, _wkb_points(a.column("easting_m").to_numpy(),
+                                                     a.column("northing_m").to_numpy())), "Point"),
+            ("grid", _with_geometry(b.grid, _cells(b.grid)), "Polygon"),
+            ("rows", _with_geometry(b.rows, pa.array(b.rows.column("geometry_wkb").to_pylist(), pa.binary()),
+                                    drop=("geometry_wkb",)), "LineString"),
+            ("trees", _with_geometry(b.trees, _wkb_points(b.trees.column("easting_m").to_numpy(),
+                                                          b.trees.column("northing_m").to_numpy())), "Point"),
+        ]
+        for name, enu in (("trajectory_fused", b.trajectory_fused_enu), ("trajectory_refined",
+                                                                          b.trajectory_refined_enu)):
+            t, g = _trajectory_table(b.frames, enu, name)
+            layers.append((name, _with_geometry(t, g), "LineString"))
+        for i, (name, table, gtype) in enumerate(layers):
+            _write_layer(path, name, table, gtype, crs, first=i == 0, version=v)
+        styles = pa.Table.from_pylist(_styles(b))
+        _write_layer(path, "layer_styles", styles, None, None, first=False, version=v)
+        _write_rasters(b, path, v)
+        log.info("export: wrote %s (%d apples, %d cells, %d rows, %d trees)", path.name, a.num_rows,
+                 b.grid.num_rows, b.rows.num_rows, b.trees.num_rows)
+        return path

@@ -1,0 +1,102 @@
+"""Arrow tables of the yield stage (schemas in :mod:`schemas.yieldmap`) from the computed arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from schemas import yieldmap as ys
+from stages.yieldmap.geo import RunFrames
+from stages.yieldmap.grid import Grid
+from stages.yieldmap.harvest import RowHarvest
+from stages.yieldmap.rows import RowSet, TreeSet
+from stages.yieldmap.uncertainty import Interval
+from stages.yieldmap.views import SizeViews
+
+
+def _nullable(values: np.ndarray, valid: np.ndarray, type_: pa.DataType) -> pa.Array:
+    return pa.array(np.where(valid, values, 0), type=type_, mask=~np.asarray(valid, bool))
+
+
+def apples_table(ids, xyz, en, wgs, radius_m, radius_sd_m, measured, n_views, views: SizeViews, depth_sd_m,
+                 volume_m3, iv: Interval, landmarks: pa.Table, apple_row, apple_tree, rows: RowSet,
+                 trees: TreeSet, grid: Grid) -> pa.Table:
+    """One row per landmark, in ``track_id`` order."""
+    from stages.yieldmap.size import masked_median
+
+    depth = masked_median(views.depth_m, views.valid) if len(ids) else np.zeros(0)
+    row_id = rows.row_id[np.maximum(apple_row, 0)] if rows.n else np.zeros(len(ids), np.int32)
+    tree_id = trees.tree_id[np.maximum(apple_tree, 0)] if trees.n else np.zeros(len(ids), np.int64)
+    return ys.APPLES.table({
+        "apple_id": ids, "x_m": xyz[:, 0], "y_m": xyz[:, 1], "z_m": xyz[:, 2],
+        "easting_m": en[:, 0], "northing_m": en[:, 1],
+        "latitude_deg": wgs[:, 0], "longitude_deg": wgs[:, 1], "altitude_m": wgs[:, 2],
+        "radius_mm": radius_m * 1000.0, "radius_sd_mm": radius_sd_m * 1000.0,
+        "radius_source": np.where(measured, "measured", "imputed").tolist(),
+        "n_size_views": n_views.astype(np.int32), "depth_m": depth, "depth_sd_m": depth_sd_m,
+        "volume_cm3": volume_m3 * 1e6, "mass_g": iv.mass_kg * 1000.0, "mass_lo_g": iv.lo_kg * 1000.0,
+        "mass_hi_g": iv.hi_kg * 1000.0,
+        "n_obs": landmarks.column("n_obs"), "reproj_px": landmarks.column("reproj_after_px"),
+        "row_id": _nullable(row_id, apple_row >= 0, pa.int32()),
+        "tree_id": _nullable(tree_id, apple_tree >= 0, pa.int64()),
+        "cell_id": grid.cell_id[grid.apple_cell] if len(ids) else np.zeros(0, np.int64),
+    }, where="yield apples")
+
+
+def grid_table(grid: Grid, frames: RunFrames, count: np.ndarray, iv: Interval) -> pa.Table:
+    """Every grid cell with its totals."""
+    d = grid.size_m
+    e0, n0 = grid.ix * d, grid.iy * d
+    ll = frames.projected_to_wgs84(e0 + 0.5 * d, n0 + 0.5 * d)
+    area = d * d
+    return ys.GRID.table({
+        "cell_id": grid.cell_id, "ix": grid.ix, "iy": grid.iy, "easting_min_m": e0.astype(float),
+        "northing_min_m": n0.astype(float), "size_m": np.full(grid.n, d),
+        "latitude_deg": ll[:, 0], "longitude_deg": ll[:, 1],
+        "count": count, "mass_kg": iv.mass_kg, "mass_lo_kg": iv.lo_kg, "mass_hi_kg": iv.hi_kg,
+        "apples_per_m2": count / area, "kg_per_m2": iv.mass_kg / area,
+    }, where="yield grid")
+
+
+def rows_table(rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval,
+               harvest: RowHarvest | None) -> pa.Table:
+    """Every row with its line (ENU ends, projected WKB), totals and harvest columns."""
+    import shapely
+
+    starts = np.array([ln[0] for ln in rows.lines]).reshape(-1, 2)
+    ends = np.array([ln[-1] for ln in rows.lines]).reshape(-1, 2)
+    wkb = []
+    for ln in rows.lines:
+        en = frames.enu_to_projected(np.column_stack([ln, np.zeros(len(ln))]))
+        wkb.append(shapely.to_wkb(shapely.linestrings(en)))
+    length = rows.lengths_m
+    az = np.degrees(np.arctan2(ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1])) % 360.0
+    nan = np.full(rows.n, np.nan)
+    h = harvest or RowHarvest(nan, nan, nan, nan, {})
+    return ys.ROWS.table({
+        "row_id": rows.row_id, "name": list(rows.names), "source": [rows.source] * rows.n,
+        "x0_m": starts[:, 0], "y0_m": starts[:, 1], "x1_m": ends[:, 0], "y1_m": ends[:, 1],
+        "length_m": length, "azimuth_deg": az, "geometry_wkb": wkb,
+        "count": count, "mass_kg": iv.mass_kg, "mass_lo_kg": iv.lo_kg, "mass_hi_kg": iv.hi_kg,
+        "kg_per_m": np.where(length > 0, iv.mass_kg / np.where(length > 0, length, 1.0), np.nan),
+        "harvest_count": _nullable(np.nan_to_num(h.harvest_count).astype(np.int64), np.isfinite(h.harvest_count),
+                                   pa.int64()),
+        "harvest_kg": _nullable(np.nan_to_num(h.harvest_kg), np.isfinite(h.harvest_kg), pa.float64()),
+        "calibrated_count": _nullable(np.nan_to_num(h.calibrated_count), np.isfinite(h.calibrated_count),
+                                      pa.float64()),
+        "calibrated_kg": _nullable(np.nan_to_num(h.calibrated_kg), np.isfinite(h.calibrated_kg), pa.float64()),
+    }, where="yield rows")
+
+
+def trees_table(trees: TreeSet, rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval) -> pa.Table:
+    """Every tree with its position in the three frames and totals."""
+    xyz = np.column_stack([trees.xy, np.zeros(trees.n)])
+    wgs = frames.enu_to_wgs84(xyz)
+    en = frames.wgs84_to_projected(wgs[:, 0], wgs[:, 1])
+    return ys.TREES.table({
+        "tree_id": trees.tree_id, "row_id": rows.row_id[trees.row_index] if trees.n else np.zeros(0, np.int32),
+        "name": list(trees.names), "source": [trees.source] * trees.n,
+        "x_m": trees.xy[:, 0], "y_m": trees.xy[:, 1], "easting_m": en[:, 0], "northing_m": en[:, 1],
+        "latitude_deg": wgs[:, 0], "longitude_deg": wgs[:, 1],
+        "count": count, "mass_kg": iv.mass_kg, "mass_lo_kg": iv.lo_kg, "mass_hi_kg": iv.hi_kg,
+    }, where="yield trees")

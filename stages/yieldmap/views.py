@@ -1,0 +1,98 @@
+"""The size views of every apple: its largest boxes, with the camera geometry each was seen from.
+
+For apple k and observing frame i the landmark depth is ``z_ik = a_i . (X_k - C_i)``
+with ``C_i`` the camera centre and ``a_i`` the optical axis (third column of the
+camera-to-ENU rotation) of the refined pose. The ``top`` views with the largest
+box area ``w h`` among those with ``z_ik >= min_depth`` are kept, padded into
+fixed-width arrays so the radius and its Monte Carlo are vectorised over apples.
+(Ranking by smallest depth instead of box area is an option: see ``SizeConfig.rank_by``.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+
+from schemas.types import quat_to_matrix
+
+
+@dataclass(frozen=True)
+class SizeViews:
+    """Padded per-apple view arrays, shape ``(N, top)``; ``valid`` marks real entries.
+
+    ``w_px``/``h_px``: box width/height [px]; ``depth_m``: landmark depth in that
+    camera [m]; ``axis``: ``(N, top, 3)`` optical axis of that camera in ENU, so
+    a landmark displacement ``dX`` changes the depth by ``axis . dX``.
+    """
+
+    w_px: np.ndarray
+    h_px: np.ndarray
+    depth_m: np.ndarray
+    axis: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def n_views(self) -> np.ndarray:
+        return self.valid.sum(axis=1)
+
+
+def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, poses: pa.Table, *, top: int,
+               inliers_only: bool, min_depth_m: float, rank_by: str = "box") -> SizeViews:
+    """The ``top`` largest views of each landmark ``track_id[k]`` at ``xyz[k]`` (ENU m), from refined ``poses``.
+
+    ``rank_by="box"`` ranks views by box area ``w h`` (largest first), ``"depth"`` by landmark depth (closest first).
+    """
+    n = len(track_id)
+    obs_tid = observations.column("track_id").to_numpy()
+    obs_fid = observations.column("frame_id").to_numpy()
+    w = observations.column("w_px").to_numpy().astype(np.float64)
+    h = observations.column("h_px").to_numpy().astype(np.float64)
+    keep = np.isfinite(w) & np.isfinite(h) & (w > 0) & (h > 0)
+    if inliers_only:
+        keep &= observations.column("inlier").to_numpy(zero_copy_only=False)
+
+    shape = (n, top)
+    if n == 0:
+        return SizeViews(np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape + (3,)),
+                         np.zeros(shape, bool))
+    # landmark row of every observation (observations of unknown landmarks are dropped)
+    order = np.argsort(track_id, kind="stable")
+    pos = np.clip(np.searchsorted(track_id[order], obs_tid), 0, n - 1)
+    lm = order[pos]
+    keep &= track_id[lm] == obs_tid
+
+    # pose row of every observation
+    p_fid = poses.column("frame_id").to_numpy()
+    p_order = np.argsort(p_fid, kind="stable")
+    ppos = np.clip(np.searchsorted(p_fid[p_order], obs_fid), 0, max(len(p_fid) - 1, 0))
+    has_pose = (p_fid[p_order][ppos] == obs_fid) if len(p_fid) else np.zeros(len(obs_fid), bool)
+    keep &= has_pose
+    prow = p_order[ppos]
+
+    idx = np.flatnonzero(keep)
+    lm, prow = lm[idx], prow[idx]
+    w, h = w[idx], h[idx]
+    centre = np.stack([poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)[prow] if len(idx) \
+        else np.zeros((0, 3))
+    quat = np.stack([poses.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1)[prow] if len(idx) \
+        else np.zeros((0, 4))
+    axis = quat_to_matrix(quat)[:, :, 2] if len(idx) else np.zeros((0, 3))
+    depth = np.einsum("ij,ij->i", axis, xyz[lm] - centre) if len(idx) else np.zeros(0)
+    front = depth >= min_depth_m
+    lm, w, h, depth, axis = lm[front], w[front], h[front], depth[front], axis[front]
+
+    # rank views of each landmark, largest box (or closest) first, and keep the first `top`
+    rank_order = np.lexsort((-(w * h) if rank_by == "box" else depth, lm))
+    lm, w, h, depth, axis = lm[rank_order], w[rank_order], h[rank_order], depth[rank_order], axis[rank_order]
+    start = np.searchsorted(lm, np.arange(n))
+    slot = np.arange(len(lm)) - start[lm]
+    sel = slot < top
+    out_w, out_h, out_z = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    out_a = np.zeros(shape + (3,))
+    valid = np.zeros(shape, bool)
+    r, c = lm[sel], slot[sel]
+    out_w[r, c], out_h[r, c], out_z[r, c], out_a[r, c] = w[sel], h[sel], depth[sel], axis[sel]
+    valid[r, c] = True
+    return SizeViews(out_w, out_h, out_z, out_a, valid)

@@ -1,0 +1,95 @@
+"""The HTML report: self-contained, every section present, numbers from the run, residuals computed exactly."""
+
+from __future__ import annotations
+
+import base64
+import html.parser
+import re
+
+import numpy as np
+import pytest
+
+from schemas.types import Intrinsics
+from stages.report import ReportConfig, report
+from stages.report.residuals import reprojection
+from stages.yieldmap import YieldConfig, yield_map
+from stages.yieldmap.config import HarvestConfig
+from test_yield_world import make_world, write_truth
+
+
+class _Collect(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.srcs, self.links, self.h2 = [], [], []
+        self._in_h2 = False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag in ("img", "script") and "src" in a:
+            self.srcs.append(a["src"])
+        if tag == "link":
+            self.links.append(a.get("href"))
+        self._in_h2 = tag == "h2"
+
+    def handle_data(self, data):
+        if self._in_h2:
+            self.h2.append(data)
+            self._in_h2 = False
+
+
+PROVENANCE = {"run": "tiny_twin", "orchard_version": "0.1.0", "config": {"yield": {"grid": {"size_m": 1.0}}},
+              "stages": {"refine": {"build": "b" * 32, "code_version": "sha256:" + "c" * 64,
+                                    "params_hash": "sha256:" + "d" * 64, "started_at": "2025-03-14T18:00:00+00:00",
+                                    "wall_s": 12.5, "inputs": {"tracks": "sha256:" + "e" * 64}, "external": {}}}}
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    w = make_world(rows=3, trees_per_row=4, seed=61, box_sigma_px=1.0, position_sigma_m=0.01, displace=True)
+    csv = tmp / "harvest.csv"
+    csv.write_text("row,apples,kg\nrow 1,80,\nrow 3,70,\n")
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, harvest=csv,
+                  truth=write_truth(w, tmp / "truth", 746.0), config=YieldConfig(harvest=HarvestConfig(path="h")))
+    out = report(y["yield_summary"], y["apples"], y["grid"], y["rows"], w.poses_refined, w.frame_poses,
+                 w.observations, w.landmarks_init, w.landmarks_refined, w.camera, {"solver": "isam2-batch"},
+                 provenance=PROVENANCE, config=ReportConfig(), workdir=tmp / "work")["report"]
+    return out.read_text(), y, w
+
+
+def test_page_is_self_contained_with_decodable_figures(page):
+    text, _, _ = page
+    p = _Collect()
+    p.feed(text)
+    assert p.links == [] and len(p.srcs) == 5
+    for src in p.srcs:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not re.search(r'(src|href)="https?://', text)
+    assert p.h2[:3] == ["Yield", "Per row", "Against the synthetic twin's ground truth"]
+    assert "Diagnostics" in p.h2 and "Provenance" in p.h2
+
+
+def test_page_states_the_runs_numbers(page):
+    text, y, _ = page
+    s = y["yield_summary"]
+    assert f"{s['count']:,}" in text
+    assert f"{s['mass_kg']['nominal']:,.1f} kg" in text
+    lo, hi = s["mass_kg"]["interval"]
+    assert f"{lo:,.1f} &ndash; {hi:,.1f} kg" in text
+    assert "paper Table A1" in text and "leave-one-row-out" in text
+    assert "tiny_twin" in text and "c" * 12 in text and "isam2-batch" in text
+
+
+def test_reprojection_residuals_are_exact_for_exact_observations():
+    w = make_world(rows=1, trees_per_row=3, seed=62)
+    intr = Intrinsics.from_camera_table(w.camera)
+    r = reprojection(w.observations, w.landmarks_refined, w.poses_refined, intr)
+    # u, v are float32 (~1e-4 px at 1000 px); the landmarks are the true apples
+    assert r.skipped == 0 and len(r.px) == w.observations.num_rows
+    assert r.px.max() < 1e-3
+    # the fused poses are shifted by up to ~0.25 m: residuals grow by f * shift / depth, tens of px
+    before = reprojection(w.observations, w.landmarks_refined, w.frame_poses, intr)
+    assert np.median(before.px) > 10 * np.median(r.px) + 5
+    st = before.stats()
+    assert st["n"] == len(before.px) and 0 <= st["share_over_10px"] <= st["share_over_5px"] <= 1

@@ -1,0 +1,90 @@
+"""The yield stage end to end on small worlds: outputs, evaluation against truth, degenerate inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from schemas import landmarks as ls
+from schemas.errors import InputDataError, StageError
+from schemas.yieldmap import APPLES, GRID, ROWS, TREES
+from stages.yieldmap import YieldConfig, yield_map
+from stages.yieldmap.size import reference_density
+from test_yield_world import make_world, write_truth
+
+
+def _args(w, landmarks=None, observations=None):
+    return (w.landmarks_refined if landmarks is None else landmarks,
+            w.observations if observations is None else observations, w.poses_refined, w.camera, w.georef)
+
+
+def test_outputs_follow_their_schemas_and_the_summary_is_json():
+    w = make_world(rows=2, trees_per_row=4, seed=41, box_sigma_px=1.0, position_sigma_m=0.01)
+    y = yield_map(*_args(w), config=YieldConfig())
+    for name, schema in (("apples", APPLES), ("grid", GRID), ("rows", ROWS), ("trees", TREES)):
+        schema.validate(y[name], where=name)
+    assert y["apples"].num_rows == w.landmarks_refined.num_rows
+    s = json.loads(json.dumps(y["yield_summary"]))
+    assert s["count"] == y["apples"].num_rows and s["count_imputed"] == 0
+    lo, hi = s["mass_kg"]["interval"]
+    assert lo < s["mass_kg"]["nominal"] < hi
+
+
+def test_exact_world_matches_its_truth(tmp_path):
+    w = make_world(rows=4, trees_per_row=5, seed=42)
+    rho = reference_density(0.080, 0.200)
+    truth = write_truth(w, tmp_path / "truth", rho)
+    y = yield_map(*_args(w), truth=truth, config=YieldConfig())
+    e = y["yield_summary"]["evaluation"]
+    # the landmarks are exactly the apples seen >= 5 times, with exact boxes: no count error, mass to float32
+    assert e["visible"]["count_error_pct"] == 0.0
+    assert e["visible"]["mass_error_pct"] == pytest.approx(0.0, abs=1e-4)
+    assert e["visible"]["truth_mass_in_interval"]
+    assert e["all_apples"]["truth_count"] == len(w.info["all_xyz"])
+    assert e["matched"]["pairs"] == y["apples"].num_rows
+    assert e["matched"]["position_error_median_m"] == pytest.approx(0.0, abs=1e-6)
+    assert sum(r["predicted"] for r in e["rows"]) == y["apples"].num_rows
+    cal = e["calibrated_half_rows"]["count"]
+    assert cal["harvested_rows"] == ["1", "3"] and cal["scale"] > 1.0
+
+
+def test_no_landmarks_give_empty_tables_and_zero_totals():
+    w = make_world(rows=1, trees_per_row=3, seed=43)
+    y = yield_map(*_args(w, landmarks=ls.LANDMARKS_REFINED.empty()), config=YieldConfig())
+    assert y["apples"].num_rows == 0 and y["rows"].num_rows == 0
+    assert y["grid"].num_rows > 0 and y["grid"].column("count").to_numpy().sum() == 0
+    assert y["yield_summary"]["mass_kg"]["nominal"] == 0.0
+
+
+def test_landmarks_without_usable_views_are_an_error():
+    w = make_world(rows=1, trees_per_row=3, seed=44)
+    with pytest.raises(StageError, match="usable size view"):
+        yield_map(*_args(w, observations=ls.OBSERVATIONS.empty()), config=YieldConfig())
+
+
+def test_an_apple_without_views_gets_the_median_radius():
+    w = make_world(rows=1, trees_per_row=4, seed=45)
+    first = w.landmarks_refined.column("track_id")[0].as_py()
+    obs = w.observations.filter(pa.compute.not_equal(w.observations.column("track_id"), first))
+    y = yield_map(*_args(w, observations=obs), config=YieldConfig())
+    a = y["apples"]
+    assert a.column("radius_source").to_pylist().count("imputed") == 1
+    r = a.column("radius_mm").to_numpy()
+    assert r[0] == pytest.approx(np.median(r[1:]))
+    assert y["yield_summary"]["count"] == w.landmarks_refined.num_rows
+
+
+def test_bad_inputs_name_the_field():
+    w = make_world(rows=1, trees_per_row=3, seed=46)
+    with pytest.raises(InputDataError, match="crs_epsg"):
+        yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, {"origin": w.georef["origin"]},
+                  config=YieldConfig())
+    lm = w.landmarks_refined
+    bad = lm.set_column(1, "x_m", pa.array(np.where(np.arange(lm.num_rows) == 0, np.nan, lm.column("x_m"))))
+    with pytest.raises(InputDataError, match="non-finite"):
+        yield_map(*_args(w, landmarks=bad), config=YieldConfig())
+    with pytest.raises(InputDataError, match="resolves to 2 files"):
+        yield_map(*_args(w), layout=["a.gpkg", "b.gpkg"], config=YieldConfig())
