@@ -1,0 +1,172 @@
+"""Configuration of the track stage: which tracker, its parameters, the motion prior and the partitioning."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from stages.config import StageConfig
+
+TrackerName = Literal["points", "hungarian", "sort", "bytetrack", "cotracker3"]
+
+
+class MotionPriorConfig(StageConfig):
+    """Image motion predicted from the fused camera poses and each track's depth estimate."""
+
+    mode: Literal["poses", "velocity", "none"] = "poses"
+    """'poses': step each track's points and anchor by the relative camera pose at the track's depth;
+    'velocity': by the track's image velocity; 'none': no step (zero flow guess, no anchor gate, lost
+    tracks stay where they were last seen)"""
+    initial_depth_m: float = Field(1.75, gt=0)
+    """depth of a new track before its own observations triangulate it [m]: the camera-to-row distance,
+    half the paper site's 3.5 m row spacing (the camera drives between two rows)"""
+    min_parallax_deg: float = Field(1.2, gt=0, lt=90)
+    """the running triangulation replaces the depth estimate once the track's viewing rays span at least
+    this angle [deg] (the paper's minimum triangulation parallax)"""
+    min_depth_m: float = Field(0.2, gt=0)
+    """a triangulated depth closer than this is not trusted and the old depth kept [m] (nearer than the
+    camera focuses; such a triangulation comes from noisy rays or a swinging apple)"""
+    max_depth_m: float = Field(5.0, gt=0)
+    """triangulated depths are clamped to at most this [m] (the paper's maximum camera-fruit distance)"""
+    min_consensus_tracks: int = Field(3, ge=1)
+    """a frame's pose error (and camera vibration) is measured as the median offset between the flow
+    and the step over the followed tracks, and corrects every anchor, when at least this many tracks are
+    followed (fewer: no correction) [tracks]"""
+    gate_px: float = Field(34.0, gt=0)
+    """a flow that takes a track further than this from its anchor (the expected position) is rejected
+    [px at the reference width]: it follows an occluding leaf or a neighbour (the match radius)"""
+
+
+class PointsConfig(StageConfig):
+    """Online point tracking (the paper's CoTracker3 protocol) with pyramidal Lucas-Kanade flow."""
+
+    query_interval_frames: int = Field(10, ge=1)
+    """new queries (track births) from the detections of every n-th frame [frames] (paper: 10)"""
+    min_query_score: float = Field(0.55, ge=0, le=1)
+    """detections below this score never start a track (paper: 0.55)"""
+    duplicate_radius_px: float = Field(17.0, gt=0)
+    """a query within this distance of an existing track's centre is a duplicate [px at the reference width]
+    (paper: 17 px)"""
+    visibility_threshold: float = Field(0.6, ge=0, le=1)
+    """a track is visible in a frame when its visibility score reaches this (paper: 0.6)"""
+    fb_sigma_px: float = Field(1.0, gt=0)
+    """scale of the forward-backward error in a point's visibility score exp(-e^2 / (2 sigma^2)) [px of the
+    tracking image]: a point whose flow, tracked back, misses its start by sigma scores 0.61"""
+    match_radius_px: float = Field(34.0, gt=0)
+    """a detection refreshes a track when its centre lies within this distance of the tracked (or
+    expected) centre [px at the reference width]: two duplicate radii (on the demo twin with truth boxes
+    HOTA is flat for 30-94 px at the reference width and falls at 17 px)"""
+    match_min_iou: float = Field(0.1, ge=0, le=1)
+    """a detection refreshes a track only if its box overlaps the track's box (at the tracked centre) by
+    at least this IoU: a neighbouring apple's box overlaps far less than the apple's own (0: the
+    distance alone decides)"""
+    point_offset: float = Field(0.5, ge=0, le=0.9)
+    """the four points around the centre sit at this fraction of the box half-size along each diagonal
+    (0.5: inside the inscribed disc of a round fruit) [fraction of the box half-size]"""
+    max_lost_frames: int = Field(10, ge=0)
+    """a track invisible for more than this many consecutive frames ends [frames] (one query interval:
+    longer gaps are re-queried as new apples anyway)"""
+    max_undetected_frames: int = Field(10, ge=1)
+    """a track followed by flow alone for more than this many frames (no detection refreshed it) is
+    treated as lost [frames] (one query interval)"""
+    tracking_width_px: int = Field(640, ge=16)
+    """the flow runs on the grey image downscaled to at most this width [px] (CoTracker3 itself works at
+    512x384): a 1280x720 frame is halved, frames up to this width are used as they are"""
+    lk_window_px: int = Field(15, ge=5)
+    """Lucas-Kanade window side on the scaled image [px]"""
+    lk_levels: int = Field(3, ge=0)
+    """pyramid levels above the base image"""
+    lk_iterations: int = Field(20, ge=1)
+    """Lucas-Kanade iterations per level"""
+    border_px: float = Field(2.0, ge=0)
+    """a track whose centre leaves the image by more than this margin ends [px]"""
+
+
+class BoxTrackerConfig(StageConfig):
+    """IoU + Hungarian frame-to-frame matching (the simplest baseline)."""
+
+    iou_threshold: float = Field(0.3, ge=0, le=1)
+    """a detection continues a track when its IoU with the track's last box reaches this"""
+    max_age_frames: int = Field(0, ge=0)
+    """a track unmatched for more than this many frames ends [frames] (0: the next frame must match)"""
+
+
+class SortConfig(StageConfig):
+    """SORT (Bewley et al. 2016): constant-velocity Kalman filter on (u, v, area, aspect) + IoU Hungarian."""
+
+    iou_threshold: float = Field(0.3, ge=0, le=1)
+    """minimum IoU between a prediction and a detection (SORT: 0.3)"""
+    max_age_frames: int = Field(1, ge=0)
+    """a track unmatched for more than this many frames is deleted [frames] (SORT: 1)"""
+    min_hits: int = Field(3, ge=0)
+    """consecutive matches before a track is reported (SORT: 3)"""
+
+
+class ByteTrackConfig(StageConfig):
+    """ByteTrack (Zhang et al. 2022): two-stage association of high- and low-score detections."""
+
+    track_threshold: float = Field(0.5, ge=0, le=1)
+    """detections at or above this score are 'high' and enter the first association (ByteTrack: 0.5)"""
+    low_threshold: float = Field(0.1, ge=0, le=1)
+    """detections between this and track_threshold enter the second association (ByteTrack: 0.1)"""
+    new_track_margin: float = Field(0.1, ge=0, le=1)
+    """a new track needs score >= track_threshold + this (ByteTrack: 0.1)"""
+    match_threshold: float = Field(0.8, ge=0, le=1)
+    """largest 1 - IoU (score-fused) cost of the first association (ByteTrack: 0.8)"""
+    low_match_threshold: float = Field(0.5, ge=0, le=1)
+    """largest 1 - IoU cost of the second association (ByteTrack: 0.5)"""
+    unconfirmed_match_threshold: float = Field(0.7, ge=0, le=1)
+    """largest cost matching a track born in the previous frame (ByteTrack: 0.7)"""
+    track_buffer_frames: int = Field(30, ge=0)
+    """a lost track is kept this many frames for re-association [frames] (ByteTrack: 30 at 30 fps)"""
+    fuse_score: bool = True
+    """multiply IoU by the detection score in the first association (ByteTrack's MOT17 setting)"""
+
+
+class CoTracker3Config(StageConfig):
+    """Optional CoTracker3 online plug-in; its weights are CC-BY-NC, so it is never a default."""
+
+    checkpoint: str | None = None
+    """local path of a CoTracker3 online checkpoint (scaled_online.pth); never downloaded"""
+    window_len: int = Field(16, ge=2)
+    """CoTracker3 online window [frames]; the model steps by half of it"""
+    device: str = "cpu"
+    """torch device the model runs on (cpu, cuda, cuda:0)"""
+
+
+class WindowConfig(StageConfig):
+    """Time windows that split tracking into Dask partitions, stitched by identity in their overlap."""
+
+    frames: int = Field(600, ge=0)
+    """frames owned by one partition [frames]; 0 tracks the whole run in one partition"""
+    overlap_frames: int = Field(30, ge=0)
+    """frames a partition tracks before the frames it owns, to match its identities to the previous
+    partition's [frames] (three query intervals)"""
+    min_shared_frames: int = Field(3, ge=1)
+    """two tracks of adjacent partitions are one when at least this many overlap frames put their
+    centres within the (scaled) duplicate radius [frames]"""
+
+
+class TrackConfig(StageConfig):
+    """Track: detections -> apple identities across frames."""
+
+    tracker: TrackerName = "points"
+    """which tracker runs: points (default), hungarian, sort, bytetrack, or cotracker3 (optional plug-in)"""
+    reference_width_px: int = Field(1920, ge=1)
+    """image width at which the pixel radii and gates are given [px]: the paper's 1920x1200 frames; for
+    another width they scale by width / reference_width_px (17 px becomes 4.5 px at 512 px wide)"""
+    min_track_length: int = Field(5, ge=1)
+    """tracks visible in fewer frames are dropped (paper: L_min = 5 frames)"""
+    motion_prior: MotionPriorConfig = MotionPriorConfig()
+    points: PointsConfig = PointsConfig()
+    hungarian: BoxTrackerConfig = BoxTrackerConfig()
+    sort: SortConfig = SortConfig()
+    bytetrack: ByteTrackConfig = ByteTrackConfig()
+    cotracker3: CoTracker3Config = CoTracker3Config()
+    windows: WindowConfig = WindowConfig()
+
+
+def pixel_scale(config: TrackConfig, width_px: int) -> float:
+    """Factor from the config's reference-width pixels to pixels of images ``width_px`` wide."""
+    return float(width_px) / config.reference_width_px

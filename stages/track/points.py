@@ -1,0 +1,264 @@
+"""Tracker ``points``: online point tracking with pyramidal Lucas-Kanade, the paper's CoTracker3 protocol.
+
+Each track follows its centre and four points inside its box through the flow
+of the grey image (``cv2.calcOpticalFlowPyrLK``), seeded by the motion prior's
+step prediction. A point's visibility score is ``exp(-e^2 / (2 sigma^2))`` of its
+forward-backward error ``e`` (0 when the flow fails or leaves the image); a track
+is visible when the mean over its points reaches the visibility threshold and its
+flow centre stays within the prior's gate of where its apple is expected.
+Detections refresh boxes: each frame they are matched one-to-one to track centres
+(followed or expected) within the match radius. Every query interval, unmatched
+detections above the query score that are not within the duplicate radius of a
+live track start new tracks. Tracks that are not seen coast on the expected
+position until a detection picks them up again or they stay lost too long.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from schemas.types import Intrinsics
+from stages.track.assign import assign, pairwise_distance
+from stages.track.base import FrameInput
+from stages.track.boxes import centres, from_centre, iou_matrix, sizes
+from stages.track.config import MotionPriorConfig, PointsConfig
+from stages.track.prior import MotionPrior
+from stages.track.rows import RowBuffer, TrackRows
+
+
+class PointTracker:
+    """Lucas-Kanade point tracker with periodic detection queries (see the module docstring)."""
+
+    needs_images: ClassVar[bool] = True
+
+    def __init__(self, config: PointsConfig, prior: MotionPriorConfig, K: Intrinsics, px_scale: float = 1.0):
+        """``px_scale``: factor from the configured (reference-width) pixel radii to this camera's pixels."""
+        import cv2
+
+        self.cv2 = cv2
+        self.cfg = config
+        self.K = K
+        o = config.point_offset
+        # centre, then the four diagonal points, in units of the box half-size
+        self.duplicate_radius = config.duplicate_radius_px * px_scale
+        self.match_radius = config.match_radius_px * px_scale
+        self.gate = prior.gate_px * px_scale
+        self.pattern = np.array([[0, 0], [-o, -o], [o, -o], [-o, o], [o, o]], np.float64)
+        self.prior = MotionPrior(prior, K)
+        self.ids = np.zeros(0, np.int64)
+        self.centre = np.zeros((0, 2))
+        self.size = np.zeros((0, 2))
+        self.pts = np.zeros((0, len(self.pattern), 2))
+        self.visible = np.zeros(0, bool)
+        self.lost = np.zeros(0, np.int64)
+        self.undetected = np.zeros(0, np.int64)
+        self.next_id = 0
+        self.prev_grey: np.ndarray | None = None
+        self.prev_scale = (1.0, 1.0)
+        self.prev_frame: int | None = None
+        self.prev_pose = None
+        self.buf = RowBuffer()
+        # counts: points followed by flow, track flows rejected by the prior's gate
+        self.stats = {"flow_points": 0, "flow_rejected_by_prior": 0}
+
+    # ------------------------------------------------------------------ helpers
+    def _pattern(self, centre: np.ndarray, size: np.ndarray) -> np.ndarray:
+        return centre[:, None, :] + self.pattern[None, :, :] * (0.5 * size[:, None, :])
+
+    def _grey(self, image: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
+        """The grey tracking image (at most ``tracking_width_px`` wide) and its x/y scale from full resolution."""
+        cv2 = self.cv2
+        grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        h, w = grey.shape
+        s = self.cfg.tracking_width_px / w
+        if s >= 1.0:
+            return grey, (1.0, 1.0)
+        grey = cv2.resize(grey, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
+        return grey, (grey.shape[1] / w, grey.shape[0] / h)
+
+    @staticmethod
+    def _to_scaled(p: np.ndarray, scale: tuple[float, float]) -> np.ndarray:
+        # pixel centres: full-resolution x maps to (x + 0.5) * s - 0.5 on the resized image
+        return (p + 0.5) * np.asarray(scale) - 0.5
+
+    @staticmethod
+    def _from_scaled(p: np.ndarray, scale: tuple[float, float]) -> np.ndarray:
+        return (p + 0.5) / np.asarray(scale) - 0.5
+
+    def _flow(self, grey: np.ndarray, scale: tuple[float, float], pts: np.ndarray, guess: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Forward-backward LK of ``pts (n, k, 2)`` seeded at ``guess``; returns new points and point scores."""
+        cv2 = self.cv2
+        n, k = pts.shape[:2]
+        p0 = self._to_scaled(pts.reshape(-1, 2), self.prev_scale).astype(np.float32).reshape(-1, 1, 2)
+        g = self._to_scaled(guess.reshape(-1, 2), scale).astype(np.float32).reshape(-1, 1, 2)
+        win = (self.cfg.lk_window_px, self.cfg.lk_window_px)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.cfg.lk_iterations, 0.01)
+        lk = dict(winSize=win, maxLevel=self.cfg.lk_levels, criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(self.prev_grey, grey, p0, g.copy(), **lk)
+        pb, st2, _ = cv2.calcOpticalFlowPyrLK(grey, self.prev_grey, p1, p0.copy(), **lk)
+        fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
+        score = np.exp(-0.5 * (fb / self.cfg.fb_sigma_px) ** 2) * (st1.ravel() == 1) * (st2.ravel() == 1)
+        new = self._from_scaled(p1.reshape(-1, 2).astype(np.float64), scale).reshape(n, k, 2)
+        inside = ((new[..., 0] >= 0) & (new[..., 0] <= self.K.width - 1)
+                  & (new[..., 1] >= 0) & (new[..., 1] <= self.K.height - 1))
+        self.stats["flow_points"] += n * k
+        return new, score.reshape(n, k) * inside
+
+    # ------------------------------------------------------------------ one frame
+    def step(self, frame: FrameInput) -> None:
+        cfg = self.cfg
+        fid = frame.frame_id
+        grey = scale = None
+        if frame.image is not None:
+            grey, scale = self._grey(frame.image)
+        dt = 1 if self.prev_frame is None else max(1, fid - self.prev_frame)
+        n = len(self.ids)
+
+        # 1. step every live track's points and anchor into this frame
+        k = len(self.pattern)
+        stepped, informed, depth_b = self.prior.step(
+            np.concatenate([self.pts, self.prior.anchor[:, None, :]], axis=1), self.prev_pose, frame.pose, dt)
+        guess, anchor = stepped[:, :k], stepped[:, k]
+        informed &= np.isfinite(anchor).all(axis=1)
+        old_centre = self.centre.copy()
+        visible = np.zeros(n, bool)
+        # 2. follow the tracks seen last frame with the flow
+        flowing = self.visible & (grey is not None) & (self.prev_grey is not None)
+        fi = np.flatnonzero(flowing)
+        ok = np.zeros(len(fi), bool)
+        if len(fi):
+            new, score = self._flow(grey, scale, self.pts[fi], guess[fi])
+            vis = score.mean(axis=1) >= cfg.visibility_threshold
+            good = score >= cfg.visibility_threshold
+            flow_c = np.full((len(fi), 2), np.nan)
+            # a visible track has at least one good point (its mean score reached the threshold)
+            flow_c[vis] = old_centre[fi[vis]] + _median_of_good(new[vis] - self.pts[fi[vis]], good[vis])
+            # this frame's pose error (and camera vibration) moves every apple alike: the median offset
+            # between flow and step over the followed tracks measures it, and corrects every anchor
+            use = vis & informed[fi]
+            if use.sum() >= self.prior.cfg.min_consensus_tracks:
+                anchor = anchor + np.median(flow_c[use] - guess[fi[use], 0], axis=0)
+            # the anchor gates the flow: a flow that strayed from it follows something else
+            strayed = use & (np.linalg.norm(flow_c - anchor[fi], axis=1) > self.gate)
+            self.stats["flow_rejected_by_prior"] += int(strayed.sum())
+            ok = vis & ~strayed
+        # tracks not followed coast on their anchor (or on the step where it carries no information)
+        centre = np.where(informed[:, None], anchor, guess[:, 0]) if n else np.zeros((0, 2))
+        pts = self._pattern(centre, self.size)
+        if len(fi):
+            vi = fi[ok]
+            centre[vi] = flow_c[ok]
+            pts[vi] = np.where(good[ok][..., None], new[ok], self._pattern(centre[vi], self.size[vi]))
+            visible[vi] = True
+
+        # 3. detections refresh the boxes of the tracks they match
+        boxes = np.asarray(frame.boxes, np.float64).reshape(-1, 4)
+        scores = np.asarray(frame.scores, np.float64).reshape(-1)
+        det_c = centres(boxes)
+        cost = pairwise_distance(centre, det_c)
+        if cfg.match_min_iou > 0:
+            # a neighbouring apple's box overlaps a track's box far less than the apple's own box does
+            cost[iou_matrix(from_centre(centre, self.size), boxes) < cfg.match_min_iou] = np.inf
+        pairs, _, un_det = assign(cost, self.match_radius)
+        detected = np.zeros(n, bool)
+        det_score = np.full(n, np.nan)
+        if len(pairs):
+            ti, di = pairs[:, 0], pairs[:, 1]
+            centre[ti] = det_c[di]
+            self.size[ti] = sizes(boxes[di])
+            pts[ti] = self._pattern(centre[ti], self.size[ti])
+            visible[ti] = True
+            detected[ti] = True
+            det_score[ti] = scores[di]
+        self.undetected = np.where(detected, 0, self.undetected + 1)
+        visible &= self.undetected <= cfg.max_undetected_frames
+        self.lost = np.where(visible, 0, self.lost + 1)
+
+        # 4. the prior learns from this frame's detections
+        self.prior.advance(depth_b, np.where(informed[:, None], anchor, centre) if n else np.zeros((0, 2)))
+        if len(pairs):
+            self.prior.detected(ti, centre[ti], fid, frame.pose)
+
+        # 5. tracks lost too long or gone out of the image end
+        b = cfg.border_px
+        inside = ((centre[:, 0] >= -b) & (centre[:, 0] <= self.K.width - 1 + b)
+                  & (centre[:, 1] >= -b) & (centre[:, 1] <= self.K.height - 1 + b))
+        alive = (self.lost <= cfg.max_lost_frames) & inside
+        self._set_state(alive, centre, pts, visible)
+        detected, det_score = detected[alive], det_score[alive]
+
+        # 6. queries: new tracks from unmatched detections, every query interval
+        if self.prev_frame is None or fid % cfg.query_interval_frames == 0:
+            sel = self._births(boxes[un_det], scores[un_det])
+            if len(sel):
+                new = np.arange(len(self.ids) - len(sel), len(self.ids))
+                self.prior.detected(new, self.centre[new], fid, frame.pose)
+                detected = np.concatenate([detected, np.ones(len(sel), bool)])
+                det_score = np.concatenate([det_score, scores[un_det][sel]])
+
+        self.buf.add(fid, self.ids, self.centre, from_centre(self.centre, self.size), self.visible, detected,
+                     det_score)
+        if grey is not None:
+            self.prev_grey, self.prev_scale = grey, scale
+        else:
+            # no image: nothing to flow from next frame; every track coasts until a detection
+            self.prev_grey = None
+            self.visible = np.zeros(len(self.ids), bool)
+        self.prev_frame, self.prev_pose = fid, frame.pose
+
+    def _set_state(self, alive, centre, pts, visible) -> None:
+        self.ids, self.centre, self.size = self.ids[alive], centre[alive], self.size[alive]
+        self.pts, self.visible = pts[alive], visible[alive]
+        self.lost, self.undetected = self.lost[alive], self.undetected[alive]
+        self.prior.keep(alive)
+
+    def _births(self, boxes: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        """Start tracks from the query detections that duplicate no live track; returns their indices."""
+        cfg = self.cfg
+        r = self.duplicate_radius
+        cand = np.flatnonzero(scores >= cfg.min_query_score)
+        if len(cand) and len(self.centre):
+            near = pairwise_distance(centres(boxes[cand]), self.centre).min(axis=1) <= r
+            cand = cand[~near]
+        cand = cand[np.argsort(-scores[cand], kind="stable")]
+        c = centres(boxes[cand])
+        # greedy by score among the candidates themselves (a handful per query frame)
+        keep = np.ones(len(cand), bool)
+        d = pairwise_distance(c, c)
+        for j in range(len(cand)):
+            if keep[j]:
+                keep[j + 1:] &= d[j, j + 1:] > r
+        sel = cand[keep]
+        m = len(sel)
+        if m == 0:
+            return sel
+        new_c, new_s = centres(boxes[sel]), sizes(boxes[sel])
+        self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + m)])
+        self.next_id += m
+        self.centre = np.vstack([self.centre, new_c])
+        self.size = np.vstack([self.size, new_s])
+        self.pts = np.concatenate([self.pts, self._pattern(new_c, new_s)])
+        self.visible = np.concatenate([self.visible, np.ones(m, bool)])
+        self.lost = np.concatenate([self.lost, np.zeros(m, np.int64)])
+        self.undetected = np.concatenate([self.undetected, np.zeros(m, np.int64)])
+        self.prior.extend(m)
+        return sel
+
+    def rows(self) -> TrackRows:
+        return self.buf.rows()
+
+
+def _median_of_good(disp: np.ndarray, good: np.ndarray) -> np.ndarray:
+    """Per track, the median ``(n, 2)`` of the displacements ``disp (n, k, 2)`` of its good points.
+
+    Every row has at least one good point (a visible track's mean score reached the threshold, so
+    some point did). Bad points sort last as +inf; the median sits at ranks (c - 1) // 2 and c // 2.
+    """
+    s = np.sort(np.where(good[..., None], disp, np.inf), axis=1)
+    c = good.sum(axis=1)
+    rows = np.arange(len(disp))
+    lo, hi = s[rows, (c - 1) // 2], s[rows, c // 2]
+    return 0.5 * (lo + hi)
