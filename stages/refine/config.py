@@ -1,0 +1,90 @@
+"""Configuration of the refine stage (paper 003, section 3.9, Tables 2 and A2)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from stages.config import StageConfig
+
+
+class RefineConfig(StageConfig):
+    """Factor-graph refinement of frame poses and apple landmarks (GTSAM), diagnostics and evaluation."""
+
+    solver: Literal["lm", "isam2-batch", "isam2-incremental"] = "lm"
+    """'lm': Levenberg-Marquardt on the whole graph; 'isam2-batch': one iSAM2 update with every factor, then
+    extra updates until converged; 'isam2-incremental': one iSAM2 update per frame (the paper's online mode),
+    then polished like isam2-batch. All three reach the same optimum; lm is the default because it is as
+    fast as isam2-batch and the only one within 2 GB at paper scale (bench/refine.py --paper-graph: lm
+    15 s / 0.8 GB, isam2-batch 14 s / 6.9 GB, isam2-incremental 118 s / 10.8 GB; iSAM2 keeps a dense
+    separator factor per clique)"""
+    reprojection_sigma_px: float = Field(10.0, gt=0)
+    """standard deviation of a projection factor (Table 2: 10 px) [px]"""
+    robust_reprojection: bool = True
+    """Huber loss on projection factors (Table A2: --robust-reproj=True)"""
+    huber_k: float = Field(1.345, gt=0)
+    """Huber threshold of projection factors, in standard deviations (Table 2: 1.345) [sigma]"""
+    observations: Literal["all", "inliers"] = "all"
+    """observations that become projection factors: every observation of an accepted landmark (the paper's
+    refinement gates at 100,000 px, Table A2, i.e. keeps all and relies on the Huber loss: with fused-pose
+    errors of a few degrees many true observations lie outside the 10 px triangulation gate), or only the
+    triangulation's RANSAC inliers"""
+    between_translation_sigma_m: float = Field(0.01, gt=0)
+    """translation sigma of the between factor of consecutive frames (Table 2: 0.01 m); a gap of g frame
+    ids (frames without a pose) widens it by sqrt(g) [m]"""
+    between_rotation_sigma_deg: float = Field(0.3, gt=0)
+    """rotation sigma of the between factor of consecutive frames (Table 2: 0.3 deg), widened likewise [deg]"""
+    enu_translation_sigma_m: float = Field(0.5, gt=0)
+    """translation sigma of the per-pose ENU prior (Table 2: 0.50 m) [m]"""
+    enu_rotation_sigma_deg: float = Field(180.0, gt=0)
+    """rotation sigma of the per-pose ENU prior (Table 2: 180 deg, i.e. translation only) [deg]"""
+    robust_enu: bool = False
+    """Huber loss on the ENU priors (Table A2: --robust-enu=False)"""
+    enu_huber_k: float = Field(1.345, gt=0)
+    """Huber threshold of the ENU priors when robust_enu (Table A2: 1.345) [sigma]"""
+    first_pose_translation_sigma_m: float = Field(1e-4, gt=0)
+    """translation sigma of the gauge prior on the first pose (Table 2: 1e-4 m) [m]"""
+    first_pose_rotation_sigma_deg: float = Field(1e-3, gt=0)
+    """rotation sigma of the gauge prior on the first pose (Table 2: 1e-3 deg) [deg]"""
+    landmark_prior_sigma_m: float = Field(0.05, gt=0)
+    """sigma of the prior holding each landmark near its DLT point (Table 2: 0.05 m) [m]. The DLT points are
+    triangulated through the fused poses, so this prior also holds the map to the fused drift against the
+    0.5 m ENU priors; on the twin's demo 1.0 m lowered pose APE from 0.26 to 0.11 m (bench/refine.py --demo)"""
+    ordering: Literal["colamd", "metis", "landmarks-first"] = "colamd"
+    """elimination ordering of the lm solver: GTSAM's COLAMD or METIS, or every landmark before any pose
+    (the Schur order of classic bundle adjustment). At paper scale (bench/refine.py --variants) METIS
+    matched COLAMD within the noise of a shared machine, and landmarks-first was about 2x slower: with ~36
+    landmarks per frame and more poses than landmarks it fills the reduced camera system over each track's
+    ~40 poses"""
+    linear_solver: Literal["multifrontal-cholesky", "multifrontal-qr", "sequential-cholesky"] = \
+        "multifrontal-cholesky"
+    """sparse linear solver of the lm solver; iSAM2 always eliminates multifrontally (Cholesky). At paper
+    scale sequential Cholesky was 1.4x and multifrontal QR 14x slower (6.5 GB) than multifrontal Cholesky"""
+    max_iterations: int = Field(100, ge=1)
+    """largest number of LM iterations, or of extra iSAM2 updates after the last new factors [iterations]"""
+    relative_error_tol: float = Field(1e-5, gt=0)
+    """converged when an iteration lowers the total error by less than this fraction [1]"""
+    isam2_relinearize_threshold: float = Field(0.001, gt=0)
+    """iSAM2 relinearises a variable whose tangent-space update exceeds this [rad or m]; it bounds how close
+    the extra updates get to the optimum (0.01 stopped 4e-4 short in relative error on a small world,
+    0.001 within 1e-7; GTSAM's default 0.1)"""
+    isam2_relinearize_skip: int = Field(1, ge=1)
+    """iSAM2 checks for relinearisation every this many updates [updates]"""
+    isam2_online_relinearize_threshold: float = Field(0.1, gt=0)
+    """relinearisation threshold of isam2-incremental's per-frame pass (GTSAM's default); a tight one
+    re-eliminates most of the tree at every frame (0.001: 643 s for the demo's 2,286 frames, 0.1: 96 s).
+    The pass's estimate is then polished by a batch iSAM2 with isam2_relinearize_threshold [rad or m]"""
+    isam2_online_relinearize_skip: int = Field(10, ge=1)
+    """isam2-incremental's per-frame pass checks for relinearisation every this many frames (GTSAM's
+    default) [updates]"""
+    worst_frames: int = Field(10, ge=0)
+    """frames listed in the report with the largest median reprojection error after refinement [frames]"""
+    truth_match_radius_m: float = Field(0.25, gt=0)
+    """evaluation: a landmark matches a true apple (one-to-one) only within this distance [m]"""
+    truth_max_offset_m: float = Field(5.0, gt=0)
+    """evaluation: when no georef origin is given, truth and run are assumed to share the ENU frame; if the
+    median distance between fused and true camera centres exceeds this, the frames differ and the evaluation
+    is skipped with that reason [m]"""
+    truth_min_frames: int = Field(5, ge=1)
+    """evaluation: true apples visible in at least this many frames are the count to compare with [frames]"""

@@ -1,0 +1,96 @@
+"""The refinement problem as arrays: frames with their fused pose and ENU prior, landmarks, observations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+
+from schemas.errors import InputDataError
+from schemas.types import Intrinsics, quat_to_matrix
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything the factor graph is built from, in the ENU frame.
+
+    Frames ``(F,)`` in frame-id order: ``frame_id``, ``stamp_ns``, fused camera-to-ENU pose ``R`` ``(F, 3, 3)``
+    and ``t`` ``(F, 3)`` [m], ENU translation prior ``prior`` ``(F, 3)`` [m] (NaN rows: no prior).
+    Landmarks ``(L,)``: ``landmark_id`` (track id) and DLT point ``point`` ``(L, 3)`` [m].
+    Observations ``(M,)``: ``obs_frame`` and ``obs_landmark`` (row indices) and ``uv`` ``(M, 2)`` [px].
+    """
+
+    intrinsics: Intrinsics
+    frame_id: np.ndarray
+    stamp_ns: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    prior: np.ndarray
+    landmark_id: np.ndarray
+    point: np.ndarray
+    obs_frame: np.ndarray
+    obs_landmark: np.ndarray
+    uv: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frame_id)
+
+    @property
+    def n_landmarks(self) -> int:
+        return len(self.landmark_id)
+
+
+def _col(t: pa.Table, name: str, dtype=np.float64) -> np.ndarray:
+    return t.column(name).to_numpy(zero_copy_only=False).astype(dtype)
+
+
+def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
+                  *, inliers_only: bool) -> tuple[Problem, dict]:
+    """Arrays of the refinement problem and a record of what was left out and why.
+
+    Frames with a non-finite pose are left out (with their observations); landmarks are the accepted rows
+    of ``landmarks_init``; observations of other landmarks, of left-out frames, non-finite ones and (with
+    ``inliers_only``) RANSAC outliers give no factor.
+    """
+    fid = _col(frame_poses, "frame_id", np.int64)
+    if len(np.unique(fid)) != len(fid):
+        dup = np.unique(fid[np.r_[False, np.diff(np.sort(fid)) == 0]])
+        raise InputDataError(f"frame_poses: column 'frame_id' repeats value(s) {dup[:5].tolist()}; one pose per frame")
+    order = np.argsort(fid, kind="stable")
+    t = np.stack([_col(frame_poses, c) for c in ("x_m", "y_m", "z_m")], 1).reshape(-1, 3)[order]
+    q = np.stack([_col(frame_poses, c) for c in ("qx", "qy", "qz", "qw")], 1).reshape(-1, 4)[order]
+    prior = np.stack([_col(frame_poses, c) for c in ("prior_x_m", "prior_y_m", "prior_z_m")], 1).reshape(-1, 3)[order]
+    fid, stamp = fid[order], _col(frame_poses, "stamp_ns", np.int64)[order]
+    good = np.isfinite(t).all(1) & np.isfinite(q).all(1) & (np.linalg.norm(q, axis=1) > 0)
+    prior[~np.isfinite(prior).all(1)] = np.nan
+
+    status = np.asarray(landmarks_init.column("status").to_pylist(), dtype=object)
+    lm_all = _col(landmarks_init, "track_id", np.int64)
+    pts = np.stack([_col(landmarks_init, c) for c in ("x_m", "y_m", "z_m")], 1).reshape(-1, 3)
+    acc = (status == "accepted") & np.isfinite(pts).all(1)
+    lm_order = np.argsort(lm_all[acc], kind="stable")
+    lm_id, point = lm_all[acc][lm_order], pts[acc][lm_order]
+
+    o_tid, o_fid = _col(observations, "track_id", np.int64), _col(observations, "frame_id", np.int64)
+    uv = np.stack([_col(observations, "u_px"), _col(observations, "v_px")], 1).reshape(-1, 2)
+    inl = observations.column("inlier").to_numpy(zero_copy_only=False).astype(bool)
+    kf = fid[good]
+    fi = np.clip(np.searchsorted(kf, o_fid), 0, max(len(kf) - 1, 0))
+    li = np.clip(np.searchsorted(lm_id, o_tid), 0, max(len(lm_id) - 1, 0))
+    has_f = (kf[fi] == o_fid) if len(kf) else np.zeros(len(o_fid), bool)
+    has_l = (lm_id[li] == o_tid) if len(lm_id) else np.zeros(len(o_tid), bool)
+    use = has_f & has_l & np.isfinite(uv).all(1) & (inl | (not inliers_only))
+    dropped = {
+        "frames_non_finite_pose": int((~good).sum()),
+        "frames_non_finite_pose_ids": fid[~good][:20].tolist(),
+        "frames_without_prior": int(np.isnan(prior[good]).any(1).sum()),
+        "observations_unknown_landmark": int((~has_l).sum()),
+        "observations_frame_without_pose": int((has_l & ~has_f).sum()),
+        "observations_outlier": int((has_l & has_f & ~inl).sum()) if inliers_only else 0,
+        "observations_non_finite": int((has_l & has_f & ~np.isfinite(uv).all(1)).sum()),
+    }
+    R = quat_to_matrix(q[good]) if good.any() else np.zeros((0, 3, 3))
+    return Problem(Intrinsics.from_camera_table(camera), fid[good], stamp[good], R, t[good], prior[good],
+                   lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use]), dropped
