@@ -63,7 +63,10 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
     sim = Similarity.identity()
     if config.align != "none" and len(p_stamp):
         gi = np.flatnonzero(used)
-        traj_at_fix, ok = interp_positions(p_stamp, p_xyz, g_stamp[gi], gap)
+        # the GNSS measures the antenna, not the camera: align the antenna's track in the source frame,
+        # C + R_wc @ lever (rotating the source track rotates the lever arm with it)
+        antenna = p_xyz + np.einsum("nij,j->ni", quat_to_matrix(p_q), np.asarray(config.lever_arm_m, float))
+        traj_at_fix, ok = interp_positions(p_stamp, antenna, g_stamp[gi], gap)
         gi, traj_at_fix = gi[ok], traj_at_fix[ok]
         sim, inl = align(traj_at_fix, enu[gi], with_scale=config.align == "sim3", yaw_only=config.rotation == "yaw",
                          min_disp=config.min_displacement_m, mad_k=config.outlier_mad_k)
