@@ -147,7 +147,7 @@ def test_real_evaluation_images(capsys, tmp_path):
 
 def test_eval_detect_on_a_twin_folder(tmp_path, capsys):
     """A folder written by ``orchard sim``: frames from its bag (through ingest), truth from its MOT file."""
-    pytest.importorskip("sim.generate")
+    pytest.importorskip("sim.recording")
     out = tmp_path / "twin"
     rc, _, err = _cli(capsys, "-q", "sim", "tiny", "--out", out, "--duration", 5, "--workers", 1)
     assert rc == 0, err

@@ -4,5 +4,5 @@
 importing heavy libraries inside ``func`` so ``orchard --help`` stays fast.
 """
 
-COMMANDS: list[str] = []
+COMMANDS: list[str] = ["eval_detect", "sim"]
 """module names (in this package) whose sub-commands the CLI adds"""

@@ -1,0 +1,55 @@
+"""``orchard sim PRESET --out DIR``: generate a synthetic recording (ROS bag + truth) and optionally a preview."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+EPILOG = """examples:
+  orchard sim tiny --out /tmp/sim-tiny --preview
+  orchard sim demo --out /tmp/sim-demo --seed 3 --format mcap
+  orchard sim demo --out /tmp/sim-hd --width 1280 --height 720 --fps 30 --duration 60
+  orchard sim paper --out /data/sim-paper --duration 120      (a partial paper-scale run)
+"""
+
+
+def register(subparsers) -> None:
+    from sim.presets import PRESETS
+
+    p = subparsers.add_parser("sim", help="generate a synthetic orchard recording: ROS bag + ground truth",
+                              description="Generate the synthetic orchard twin: a ROS bag (camera, CameraInfo, GNSS, "
+                                          "fused and raw VIO poses, IMU, LiDAR) and its ground-truth folder.",
+                              epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("preset", choices=sorted(PRESETS), metavar="PRESET", help=f"one of {', '.join(PRESETS)}")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (bag + truth/)")
+    p.add_argument("--seed", type=int, default=0, help="random seed: same preset and seed, same bytes (default 0)")
+    p.add_argument("--format", dest="fmt", choices=("ros1", "mcap", "sqlite3"), default="ros1",
+                   help="ROS 1 .bag (default) or a ROS 2 bag folder with MCAP or sqlite3 storage")
+    p.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
+    p.add_argument("--width", type=int, metavar="PX", help="override the image width (keeps the field of view)")
+    p.add_argument("--height", type=int, metavar="PX", help="override the image height")
+    p.add_argument("--fps", type=float, help="override the camera frame rate")
+    p.add_argument("--duration", type=float, metavar="S", help="stop the recording after S seconds")
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="rendering processes (default: one per core, at most two)")
+    p.set_defaults(func=cmd_sim)
+
+
+def cmd_sim(args) -> int:
+    from sim import generate, preset, with_overrides
+    from sim.preview import write_preview
+
+    params = with_overrides(preset(args.preset), width_px=args.width, height_px=args.height, fps=args.fps,
+                            max_duration_s=args.duration)
+    res = generate(params, args.out, seed=args.seed, bag_format=args.fmt, workers=args.workers)
+    s = res.summary
+    v, r, f = s["visibility"], s["reprojection_true_centres_fused_poses"], s["fused_pose_error"]
+    print(f"bag:   {res.bag}")
+    print(f"truth: {res.truth}")
+    print(f"{s['frames']} frames, {s['lidar_scans']} scans, {s['apples']} apples "
+          f"({100 * v.get('share_never_visible', 0):.1f} % never labelled)")
+    print(f"fused poses: dt mean {f['dt_mean_m']:.3f} m, dR mean {f['dR_mean_deg']:.2f} deg; true centres through "
+          f"them: mean {r.get('reproj_mean_px', 0):.1f} px, p90 {r.get('reproj_p90_px', 0):.1f} px")
+    if args.preview:
+        print(f"preview: {write_preview(res.bag, res.truth, Path(args.out) / 'preview.png')}")
+    return 0
