@@ -9,25 +9,49 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths, available_runs
+from stages.detect.config import DetectConfig
+from stages.export.config import ExportConfig
 from stages.georef.config import GeorefConfig
 from stages.ingest.config import IngestConfig
+from stages.refine.config import RefineConfig
+from stages.report.config import ReportConfig
+from stages.simulate.config import SimConfig
+from stages.track.config import TrackConfig
+from stages.triangulate.config import TriangulateConfig
+from stages.yieldmap.config import YieldConfig
 
 
 class RunConfig(BaseModel):
     """The whole configuration of a run."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True, populate_by_name=True)
 
     description: str = ""
     """free text shown in reports"""
+    sim: SimConfig = SimConfig()
+    """sim: the synthetic twin (used when ingest.source.kind is synthetic)"""
     ingest: IngestConfig = IngestConfig()
     """ingest: recording -> sensor tables"""
     georef: GeorefConfig = GeorefConfig()
     """georef: GNSS -> ENU, trajectory alignment, ENU priors, CRS"""
+    detect: DetectConfig = DetectConfig()
+    """detect: apple boxes per frame"""
+    track: TrackConfig = TrackConfig()
+    """track: detections -> apple tracks"""
+    triangulate: TriangulateConfig = TriangulateConfig()
+    """triangulate: tracks -> initial 3D landmarks (DLT + RANSAC + gates)"""
+    refine: RefineConfig = RefineConfig()
+    """refine: factor-graph refinement of poses and landmarks (GTSAM)"""
+    yield_: YieldConfig = Field(YieldConfig(), alias="yield")
+    """yield: radius, mass and intervals; grid, row and tree totals"""
+    export: ExportConfig = ExportConfig()
+    """export: GeoPackage, KML, GeoTIFF, PLY, CSV, MOT deliverables"""
+    report: ReportConfig = ReportConfig()
+    """report: the HTML report"""
 
     def section(self, name: str) -> BaseModel:
         return getattr(self, name)

@@ -9,17 +9,30 @@ from pipeline.dag import Dag, Input, Output, StageSpec
 from pipeline.errors import InputNotFoundError
 from pipeline.runs import RunPaths
 from schemas import georef as gs
+from schemas import landmarks as ls
+from schemas import perception as ps
 from schemas import sensors as ss
+from schemas import yieldmap as ys
+from stages.detect import detect
+from stages.export import export
 from stages.georef import georef
 from stages.ingest import ingest
+from stages.refine import refine
+from stages.report import report
+from stages.simulate import simulate
+from stages.track import track
+from stages.triangulate import triangulate
+from stages.yieldmap import yield_map
 
 
 def _synthetic(cfg: RunConfig) -> bool:
     return cfg.ingest.source.kind == "synthetic"
 
 
-def _recorded(cfg: RunConfig) -> bool:
-    return not _synthetic(cfg)
+def _has_camera(cfg: RunConfig) -> bool:
+    """Camera stages run when the recording has images (a bag without an image topic stops at georef)."""
+    src = cfg.ingest.source
+    return src.kind != "bag" or bool(src.topics.image)
 
 
 def _resolve(paths: RunPaths, p: str) -> Path:
@@ -44,9 +57,40 @@ def ingest_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
     return {"sources": files}
 
 
+def _optional_file(paths: RunPaths, value: str | None, key: str) -> list[Path]:
+    if not value:
+        return []
+    f = _resolve(paths, value)
+    if not f.exists():
+        raise InputNotFoundError(f"run {paths.run!r}: {key} {paths.rel(f)} not found (set in {paths.rel(paths.config)})")
+    return [f]
+
+
+def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """The ONNX model of the onnx backend, fingerprinted like a raw input."""
+    d = cfg.detect
+    if d.backend != "onnx":
+        return {}
+    if not d.onnx.model_path:
+        raise InputNotFoundError(f"run {paths.run!r}: detect.backend is 'onnx' but detect.onnx.model_path is unset")
+    return {"model": _optional_file(paths, d.onnx.model_path, "detect.onnx.model_path")}
+
+
+def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """Optional user files of the yield stage: a row/tree layout and a harvest CSV."""
+    y = cfg.yield_
+    return {"layout": _optional_file(paths, y.rows.layout, "yield.rows.layout"),
+            "harvest": _optional_file(paths, y.harvest.path, "yield.harvest.path")}
+
+
 STAGES = [
     StageSpec(
+        name="sim", func=simulate, config="sim", workdir=True, enabled=_synthetic, code=("sim",),
+        outputs=(Output("bag", "file"), Output("truth", "file")),
+    ),
+    StageSpec(
         name="ingest", func=ingest, config="ingest",
+        inputs=(Input("sim.bag", "sources", when=_synthetic),),
         external=ingest_sources,
         outputs=(
             Output("frames", "table", ss.FRAMES), Output("frame_index", "table", ss.FRAME_INDEX),
@@ -62,6 +106,63 @@ STAGES = [
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
                  Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json")),
+    ),
+    StageSpec(
+        name="detect", enabled=_has_camera, func=detect, config="detect", parallel=True, external=detect_model,
+        inputs=(Input("ingest.frames", "frames", lazy=True), Input("ingest.camera", "camera")),
+        outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json")),
+    ),
+    StageSpec(
+        name="track", enabled=_has_camera, func=track, config="track", parallel=True,
+        inputs=(Input("ingest.frames", "frames", lazy=True), Input("detect.detections", "detections"),
+                Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera")),
+        outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json")),
+    ),
+    StageSpec(
+        name="triangulate", enabled=_has_camera, func=triangulate, config="triangulate", parallel=True,
+        inputs=(Input("track.tracks", "tracks"), Input("georef.frame_poses", "frame_poses"),
+                Input("ingest.camera", "camera")),
+        outputs=(Output("landmarks_init", "table", ls.LANDMARKS_INIT),
+                 Output("observations", "table", ls.OBSERVATIONS), Output("triangulate_report", "json")),
+    ),
+    StageSpec(
+        name="refine", enabled=_has_camera, func=refine, config="refine",
+        inputs=(Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera"),
+                Input("triangulate.landmarks_init", "landmarks_init"),
+                Input("triangulate.observations", "observations"), Input("georef.georef", "georef"),
+                Input("sim.truth", "truth", optional=True)),
+        outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
+                 Output("landmarks_refined", "table", ls.LANDMARKS_REFINED), Output("refine_report", "json")),
+    ),
+    StageSpec(
+        name="yield", enabled=_has_camera, func=yield_map, config="yield_", external=yield_sources, code=("stages/georef",),
+        inputs=(Input("refine.landmarks_refined", "landmarks_refined"),
+                Input("triangulate.observations", "observations"), Input("refine.poses_refined", "poses_refined"),
+                Input("ingest.camera", "camera"), Input("georef.georef", "georef"),
+                Input("sim.truth", "truth", optional=True)),
+        outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
+                 Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
+                 Output("yield_summary", "json")),
+    ),
+    StageSpec(
+        name="export", enabled=_has_camera, func=export, config="export", workdir=True,
+        code=("stages/yieldmap", "stages/georef", "stages/track"),
+        inputs=(Input("yield.apples", "apples"), Input("yield.grid", "grid"), Input("yield.rows", "rows"),
+                Input("yield.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
+                Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
+                Input("georef.georef", "georef"), Input("yield.yield_summary", "yield_summary")),
+        outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot")),
+    ),
+    StageSpec(
+        name="report", enabled=_has_camera, func=report, config="report", workdir=True, extras=("provenance",),
+        inputs=(Input("yield.yield_summary", "yield_summary"), Input("yield.apples", "apples"),
+                Input("yield.grid", "grid"), Input("yield.rows", "rows"),
+                Input("refine.poses_refined", "poses_refined"), Input("georef.frame_poses", "frame_poses"),
+                Input("triangulate.observations", "observations"),
+                Input("triangulate.landmarks_init", "landmarks_init"),
+                Input("refine.landmarks_refined", "landmarks_refined"), Input("ingest.camera", "camera"),
+                Input("refine.refine_report", "refine_report")),
+        outputs=(Output("report", "file", publish=True),),
     ),
 ]
 

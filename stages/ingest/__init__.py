@@ -9,11 +9,11 @@ from schemas.errors import ConfigError
 from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource
 
 
-def ingest(sources: Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:
+def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:
     """Read the recording and stream its outputs.
 
-    ``sources`` are the resolved input paths: bag files/directories, or the
-    folder root for a folder source. Yields ``(output_name, chunk)``: chunks of
+    ``sources`` are the resolved input paths (one path or several): bag files or
+    ROS 2 bag folders, or the folder root for a folder source. Yields ``(output_name, chunk)``: chunks of
     ``frames`` and ``lidar`` as they are read, then ``camera``, ``gnss``,
     ``poses_fused``, ``raw_vio``, ``imu``, ``frame_index`` (pose association
     within ``pose_tolerance_ns``) and the ``ingest_report`` dict.
@@ -21,6 +21,7 @@ def ingest(sources: Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[s
     from stages.ingest.bag import read_bags
     from stages.ingest.folder import read_folder
 
+    sources = [Path(sources)] if isinstance(sources, (str, Path)) else [Path(p) for p in sources]
     src = config.source
     if isinstance(src, (BagSource, SyntheticSource)):
         yield from read_bags(list(sources), src.topics, config)

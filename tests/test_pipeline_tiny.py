@@ -1,0 +1,95 @@
+"""End to end on the tiny synthetic twin: every stage through the CLI, caching, and Dask equivalence."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, Project
+
+STAGES = ["sim", "ingest", "georef", "detect", "track", "triangulate", "refine", "yield", "export", "report"]
+DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "tracks_mot.txt",
+                "report.html"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    """A project root where `orchard run tiny` has completed once (threads scheduler, the default)."""
+    from pipeline.cli import main
+
+    root = tmp_path_factory.mktemp("tiny") / "proj"
+    (root / "data" / "runs").mkdir(parents=True)
+    shutil.copy(ROOT / "data" / "runs" / "tiny.yaml", root / "data" / "runs" / "tiny.yaml")
+    assert main(["-q", "run", "tiny", "--root", str(root)]) == 0
+    return root
+
+
+def test_every_stage_ran_and_deliverables_exist(tiny):
+    for s in STAGES:
+        assert (tiny / "data" / "artifacts" / "tiny" / s / "manifest.json").is_file(), s
+    for f in DELIVERABLES:
+        p = tiny / "reports" / "tiny" / f
+        assert p.is_file() and p.stat().st_size > 0, f
+
+
+def test_second_run_does_no_work(tiny, capsys):
+    from pipeline.cli import main
+
+    assert main(["run", "tiny", "--root", str(tiny)]) == 0
+    out = capsys.readouterr().out
+    assert "0 stage(s) ran, 10 up to date" in out
+
+
+def test_deleted_deliverable_is_republished_without_recomputing(tiny, capsys):
+    from pipeline.cli import main
+
+    kml = tiny / "reports" / "tiny" / "yield_map.kml"
+    data = kml.read_bytes()
+    kml.unlink()
+    assert main(["run", "tiny", "--root", str(tiny)]) == 0
+    assert "0 stage(s) ran" in capsys.readouterr().out
+    assert kml.read_bytes() == data
+
+
+def test_local_cluster_gives_byte_identical_parquet(tiny, tmp_path, capsys):
+    """The same DAG through a distributed LocalCluster with 2 worker processes writes the same bytes."""
+    from distributed import LocalCluster
+
+    from pipeline.cli import main
+
+    other = tmp_path / "proj"
+    (other / "data" / "runs").mkdir(parents=True)
+    shutil.copy(tiny / "data" / "runs" / "tiny.yaml", other / "data" / "runs" / "tiny.yaml")
+    # the generated recording is an input here, not what is compared: reuse it (it is deterministic)
+    shutil.copytree(tiny / "data" / "artifacts" / "tiny" / "sim", other / "data" / "artifacts" / "tiny" / "sim")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert main(["-q", "run", "tiny", "--root", str(other), "--scheduler", cluster.scheduler_address]) == 0
+    compared = 0
+    for s in STAGES[1:]:
+        a = tiny / "data" / "artifacts" / "tiny" / s
+        b = other / "data" / "artifacts" / "tiny" / s
+        for f in sorted(a.glob("*.parquet")):
+            assert f.read_bytes() == (b / f.name).read_bytes(), f"{s}/{f.name} differs"
+            compared += 1
+    assert compared >= 15
+    p = Project(other, capsys)
+    assert p.manifest("tiny", "detect")["scheduler"].startswith("tcp://")
+
+
+def test_parameter_change_reruns_only_downstream(tiny, tmp_path, capsys):
+    from pipeline.cli import main
+
+    proj = Project(tiny, capsys)
+    before = {s: proj.manifest("tiny", s)["build"] for s in STAGES}
+    cfg = tiny / "data" / "runs" / "tiny.yaml"
+    original = cfg.read_text()
+    try:
+        cfg.write_text(original + "yield:\n  grid:\n    size_m: 2.0\n")
+        assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0
+        after = {s: proj.manifest("tiny", s)["build"] for s in STAGES}
+        changed = {s for s in STAGES if after[s] != before[s]}
+        assert changed == {"yield", "export", "report"}
+    finally:
+        cfg.write_text(original)
