@@ -62,7 +62,8 @@ class StageSpec:
     """Declaration of one stage."""
 
     name: str
-    func: Callable
+    func: str
+    """the stage function as ``"package.module:function"``, imported only when the stage runs"""
     config: str
     """attribute of :class:`pipeline.config.RunConfig` holding the stage's config model"""
     inputs: tuple[Input, ...] = ()
@@ -78,6 +79,17 @@ class StageSpec:
     """further engine-provided arguments: ``run_name``, ``provenance``"""
     code: tuple[str, ...] = field(default=())
     """extra package folders (relative to the project root) whose source counts as this stage's code"""
+
+    @property
+    def module(self) -> str:
+        return self.func.split(":", 1)[0]
+
+    def load(self) -> Callable:
+        """Import and return the stage function."""
+        import importlib
+
+        module, _, attr = self.func.partition(":")
+        return getattr(importlib.import_module(module), attr)
 
     def active_inputs(self, cfg: "RunConfig") -> tuple[Input, ...]:
         return tuple(i for i in self.inputs if i.when(cfg))

@@ -13,16 +13,6 @@ from schemas import landmarks as ls
 from schemas import perception as ps
 from schemas import sensors as ss
 from schemas import yieldmap as ys
-from stages.detect import detect
-from stages.export import export
-from stages.georef import georef
-from stages.ingest import ingest
-from stages.refine import refine
-from stages.report import report
-from stages.simulate import simulate
-from stages.track import track
-from stages.triangulate import triangulate
-from stages.yieldmap import yield_map
 
 
 def _synthetic(cfg: RunConfig) -> bool:
@@ -85,11 +75,11 @@ def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
 
 STAGES = [
     StageSpec(
-        name="sim", func=simulate, config="sim", workdir=True, enabled=_synthetic, code=("sim",),
+        name="sim", func="stages.simulate:simulate", config="sim", workdir=True, enabled=_synthetic, code=("sim",),
         outputs=(Output("bag", "file"), Output("truth", "file")),
     ),
     StageSpec(
-        name="ingest", func=ingest, config="ingest",
+        name="ingest", func="stages.ingest:ingest", config="ingest",
         inputs=(Input("sim.bag", "sources", when=_synthetic),),
         external=ingest_sources,
         outputs=(
@@ -101,32 +91,32 @@ STAGES = [
         ),
     ),
     StageSpec(
-        name="georef", func=georef, config="georef",
+        name="georef", func="stages.georef:georef", config="georef",
         inputs=(Input("ingest.gnss", "gnss"), Input("ingest.poses_fused", "poses_fused"),
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
                  Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json")),
     ),
     StageSpec(
-        name="detect", enabled=_has_camera, func=detect, config="detect", parallel=True, external=detect_model,
+        name="detect", enabled=_has_camera, func="stages.detect:detect", config="detect", parallel=True, external=detect_model,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("ingest.camera", "camera")),
         outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json")),
     ),
     StageSpec(
-        name="track", enabled=_has_camera, func=track, config="track", parallel=True,
+        name="track", enabled=_has_camera, func="stages.track:track", config="track", parallel=True,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("detect.detections", "detections"),
                 Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera")),
         outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json")),
     ),
     StageSpec(
-        name="triangulate", enabled=_has_camera, func=triangulate, config="triangulate", parallel=True,
+        name="triangulate", enabled=_has_camera, func="stages.triangulate:triangulate", config="triangulate", parallel=True,
         inputs=(Input("track.tracks", "tracks"), Input("georef.frame_poses", "frame_poses"),
                 Input("ingest.camera", "camera")),
         outputs=(Output("landmarks_init", "table", ls.LANDMARKS_INIT),
                  Output("observations", "table", ls.OBSERVATIONS), Output("triangulate_report", "json")),
     ),
     StageSpec(
-        name="refine", enabled=_has_camera, func=refine, config="refine",
+        name="refine", enabled=_has_camera, func="stages.refine:refine", config="refine",
         inputs=(Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera"),
                 Input("triangulate.landmarks_init", "landmarks_init"),
                 Input("triangulate.observations", "observations"), Input("georef.georef", "georef"),
@@ -135,7 +125,7 @@ STAGES = [
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED), Output("refine_report", "json")),
     ),
     StageSpec(
-        name="yield", enabled=_has_camera, func=yield_map, config="yield_", external=yield_sources, code=("stages/georef",),
+        name="yield", enabled=_has_camera, func="stages.yieldmap:yield_map", config="yield_", external=yield_sources, code=("stages/georef",),
         inputs=(Input("refine.landmarks_refined", "landmarks_refined"),
                 Input("triangulate.observations", "observations"), Input("refine.poses_refined", "poses_refined"),
                 Input("ingest.camera", "camera"), Input("georef.georef", "georef"),
@@ -145,7 +135,7 @@ STAGES = [
                  Output("yield_summary", "json")),
     ),
     StageSpec(
-        name="export", enabled=_has_camera, func=export, config="export", workdir=True,
+        name="export", enabled=_has_camera, func="stages.export:export", config="export", workdir=True,
         code=("stages/yieldmap", "stages/georef", "stages/track"),
         inputs=(Input("yield.apples", "apples"), Input("yield.grid", "grid"), Input("yield.rows", "rows"),
                 Input("yield.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
@@ -154,7 +144,7 @@ STAGES = [
         outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot")),
     ),
     StageSpec(
-        name="report", enabled=_has_camera, func=report, config="report", workdir=True, extras=("provenance",),
+        name="report", enabled=_has_camera, func="stages.report:report", config="report", workdir=True, extras=("provenance",),
         inputs=(Input("yield.yield_summary", "yield_summary"), Input("yield.apples", "apples"),
                 Input("yield.grid", "grid"), Input("yield.rows", "rows"),
                 Input("refine.poses_refined", "poses_refined"), Input("georef.frame_poses", "frame_poses"),

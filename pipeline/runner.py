@@ -8,7 +8,6 @@ own outputs unchanged on disk (size and mtime). ``verify=True`` re-hashes.
 
 from __future__ import annotations
 
-import inspect
 import logging
 import time
 import uuid
@@ -70,10 +69,12 @@ class StageOutcome:
 
 
 def code_version(spec: StageSpec) -> str:
-    """Hash of the source a stage's result depends on: its package, shared stage helpers, schemas."""
-    src = Path(inspect.getsourcefile(spec.func) or "")
-    files: list[Path] = []
-    files += sorted(src.parent.rglob("*.py")) if src.name == "__init__.py" else [src]
+    """Hash of the source a stage's result depends on: its package, shared stage helpers, schemas.
+
+    Found from the module path alone, so checking freshness imports none of the stage's code.
+    """
+    base = PROJECT_ROOT.joinpath(*spec.module.split("."))
+    files: list[Path] = sorted(base.rglob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
     for extra in ("stages/common", "stages/config.py", "stages/parallel.py", "schemas", *spec.code):
         p = PROJECT_ROOT / extra
         files += sorted(p.rglob("*.py")) if p.is_dir() else ([p] if p.is_file() else [])
@@ -245,7 +246,7 @@ class Runner:
             if spec.workdir:
                 kwargs["workdir"] = staging.dir / "work"
                 kwargs["workdir"].mkdir()
-            result = spec.func(**kwargs)
+            result = spec.load()(**kwargs)
             self._write(spec, staging, result)
             manifest = {
                 "stage": spec.name, "build": uuid.uuid4().hex, "code_version": self.code(spec.name),

@@ -86,3 +86,10 @@ def husky_project(project, husky_bag) -> Project:
     shutil.copy(husky_bag, raw / "test1.bag")
     project.write_run("husky", HUSKY_RUN.format(bag="test1.bag"))
     return project
+
+
+# property tests draw the same examples on every run, so CI is reproducible
+from hypothesis import settings as _hyp_settings  # noqa: E402
+
+_hyp_settings.register_profile("orchard", derandomize=True, deadline=None)
+_hyp_settings.load_profile("orchard")

@@ -69,8 +69,12 @@ def test_alignment_recovers_yaw_and_scale_despite_outliers(seed, yaw, scale):
     bad = rng.choice(len(gnss), 15, replace=False)
     gnss[bad] += rng.normal(0, 1, (15, 3)) * 5.0 + 8.0  # multipath-like jumps of metres
     sim, inl = align(traj, gnss, with_scale=True, yaw_only=True, min_disp=1.0, mad_k=4.0)
-    assert np.allclose(sim.R, R, atol=2e-3)
-    assert abs(sim.scale - scale) < 2e-3 * scale
+    # each displacement pair (>= 1 m apart) sees heading noise of about sigma * sqrt(2) / 1 m; the fit
+    # averages ~N of them, so its standard error is sigma * sqrt(2) / sqrt(N); allow five of those
+    sigma_rad = 0.02 * np.sqrt(2) / 1.0 / np.sqrt(inl.sum())
+    yaw_err = np.arctan2(sim.R[1, 0], sim.R[0, 0]) - yaw
+    assert abs((yaw_err + np.pi) % (2 * np.pi) - np.pi) < 5 * sigma_rad
+    assert abs(sim.scale - scale) < 5 * sigma_rad * scale
     assert not inl[bad].any()
     assert inl.sum() >= len(gnss) - len(bad) - 2
 

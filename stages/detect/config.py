@@ -105,4 +105,6 @@ class DetectConfig(StageConfig):
     row_groups_per_task: int = Field(1, ge=1)
     """frames row groups (64 frames each by default) read and processed by one partition task [count]"""
     color: ColorConfig = ColorConfig()
+    """parameters of the colour/shape backend"""
     onnx: OnnxConfig = OnnxConfig()
+    """parameters of the ONNX (YOLO) backend"""

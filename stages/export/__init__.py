@@ -1,46 +1,21 @@
-"""Stage export: the yield tables -> GeoPackage, KML, GeoTIFF, PLY, summary CSV and MOT deliverables."""
+"""Stage export: GeoPackage, KML, GeoTIFF, PLY, CSV and MOT deliverables.
 
-from __future__ import annotations
+The stage function lives in ``stages.export.stage``; importing this package stays light (configs only) so
+the engine can check freshness without loading the stage's heavy dependencies.
+"""
 
-import logging
-from pathlib import Path
-
-import numpy as np
-import pyarrow as pa
-
-from stages.export.base import ExportBundle
 from stages.export.config import ExportConfig
-from stages.yieldmap.geo import RunFrames
-
-log = logging.getLogger(__name__)
 
 
-def _centres(poses: pa.Table) -> np.ndarray:
-    if poses.num_rows == 0:
-        return np.zeros((0, 3))
-    p = poses.sort_by("frame_id")
-    return np.stack([p.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
+def __getattr__(name: str):
+    # PEP 562: ``from stages.export import export`` (and its helpers) import the stage module on first use
+    import importlib
 
-
-def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
-           frame_poses: pa.Table, tracks: pa.Table, georef: dict, yield_summary: dict, *, config: ExportConfig,
-           workdir: Path) -> dict[str, Path]:
-    """Write every deliverable into ``workdir``.
-
-    Inputs: the yield stage's ``apples``, ``grid``, ``rows``, ``trees`` and
-    ``yield_summary``; ``poses_refined`` and ``frame_poses`` (the refined and
-    the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
-    (origin and projected CRS). Returns output name -> file:
-    ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
-    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt.
-    """
-    from stages.export.registry import EXPORTERS
-
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    bundle = ExportBundle(apples, grid, rows, trees, _centres(frame_poses), _centres(poses_refined), tracks,
-                          yield_summary, RunFrames.from_georef(georef), config)
-    return {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
+    stage = importlib.import_module("stages.export.stage")
+    try:
+        return getattr(stage, name)
+    except AttributeError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
 
 
 __all__ = ["ExportConfig", "export"]

@@ -1,156 +1,21 @@
-"""Stage georef: GNSS fixes -> local ENU; fused trajectory aligned to it; per-pose ENU priors; CRS."""
+"""Stage georef: GNSS -> local ENU, trajectory alignment, per-pose ENU priors, projected CRS.
 
-from __future__ import annotations
+The stage function lives in ``stages.georef.stage``; importing this package stays light (configs only) so
+the engine can check freshness without loading the stage's heavy dependencies.
+"""
 
-import logging
-
-import numpy as np
-import pyarrow as pa
-
-from schemas import georef as gs
-from schemas.errors import InputDataError
-from schemas.types import matrix_to_quat, quat_to_matrix
-from stages.common.interp import interp_poses, interp_positions
-from stages.georef.align import Similarity, align
 from stages.georef.config import GeorefConfig
-from stages.georef.enu import geodetic_to_enu, utm_epsg
-
-log = logging.getLogger(__name__)
 
 
-def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, config: GeorefConfig) -> dict:
-    """Geo-reference a run.
+def __getattr__(name: str):
+    # PEP 562: ``from stages.georef import georef`` (and its helpers) import the stage module on first use
+    import importlib
 
-    Inputs: ``gnss`` (WGS84 fixes), ``poses_fused`` (camera-to-world poses in the
-    recording's world frame), ``frame_index`` (frame stamps and pose association).
-    Outputs: ``gnss_enu`` (every fix in ENU, used or not and why), ``poses_enu``
-    (aligned poses + ENU translation prior), ``frame_poses`` (one aligned pose
-    per frame that has one) and ``georef`` (origin, CRS, transform, residuals).
-    """
-    lat = gnss.column("latitude_deg").to_numpy()
-    lon = gnss.column("longitude_deg").to_numpy()
-    alt = gnss.column("altitude_m").to_numpy()
-    status = gnss.column("status").to_numpy()
-    g_stamp = gnss.column("stamp_ns").to_numpy()
-    reason = np.full(len(lat), None, dtype=object)
-    finite = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
-    reason[~finite] = "nan"
-    reason[finite & (status < max(config.min_status, 0))] = "status"
-    if config.max_horizontal_sigma_m is not None and len(lat):
-        cov = np.stack(gnss.column("covariance_m2").to_numpy(zero_copy_only=False)) if len(lat) else np.zeros((0, 9))
-        sig_h = np.sqrt(np.maximum(cov[:, 0], 0) + np.maximum(cov[:, 4], 0))
-        bad = (reason == None) & (sig_h > config.max_horizontal_sigma_m)  # noqa: E711 - object array
-        reason[bad] = "sigma"
-    used = reason == None  # noqa: E711
-    origin = _origin(config, lat, lon, alt, used)
-    enu = np.full((len(lat), 3), np.nan)
-    if finite.any():
-        enu[finite] = geodetic_to_enu(lat[finite], lon[finite], alt[finite], origin)
-
-    p_stamp = poses_fused.column("stamp_ns").to_numpy()
-    p_xyz = np.stack([poses_fused.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1) if len(p_stamp) \
-        else np.zeros((0, 3))
-    p_q = np.stack([poses_fused.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1) if len(p_stamp) \
-        else np.zeros((0, 4))
-    gap = int(config.max_pair_gap_s * 1e9)
-
-    report: dict = {"origin": {"latitude_deg": origin[0], "longitude_deg": origin[1], "altitude_m": origin[2]},
-                    "crs_epsg": config.crs_epsg or utm_epsg(origin[0], origin[1]),
-                    "fixes": {"total": int(len(lat)), "used": int(used.sum()),
-                              "rejected": {r: int((reason == r).sum()) for r in ("nan", "status", "sigma")
-                                           if (reason == r).any()}},
-                    "align": config.align, "rotation": config.rotation}
-    sim = Similarity.identity()
-    if config.align != "none" and len(p_stamp):
-        gi = np.flatnonzero(used)
-        # the GNSS measures the antenna, not the camera: align the antenna's track in the source frame,
-        # C + R_wc @ lever (rotating the source track rotates the lever arm with it)
-        antenna = p_xyz + np.einsum("nij,j->ni", quat_to_matrix(p_q), np.asarray(config.lever_arm_m, float))
-        traj_at_fix, ok = interp_positions(p_stamp, antenna, g_stamp[gi], gap)
-        gi, traj_at_fix = gi[ok], traj_at_fix[ok]
-        sim, inl = align(traj_at_fix, enu[gi], with_scale=config.align == "sim3", yaw_only=config.rotation == "yaw",
-                         min_disp=config.min_displacement_m, mad_k=config.outlier_mad_k)
-        res = np.linalg.norm(sim.apply(traj_at_fix) - enu[gi], axis=1)
-        res_h = np.linalg.norm((sim.apply(traj_at_fix) - enu[gi])[:, :2], axis=1)
-        r_in = res[inl]
-        extent = float(np.linalg.norm(np.ptp(enu[gi], axis=0))) if len(gi) else 0.0
-        report["alignment"] = {
-            "pairs": int(len(gi)), "inliers": int(inl.sum()),
-            "rotation_matrix": sim.R.tolist(), "translation_m": sim.t.tolist(), "scale": sim.scale,
-            "yaw_deg": float(np.degrees(np.arctan2(sim.R[1, 0], sim.R[0, 0]))),
-            "residual_rms_m": float(np.sqrt(np.mean(r_in ** 2))),
-            "residual_horizontal_rms_m": float(np.sqrt(np.mean(res_h[inl] ** 2))),
-            "residual_median_m": float(np.median(r_in)), "residual_p90_m": float(np.percentile(r_in, 90)),
-            "residual_max_m": float(r_in.max()), "residual_rms_all_m": float(np.sqrt(np.mean(res ** 2))),
-            "trajectory_extent_m": extent,
-            "path_length_m": float(np.linalg.norm(np.diff(enu[gi], axis=0), axis=1).sum()) if len(gi) > 1 else 0.0,
-        }
-        log.info("georef: aligned %d pose/GNSS pairs, residual RMS %.3f m over a %.1f m extent",
-                 len(gi), report["alignment"]["residual_rms_m"], extent)
-
-    a_xyz = sim.apply(p_xyz) if len(p_xyz) else p_xyz
-    a_R = np.einsum("ij,njk->nik", sim.R, quat_to_matrix(p_q)) if len(p_q) else np.zeros((0, 3, 3))
-    a_q = matrix_to_quat(a_R) if len(a_R) else p_q
-    prior, prior_ok = _priors(config, p_stamp, a_xyz, a_R, g_stamp[used], enu[used])
-    report["priors"] = {"source": config.prior, "poses": int(len(p_stamp)), "with_prior": int(prior_ok.sum())}
-
-    gnss_enu = gs.GNSS_ENU.table({
-        "stamp_ns": g_stamp, "e_m": enu[:, 0], "n_m": enu[:, 1], "u_m": enu[:, 2], "status": status,
-        "used": used, "reject_reason": reason.tolist()}, where="georef gnss_enu")
-    poses_enu = gs.POSES_ENU.table(_pose_cols(p_stamp, a_xyz, a_q, prior, prior_ok), where="georef poses_enu")
-    frame_poses = _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g_stamp[used], enu[used])
-    report["frames_with_pose"] = int(frame_poses.num_rows)
-    return {"gnss_enu": gnss_enu, "poses_enu": poses_enu, "frame_poses": frame_poses, "georef": report}
-
-
-def _origin(config: GeorefConfig, lat, lon, alt, used) -> tuple[float, float, float]:
-    conf = (config.origin_latitude_deg, config.origin_longitude_deg, config.origin_altitude_m)
-    if all(v is not None for v in conf):
-        return tuple(float(v) for v in conf)  # type: ignore[return-value]
-    if any(v is not None for v in conf):
-        raise InputDataError("georef origin must set all of origin_latitude_deg, origin_longitude_deg and "
-                             "origin_altitude_m, or none of them")
-    if not used.any():
-        raise InputDataError(f"no valid GNSS fix among {len(lat)} fixes (status >= georef.min_status, finite "
-                             "lat/lon/alt); set georef.origin_* and georef.align: none to use the poses as ENU")
-    i = int(np.flatnonzero(used)[0])
-    return float(lat[i]), float(lon[i]), float(alt[i])
-
-
-def _priors(config, p_stamp, a_xyz, a_R, g_stamp, g_enu) -> tuple[np.ndarray, np.ndarray]:
-    if config.prior == "aligned":
-        return a_xyz.copy(), np.ones(len(a_xyz), bool)
-    if len(g_stamp) == 0 or len(p_stamp) == 0:
-        return np.full((len(p_stamp), 3), np.nan), np.zeros(len(p_stamp), bool)
-    ant, ok = interp_positions(g_stamp, g_enu, p_stamp, int(config.max_prior_gap_s * 1e9))
-    lever = np.asarray(config.lever_arm_m, float)
-    cam = ant - np.einsum("nij,j->ni", a_R, lever)
-    return cam, ok
-
-
-def _pose_cols(stamp, xyz, q, prior, prior_ok) -> dict:
-    cols = {"stamp_ns": stamp, "x_m": xyz[:, 0], "y_m": xyz[:, 1], "z_m": xyz[:, 2],
-            "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]}
-    for k, c in enumerate(("prior_x_m", "prior_y_m", "prior_z_m")):
-        cols[c] = pa.array(prior[:, k], mask=~prior_ok)
-    return cols
-
-
-def _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g_stamp, g_enu) -> pa.Table:
-    has = frame_index.column("has_pose").to_numpy(zero_copy_only=False)
-    fid = frame_index.column("frame_id").to_numpy()[has]
-    fst = frame_index.column("stamp_ns").to_numpy()[has]
-    if not len(fid):
-        return gs.FRAME_POSES.empty()
-    pidx = frame_index.column("pose_index").to_numpy(zero_copy_only=False)[has].astype(np.int64)
-    xyz, q = a_xyz[pidx], a_q[pidx]
-    if config.frame_pose == "interpolate" and len(p_stamp) > 1:
-        ixyz, iq, ok = interp_poses(p_stamp, a_xyz, a_q, fst, int(config.max_pair_gap_s * 1e9))
-        xyz = np.where(ok[:, None], ixyz, xyz)
-        q = np.where(ok[:, None], iq, q)
-    pr, pr_ok = _priors(config, fst, xyz, quat_to_matrix(q), g_stamp, g_enu)
-    cols = _pose_cols(fst, xyz, q, pr, pr_ok)
-    return gs.FRAME_POSES.table({"frame_id": fid, **cols}, where="georef frame_poses")
+    stage = importlib.import_module("stages.georef.stage")
+    try:
+        return getattr(stage, name)
+    except AttributeError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
 
 
 __all__ = ["GeorefConfig", "georef"]

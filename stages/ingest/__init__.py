@@ -1,36 +1,21 @@
-"""Stage ingest: a recording (ROS bag or folder) -> sensor tables and an ingest report."""
+"""Stage ingest: a recording (ROS bag or folder) -> sensor tables and an ingest report.
 
-from __future__ import annotations
+The stage function lives in ``stages.ingest.stage``; importing this package stays light (configs only) so
+the engine can check freshness without loading the stage's heavy dependencies.
+"""
 
-from pathlib import Path
-from typing import Iterator, Sequence
-
-from schemas.errors import ConfigError
-from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource
+from stages.ingest.config import IngestConfig
 
 
-def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:
-    """Read the recording and stream its outputs.
+def __getattr__(name: str):
+    # PEP 562: ``from stages.ingest import ingest`` (and its helpers) import the stage module on first use
+    import importlib
 
-    ``sources`` are the resolved input paths (one path or several): bag files or
-    ROS 2 bag folders, or the folder root for a folder source. Yields ``(output_name, chunk)``: chunks of
-    ``frames`` and ``lidar`` as they are read, then ``camera``, ``gnss``,
-    ``poses_fused``, ``raw_vio``, ``imu``, ``frame_index`` (pose association
-    within ``pose_tolerance_ns``) and the ``ingest_report`` dict.
-    """
-    from stages.ingest.bag import read_bags
-    from stages.ingest.folder import read_folder
-
-    sources = [Path(sources)] if isinstance(sources, (str, Path)) else [Path(p) for p in sources]
-    src = config.source
-    if isinstance(src, (BagSource, SyntheticSource)):
-        yield from read_bags(list(sources), src.topics, config)
-    elif isinstance(src, FolderSource):
-        if len(sources) != 1:
-            raise ConfigError(f"folder source resolves to {len(sources)} paths, expected one folder")
-        yield from read_folder(Path(sources[0]), src, config)
-    else:  # pragma: no cover - pydantic restricts the kinds
-        raise ConfigError(f"unknown ingest source kind {src!r}")
+    stage = importlib.import_module("stages.ingest.stage")
+    try:
+        return getattr(stage, name)
+    except AttributeError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
 
 
 __all__ = ["IngestConfig", "ingest"]

@@ -1,84 +1,21 @@
-"""Stage refine: factor-graph refinement of frame poses and apple landmarks (GTSAM), with diagnostics."""
+"""Stage refine: GTSAM factor-graph refinement of camera poses and apple landmarks.
 
-from __future__ import annotations
+The stage function lives in ``stages.refine.stage``; importing this package stays light (configs only) so
+the engine can check freshness without loading the stage's heavy dependencies.
+"""
 
-import logging
-import time
-from pathlib import Path
-
-import pyarrow as pa
-
-from schemas import landmarks as ls
-from schemas.errors import StageError
 from stages.refine.config import RefineConfig
-from stages.refine.covariance import landmark_covariances
-from stages.refine.diagnostics import reprojection_px, summarise
-from stages.refine.evaluate import evaluate
-from stages.refine.graph import paper_graph
-from stages.refine.problem import build_problem
-from stages.refine.solvers import get_solver
-from stages.refine.state import State, extract
-from stages.refine.tables import landmarks_table, poses_table
-
-log = logging.getLogger(__name__)
 
 
-def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
-           truth: Path | None, *, config: RefineConfig, georef: dict | None = None) -> dict:
-    """Refine poses and landmarks jointly (paper section 3.9).
+def __getattr__(name: str):
+    # PEP 562: ``from stages.refine import refine`` (and its helpers) import the stage module on first use
+    import importlib
 
-    Inputs: ``frame_poses`` (schemas.georef.FRAME_POSES: fused camera-to-ENU poses, ENU translation priors;
-    frames with a non-finite pose are left out), ``camera`` (schemas.sensors.CAMERA), ``landmarks_init`` and
-    ``observations`` (schemas.landmarks; accepted landmarks and their observations), ``truth`` (the synthetic
-    twin's truth folder, or None) and optionally ``georef`` (the georef report, whose ENU origin places the
-    truth in the run's frame).
-
-    Outputs: ``poses_refined`` (every frame with a finite pose), ``landmarks_refined`` (every accepted
-    landmark, with its 3x3 marginal covariance [m^2]) and ``refine_report`` (solver, convergence, timings,
-    what was left out, diagnostics before/after, and the evaluation against truth when given).
-    """
-    t0 = time.perf_counter()
-    problem, dropped = build_problem(frame_poses, camera, landmarks_init, observations,
-                                     inliers_only=config.observations == "inliers")
-    report: dict = {"solver": config.solver, "dropped": dropped,
-                    "problem": {"frames": problem.n_frames, "landmarks": problem.n_landmarks,
-                                "observations": int(len(problem.obs_frame))}}
-    if problem.n_frames == 0:
-        report["status"] = "nothing to refine: no frame has a finite pose"
-        log.warning("refine: %s", report["status"])
-        return {"poses_refined": ls.POSES_REFINED.empty(), "landmarks_refined": ls.LANDMARKS_REFINED.empty(),
-                "refine_report": report}
-    graph = paper_graph(problem, config)
-    report["problem"]["factors"] = graph.kinds
-    t1 = time.perf_counter()
+    stage = importlib.import_module("stages.refine.stage")
     try:
-        result = get_solver(config.solver)(graph, config)
-    except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
-        raise StageError(f"refine: solver {config.solver!r} failed on {problem.n_frames} frames, "
-                         f"{problem.n_landmarks} landmarks, {len(problem.obs_frame)} observations: {exc}") from exc
-    t2 = time.perf_counter()
-    before = State(problem.R, problem.t, problem.point)
-    after = extract(result.values, problem.n_frames, problem.n_landmarks)
-    cov = landmark_covariances(graph, result.values)
-    t3 = time.perf_counter()
-    report.update({
-        "status": "refined", "converged": result.converged, "iterations": result.iterations,
-        "error_initial": result.initial_error, "error_final": result.final_error, "error_history": result.history,
-        "solver_phases": result.phases,
-        "timing_s": {"build": t1 - t0, "solve": t2 - t1, "covariance": t3 - t2},
-        "diagnostics": summarise(problem, before, after, config.between_translation_sigma_m,
-                                 config.between_rotation_sigma_deg, config.worst_frames),
-    })
-    if truth is not None:
-        report["evaluation"] = evaluate(Path(truth), problem, before, after, config, georef)
-    eb, ea = reprojection_px(problem, before), reprojection_px(problem, after)
-    rp = report["diagnostics"]["reprojection_px"]
-    log.info("refine (%s): %d frames, %d landmarks, %d observations; reprojection median %.2f -> %.2f px, "
-             "%d iterations%s", config.solver, problem.n_frames, problem.n_landmarks, len(problem.obs_frame),
-             rp["before"].get("median", float("nan")), rp["after"].get("median", float("nan")), result.iterations,
-             "" if result.converged else " (not converged)")
-    return {"poses_refined": poses_table(problem, before, after),
-            "landmarks_refined": landmarks_table(problem, after, cov, eb, ea), "refine_report": report}
+        return getattr(stage, name)
+    except AttributeError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
 
 
 __all__ = ["RefineConfig", "refine"]

@@ -159,12 +159,19 @@ class TrackConfig(StageConfig):
     min_track_length: int = Field(5, ge=1)
     """tracks visible in fewer frames are dropped (paper: L_min = 5 frames)"""
     motion_prior: MotionPriorConfig = MotionPriorConfig()
+    """motion prior from the fused poses (seeds the flow, gates associations)"""
     points: PointsConfig = PointsConfig()
+    """parameters of the points (Lucas-Kanade, CoTracker3 protocol) tracker"""
     hungarian: BoxTrackerConfig = BoxTrackerConfig()
+    """parameters of the IoU + Hungarian baseline"""
     sort: SortConfig = SortConfig()
+    """parameters of the SORT baseline"""
     bytetrack: ByteTrackConfig = ByteTrackConfig()
+    """parameters of the ByteTrack baseline"""
     cotracker3: CoTracker3Config = CoTracker3Config()
+    """the optional CoTracker3 plug-in (local checkpoint only)"""
     windows: WindowConfig = WindowConfig()
+    """overlapping time windows that partition tracking across Dask tasks"""
 
 
 def pixel_scale(config: TrackConfig, width_px: int) -> float:

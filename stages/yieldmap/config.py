@@ -133,9 +133,16 @@ class YieldConfig(StageConfig):
     """Yield: radius, volume and mass per apple with intervals; grid, row and tree totals; harvest comparison."""
 
     size: SizeConfig = SizeConfig()
+    """fruit radius from the largest-box views"""
     density: DensityConfig = DensityConfig()
+    """bulk density from the reference fruit, and its sensitivity range"""
     uncertainty: UncertaintyConfig = UncertaintyConfig()
+    """Monte Carlo propagation of landmark and box-size uncertainty"""
     grid: GridConfig = GridConfig()
+    """the density / mass grid"""
     rows: RowsConfig = RowsConfig()
+    """rows and trees: layout file or inference from the landmarks"""
     harvest: HarvestConfig = HarvestConfig()
+    """comparison with harvest counts and calibrated estimate"""
     evaluation: EvaluationConfig = EvaluationConfig()
+    """evaluation against the synthetic twin's ground truth"""

@@ -1,0 +1,46 @@
+"""Stage export: the yield tables -> GeoPackage, KML, GeoTIFF, PLY, summary CSV and MOT deliverables."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from stages.export.base import ExportBundle
+from stages.export.config import ExportConfig
+from stages.yieldmap.geo import RunFrames
+
+log = logging.getLogger(__name__)
+
+
+def _centres(poses: pa.Table) -> np.ndarray:
+    if poses.num_rows == 0:
+        return np.zeros((0, 3))
+    p = poses.sort_by("frame_id")
+    return np.stack([p.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
+
+
+def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
+           frame_poses: pa.Table, tracks: pa.Table, georef: dict, yield_summary: dict, *, config: ExportConfig,
+           workdir: Path) -> dict[str, Path]:
+    """Write every deliverable into ``workdir``.
+
+    Inputs: the yield stage's ``apples``, ``grid``, ``rows``, ``trees`` and
+    ``yield_summary``; ``poses_refined`` and ``frame_poses`` (the refined and
+    the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
+    (origin and projected CRS). Returns output name -> file:
+    ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
+    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt.
+    """
+    from stages.export.registry import EXPORTERS
+
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    bundle = ExportBundle(apples, grid, rows, trees, _centres(frame_poses), _centres(poses_refined), tracks,
+                          yield_summary, RunFrames.from_georef(georef), config)
+    return {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
+
+
+__all__ = ["ExportConfig", "export"]

@@ -1,0 +1,36 @@
+"""Stage ingest: a recording (ROS bag or folder) -> sensor tables and an ingest report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator, Sequence
+
+from schemas.errors import ConfigError
+from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource
+
+
+def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:
+    """Read the recording and stream its outputs.
+
+    ``sources`` are the resolved input paths (one path or several): bag files or
+    ROS 2 bag folders, or the folder root for a folder source. Yields ``(output_name, chunk)``: chunks of
+    ``frames`` and ``lidar`` as they are read, then ``camera``, ``gnss``,
+    ``poses_fused``, ``raw_vio``, ``imu``, ``frame_index`` (pose association
+    within ``pose_tolerance_ns``) and the ``ingest_report`` dict.
+    """
+    from stages.ingest.bag import read_bags
+    from stages.ingest.folder import read_folder
+
+    sources = [Path(sources)] if isinstance(sources, (str, Path)) else [Path(p) for p in sources]
+    src = config.source
+    if isinstance(src, (BagSource, SyntheticSource)):
+        yield from read_bags(list(sources), src.topics, config)
+    elif isinstance(src, FolderSource):
+        if len(sources) != 1:
+            raise ConfigError(f"folder source resolves to {len(sources)} paths, expected one folder")
+        yield from read_folder(Path(sources[0]), src, config)
+    else:  # pragma: no cover - pydantic restricts the kinds
+        raise ConfigError(f"unknown ingest source kind {src!r}")
+
+
+__all__ = ["IngestConfig", "ingest"]

@@ -1,0 +1,82 @@
+"""Stage report: one self-contained HTML page (figures embedded as PNG data URIs) with the run's yield."""
+
+from __future__ import annotations
+
+import html
+import logging
+from importlib import resources
+from pathlib import Path
+from string import Template
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from schemas.types import Intrinsics
+from stages.report import figures, page
+from stages.report.config import ReportConfig
+from stages.report.residuals import reprojection
+
+log = logging.getLogger(__name__)
+
+
+def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
+    if t.num_rows == 0:
+        return np.zeros((0, 3))
+    if sort:
+        t = t.sort_by(sort)
+    return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
+
+
+def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
+           frame_poses: pa.Table, observations: pa.Table, landmarks_init: pa.Table, landmarks_refined: pa.Table,
+           camera: pa.Table, refine_report: dict | None = None, *, provenance: dict, config: ReportConfig,
+           workdir: Path) -> dict[str, Path]:
+    """Write ``report.html`` into ``workdir``.
+
+    Inputs: the yield stage's ``yield_summary``, ``apples``, ``grid``, ``rows``;
+    ``frame_poses`` (fused) with ``landmarks_init`` (accepted DLT points) for the
+    residuals before refinement, ``poses_refined`` with ``landmarks_refined`` for
+    after; ``observations`` (image measurements), ``camera`` (intrinsics); the
+    optional ``refine_report`` dict; ``provenance`` from the engine (run,
+    version, config, every stage's manifest summary).
+    """
+    intr = Intrinsics.from_camera_table(camera)
+    accepted = landmarks_init.filter(pc.equal(landmarks_init.column("status"), "accepted"))
+    before = reprojection(observations, accepted, frame_poses, intr)
+    after = reprojection(observations, landmarks_refined, poses_refined, intr)
+    s = yield_summary
+    run = provenance.get("run", "")
+    dpi = config.dpi
+    harvest_given = bool(s.get("harvest"))
+    values = {
+        "title": html.escape(f"{config.title}: {run}" if run else config.title),
+        "subtitle": f"orchard {provenance.get('orchard_version', '')} &middot; EPSG:{s['crs_epsg']} &middot; origin "
+                    f"{s['origin']['latitude_deg']:.6f}, {s['origin']['longitude_deg']:.6f}",
+        "cards": page.cards(s),
+        "table3": page.table3(s),
+        "method": s["mass_kg"]["method"],
+        "rows_table": page.rows_section(rows, config.worst_rows),
+        "harvest": page.harvest_section(s),
+        "evaluation": page.evaluation_section(s),
+        "fig_trajectory": figures.trajectory(_xyz(frame_poses, "frame_id"), _xyz(poses_refined, "frame_id"),
+                                             _xyz(apples), dpi, config.max_points),
+        "fig_reprojection": figures.reprojection_histograms(before.px, after.px, config.histogram_max_px, dpi),
+        "fig_grid": figures.mass_grid(grid, dpi),
+        "fig_rows": figures.mass_per_row(rows, dpi),
+        "fig_radius": figures.radius_histogram(apples.column("radius_mm").to_numpy(), dpi),
+        "harvest_caption": " and the harvest (diamonds)" if harvest_given else "",
+        "diagnostics": page.diagnostics_section(s, before.stats(), after.stats(), refine_report),
+        "provenance": page.provenance_section(provenance),
+    }
+    template = Template(resources.files("stages.report").joinpath("templates/report.html").read_text("utf-8"))
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    out = workdir / "report.html"
+    out.write_text(template.substitute(values), encoding="utf-8")
+    log.info("report: wrote %s (%.0f kB); reprojection median %.2f -> %.2f px", out.name, out.stat().st_size / 1e3,
+             before.stats().get("median_px", float("nan")), after.stats().get("median_px", float("nan")))
+    return {"report": out}
+
+
+__all__ = ["ReportConfig", "report"]

@@ -1,0 +1,32 @@
+"""Stage simulate: generate the synthetic twin's ROS bag and ground truth into the stage's work folder."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from stages.simulate.config import SimConfig
+
+log = logging.getLogger(__name__)
+
+
+def simulate(*, config: SimConfig, workdir: Path) -> dict:
+    """Write the recording into ``workdir``.
+
+    Returns ``{"bag": <.bag file or ROS 2 bag folder>, "truth": <truth folder>}``
+    (the truth layout is ``schemas.ground_truth.TRUTH_FILES``). The bag is what
+    the ingest stage reads for a synthetic source. The worker count only changes
+    the speed, never the bytes.
+    """
+    from sim import generate, preset, with_overrides
+
+    params = with_overrides(preset(config.preset), width_px=config.width_px, height_px=config.height_px,
+                            fps=config.fps, max_duration_s=config.max_duration_s)
+    res = generate(params, Path(workdir), seed=config.seed, bag_format=config.bag_format,
+                   workers=config.workers or None)
+    log.info("simulate: %s preset, seed %d: %d frames, %d apples", config.preset, config.seed,
+             res.summary["frames"], res.summary["apples"])
+    return {"bag": res.bag, "truth": res.truth}
+
+
+__all__ = ["SimConfig", "simulate"]
