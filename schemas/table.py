@@ -144,7 +144,7 @@ def _to_arrow(values: Any, col: Column, where: str) -> pa.Array:
             flat = pa.array(np.ascontiguousarray(values).reshape(-1), type=col.type.value_type)
             arr = pa.FixedSizeListArray.from_arrays(flat, col.type.list_size)
         else:
-            arr = pa.array(values, type=col.type, from_pandas=True)
+            arr = pa.array(values, type=col.type)  # NaN stays NaN (a value), None becomes null
         if not arr.type.equals(col.type):
             arr = arr.cast(col.type, safe=True)
         return arr

@@ -57,9 +57,10 @@ APPLES = TableSchema(
         Column("radius_source", pa.string(), "'measured' (from its views) or 'imputed' (no usable view: median of"
                " the measured radii)"),
         Column("n_size_views", pa.int32(), "views used for the radius (largest boxes with positive depth)"),
-        Column("depth_m", pa.float64(), "median depth of the landmark in the size views' cameras", unit="m",
-               frame="camera"),
-        Column("depth_sd_m", pa.float64(), "standard deviation of that depth from the landmark covariance", unit="m"),
+        Column("depth_m", pa.float64(), "median depth of the landmark in the size views' cameras (null: no size "
+               "view, radius imputed)", unit="m", frame="camera", nullable=True),
+        Column("depth_sd_m", pa.float64(), "standard deviation of that depth from the landmark covariance (null: no "
+               "size view)", unit="m", nullable=True),
         Column("volume_cm3", pa.float64(), "sphere volume 4/3 pi r^3", unit="cm^3"),
         Column("mass_g", pa.float64(), "nominal mass: reference density times volume", unit="g"),
         Column("mass_lo_g", pa.float64(), "lower end of the mass interval", unit="g"),

@@ -102,3 +102,32 @@ def test_box_sigma_estimates_the_simulated_box_noise():
     # ~7000 residuals: the MAD estimate's relative standard error is ~1.1/sqrt(n) ~ 1.3 %; the radius fit on the
     # same 15 views and the w/h pooling leave a few percent of bias: 10 % covers both
     assert est == pytest.approx(sigma, rel=0.10)
+
+
+@settings(max_examples=100)
+@given(st.floats(0.02, 0.06), st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(0.5, 5.0))
+def test_exact_silhouette_inverts_to_the_radius_anywhere_in_view(r, x, y, z):
+    from stages.yieldmap.size import radius_from_extent, silhouette_extent
+
+    f = 600.0
+    w = silhouette_extent(r, x, z, f)
+    h = silhouette_extent(r, y, z, f)
+    assert radius_from_extent(w, x, z, f) == pytest.approx(r, rel=1e-9)
+    assert radius_from_extent(h, y, z, f) == pytest.approx(r, rel=1e-9)
+
+
+def test_paper_model_oversizes_off_axis_fruit_by_the_silhouette_stretch():
+    from stages.yieldmap.size import silhouette_extent, view_radius
+
+    f, r, z = 600.0, 0.04, 2.0
+    for deg in (0.0, 20.0, 45.0):
+        x = z * np.tan(np.radians(deg))
+        cam = np.array([x, 0.0, z])
+        w = silhouette_extent(r, x, z, f)
+        h = silhouette_extent(r, 0.0, z, f)
+        assert view_radius(w, h, cam, f, f, "perspective") == pytest.approx(r, rel=1e-9)
+        # eq. 32-33 reads the stretched width as a bigger fruit: D_x grows by sqrt(x^2 + z^2) / z = 1 / cos
+        paper = view_radius(w, h, cam, f, f, "paper")
+        stretch = 1.0 / np.cos(np.radians(deg))
+        expected = 0.5 * (r * stretch + r) * np.sqrt(z * z / (z * z - r * r))  # on-axis sqrt term, both axes
+        assert paper == pytest.approx(expected, rel=2 * (r / z) ** 2)

@@ -12,6 +12,7 @@ from schemas import landmarks as ls
 from schemas.errors import InputDataError, StageError
 from schemas.yieldmap import APPLES, GRID, ROWS, TREES
 from stages.yieldmap import YieldConfig, yield_map
+from stages.yieldmap.config import SizeConfig
 from stages.yieldmap.size import reference_density
 from test_yield_world import make_world, write_truth
 
@@ -23,7 +24,8 @@ def _args(w, landmarks=None, observations=None):
 
 def test_outputs_follow_their_schemas_and_the_summary_is_json():
     w = make_world(rows=2, trees_per_row=4, seed=41, box_sigma_px=1.0, position_sigma_m=0.01)
-    y = yield_map(*_args(w), config=YieldConfig())
+    # every view counts for size here (the world's boxes are never cut by the border), so no radius is imputed
+    y = yield_map(*_args(w), config=YieldConfig(size=SizeConfig(border_px=None)))
     for name, schema in (("apples", APPLES), ("grid", GRID), ("rows", ROWS), ("trees", TREES)):
         schema.validate(y[name], where=name)
     assert y["apples"].num_rows == w.landmarks_refined.num_rows

@@ -16,10 +16,12 @@ FX = FY = 800.0
 
 
 def _one_view(n: int, z: float, w: float):
+    """n apples, each seen once on the optical axis at depth z with a w x w px box (camera axes = ENU axes)."""
     shape = (n, 1)
-    axis = np.zeros(shape + (3,))
-    axis[..., 2] = 1.0
-    return SizeViews(np.full(shape, w), np.full(shape, w), np.full(shape, z), axis, np.ones(shape, bool))
+    cam = np.zeros(shape + (3,))
+    cam[..., 2] = z
+    rot = np.broadcast_to(np.eye(3), shape + (3, 3)).copy()
+    return SizeViews(np.full(shape, w), np.full(shape, w), cam, rot, np.ones(shape, bool))
 
 
 def test_depth_uncertainty_propagates_linearly_into_the_radius():

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pytest
 
 from schemas import georef as gs
 from schemas import ground_truth as gt
@@ -27,6 +28,7 @@ from schemas import perception as ps
 from schemas import sensors as ss
 from schemas.types import matrix_to_quat
 from stages.georef.enu import utm_epsg
+from stages.yieldmap.size import silhouette_extent
 
 ORIGIN = (-28.51, -50.88, 960.0)
 FX, FY, CX, CY, W, H = 800.0, 780.0, 640.0, 360.0, 1280, 720
@@ -119,7 +121,7 @@ def make_world(*, rows: int = 3, trees_per_row: int = 8, apples_per_tree: float 
 
     # observations: every apple in front of the camera within max depth and inside the image
     # (frames in chunks, apples pre-selected by the chunk's bounding box, so paper-scale worlds fit in memory)
-    fi_l, ai_l, z_l, u_l, v_l = [], [], [], [], []
+    fi_l, ai_l, z_l, x_l, y_l, u_l, v_l = [], [], [], [], [], [], []
     for c0 in range(0, m, 256):
         cc, rr = C[c0:c0 + 256], R[c0:c0 + 256]
         lo, hi = cc.min(axis=0) - max_depth_m, cc.max(axis=0) + max_depth_m
@@ -134,12 +136,20 @@ def make_world(*, rows: int = 3, trees_per_row: int = 8, apples_per_tree: float 
         fi_l.append(f + c0)
         ai_l.append(cand[a])
         z_l.append(zc[f, a])
+        x_l.append(pc[..., 0][f, a])
+        y_l.append(pc[..., 1][f, a])
         u_l.append(u[f, a])
         v_l.append(v[f, a])
     fi, ai = np.concatenate(fi_l), np.concatenate(ai_l)
     z_obs, u_all, v_all = np.concatenate(z_l), np.concatenate(u_l), np.concatenate(v_l)
-    w_px = 2.0 * radius[ai] * FX / z_obs + box_sigma_px * rng.standard_normal(len(fi))
-    h_px = 2.0 * radius[ai] * FY / z_obs + box_sigma_px * rng.standard_normal(len(fi))
+    x_obs, y_obs = np.concatenate(x_l), np.concatenate(y_l)
+    # the box of a sphere's silhouette (exact perspective: wider than 2 r f / z away from the optical axis)
+    w_px = silhouette_extent(radius[ai], x_obs, z_obs, FX) + box_sigma_px * rng.standard_normal(len(fi))
+    h_px = silhouette_extent(radius[ai], y_obs, z_obs, FY) + box_sigma_px * rng.standard_normal(len(fi))
+    # a box the image border cuts is not the fruit's box: like a real detector's, those views are not kept
+    inside = ((u_all - w_px / 2 >= 3) & (u_all + w_px / 2 <= W - 3) & (v_all - h_px / 2 >= 3)
+              & (v_all + h_px / 2 <= H - 3))
+    fi, ai, w_px, h_px, u_all, v_all = fi[inside], ai[inside], w_px[inside], h_px[inside], u_all[inside], v_all[inside]
     seen = np.bincount(ai, minlength=n)
     keep_apple = seen >= 5
     ok = keep_apple[ai]
@@ -232,12 +242,14 @@ def test_world_boxes_are_the_projected_spheres():
     obs = w.observations
     lm = w.landmarks_refined
     assert obs.num_rows > 0 and lm.num_rows > 0
-    # every kept apple is seen at least 5 times, and boxes shrink with depth as 2 r f / z
     tid = obs.column("track_id").to_numpy()
     assert np.bincount(np.unique(tid, return_inverse=True)[1]).min() >= 5
-    wpx = obs.column("w_px").to_numpy()
-    hpx = obs.column("h_px").to_numpy()
-    np.testing.assert_allclose(wpx / hpx, FX / FY, rtol=1e-5)
+    # an apple at the image centre shows a box of 2 r f / sqrt(z^2 - r^2), the on-axis silhouette
+    r, z = 0.04, 2.0
+    assert silhouette_extent(r, 0.0, z, FX) == pytest.approx(2 * r * FX / np.sqrt(z * z - r * r), rel=1e-12)
+    # ... and off-axis the silhouette is stretched by sqrt(x^2 + z^2) / z to first order in r / z
+    x = z  # 45 degrees
+    assert silhouette_extent(r, x, z, FX) == pytest.approx(2 * r * FX / z * np.sqrt(2), rel=(r / z) ** 2 * 2)
 
 
 def test_world_is_deterministic_for_a_seed():

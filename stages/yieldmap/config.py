@@ -117,6 +117,13 @@ class SizeConfig(StageConfig):
     """which observations may size an apple: RANSAC inliers of its triangulation, or all of them"""
     min_depth_m: float = Field(0.05, gt=0)
     """views where the apple is closer than this to the camera plane are not used for size [m]"""
+    model: Literal["perspective", "paper"] = "perspective"
+    """per-view size model: ``perspective`` inverts the exact silhouette of a sphere seen off the optical axis;
+    ``paper`` is eq. 32-33, ``D = w z / fx``, its on-axis limit (it over-sizes fruit away from the image centre:
+    by 10 % at 25 deg and 35 % at 45 deg off-axis)"""
+    border_px: float | None = Field(2.0, ge=0)
+    """views whose box comes within this distance of the image border are not used for size: the border cuts
+    the fruit [px]; unset: every view counts"""
 
 
 class EvaluationConfig(StageConfig):

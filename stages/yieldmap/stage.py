@@ -78,21 +78,24 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     # ---- size and mass
     sc, uc, dc = config.size, config.uncertainty, config.density
     views = size_views(ids, xyz, observations, poses_refined, top=sc.top_views, inliers_only=sc.views == "inliers",
-                       min_depth_m=sc.min_depth_m, rank_by=sc.rank_by)
-    radius = apple_radius(views, intr.fx, intr.fy)
+                       min_depth_m=sc.min_depth_m, rank_by=sc.rank_by,
+                       image_size=None if sc.border_px is None else (intr.width, intr.height),
+                       border_px=sc.border_px or 0.0)
+    radius = apple_radius(views, intr.fx, intr.fy, sc.model)
     measured = np.isfinite(radius)
     if n and not measured.any():
         raise StageError(f"yield: none of the {n} landmarks has a usable size view (an observation with a box, a "
                          f"refined pose and depth >= {sc.min_depth_m} m)")
     radius_nom = np.where(measured, radius, np.median(radius[measured]) if measured.any() else np.nan)
     sigma_src = "config" if uc.box_sigma_px is not None else "estimated"
-    sigma = float(uc.box_sigma_px) if uc.box_sigma_px is not None else box_sigma(views, radius, intr.fx, intr.fy)
+    sigma = float(uc.box_sigma_px) if uc.box_sigma_px is not None else box_sigma(views, radius, intr.fx, intr.fy,
+                                                                                  model=sc.model)
     factors, n_bad_cov = covariance_factors(cov)
     if n_bad_cov:
         log.warning("yield: %d landmark covariance(s) are not finite; their position uncertainty is ignored",
                     n_bad_cov)
     d_sd = depth_sigma(views, factors)
-    draws = draw_volumes(views, factors, radius, intr.fx, intr.fy, sigma, uc.samples, uc.seed) if n else None
+    draws = draw_volumes(views, factors, radius, intr.fx, intr.fy, sigma, uc.samples, uc.seed, sc.model) if n else None
     volume = sphere_volume(radius_nom) if n else np.zeros(0)
     vdraws = draws.volume_m3 if draws is not None else np.zeros((0, uc.samples))
     rho = reference_density(dc.reference_diameter_m, dc.reference_mass_kg)

@@ -3,8 +3,8 @@
 Method. For every apple ``k`` and draw ``s`` (``S`` draws, seeded):
 
 1. the landmark is displaced by ``dX ~ N(0, Sigma_k)`` (its marginal covariance
-   after refinement), which moves the depth of *all* its size views together:
-   ``z_i' = z_i + a_i . dX`` (``a_i`` the optical axis of view ``i``), so depth
+   after refinement), which moves the landmark in *all* its size views together:
+   ``p_i' = p_i + R_i^T dX`` (``R_i`` the camera-to-ENU rotation of view ``i``), so depth
    errors are correlated across views, as they are in reality;
 2. every box width and height gets independent noise ``N(0, sigma_box^2)``
    (``sigma_box`` configured, or estimated from the data by
@@ -73,7 +73,7 @@ def depth_sigma(views: SizeViews, factors: np.ndarray) -> np.ndarray:
 
 
 def draw_volumes(views: SizeViews, factors: np.ndarray, radius_m: np.ndarray, fx: float, fy: float,
-                 box_sigma_px: float, samples: int, seed: int) -> VolumeDraws:
+                 box_sigma_px: float, samples: int, seed: int, model: str = "perspective") -> VolumeDraws:
     """Monte Carlo draws of radius [m] and volume [m^3] per apple, shape ``(N, samples)``."""
     rng = np.random.default_rng(seed)
     n, top = views.valid.shape
@@ -84,11 +84,12 @@ def draw_volumes(views: SizeViews, factors: np.ndarray, radius_m: np.ndarray, fx
             m = min(chunk, samples - s0)
             eps = rng.standard_normal((m, n, 3))
             dx = np.einsum("njk,mnk->mnj", factors, eps)
-            z = views.depth_m[None] + np.einsum("ntj,mnj->mnt", views.axis, dx)
+            cam = views.cam_m[None] + np.einsum("ntij,mnj->mnti", views.rot, dx)
             w = views.w_px[None] + box_sigma_px * rng.standard_normal((m, n, top))
             h = views.h_px[None] + box_sigma_px * rng.standard_normal((m, n, top))
-            ok = views.valid[None] & (z > 0)
-            r = masked_median(view_radius(np.maximum(w, 0.0), np.maximum(h, 0.0), z, fx, fy), ok)
+            ok = views.valid[None] & (cam[..., 2] > 0)
+            cam = np.where(ok[..., None], cam, 1.0)
+            r = masked_median(view_radius(np.maximum(w, 0.0), np.maximum(h, 0.0), cam, fx, fy, model), ok)
             r_draws[:, s0:s0 + m] = r.T
     measured = np.isfinite(radius_m)
     missing = ~np.isfinite(r_draws) & measured[:, None]
