@@ -20,3 +20,9 @@ track:
   points:
     # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps
     query_interval_frames: 4
+refine:
+  # the paper's 5 cm landmark prior holds each landmark at its DLT point, which was triangulated through the
+  # drifting fused poses, and so holds the drift itself in place: on the twin it leaves the pose error
+  # unchanged (0.276 -> 0.287 m RMSE with ground-truth tracks); at 1 m the reprojection factors correct it
+  # (0.276 -> 0.134 m, 3.17 -> 1.79 deg). See the closing notes of issue 5.
+  landmark_prior_sigma_m: 1.0
