@@ -77,15 +77,21 @@ class Collector:
         return st
 
     # -- streamed roles -------------------------------------------------
+    def _in_order(self, role: str, stamp_ns: int, last: int | None) -> bool:
+        """Count a streamed message; False (and counted as dropped) when its stamp does not increase."""
+        st = self.stats[role]
+        st.count += 1
+        if last is not None and stamp_ns <= last:
+            st.drop("duplicate_stamp" if stamp_ns == last else "out_of_order_stamp")
+            return False
+        st.stamps.append(stamp_ns)
+        return True
+
     def add_frame(self, stamp_ns: int, encoding: str, width: int, height: int, image: bytes | None,
                   path: str | None = None) -> Iterator[tuple[str, pa.Table]]:
-        st = self.stats["image"]
-        st.count += 1
-        if self._last_frame_stamp is not None and stamp_ns <= self._last_frame_stamp:
-            st.drop("duplicate_stamp" if stamp_ns == self._last_frame_stamp else "out_of_order_stamp")
+        if not self._in_order("image", stamp_ns, self._last_frame_stamp):
             return
         self._last_frame_stamp = stamp_ns
-        st.stamps.append(stamp_ns)
         self._frames.append({"frame_id": len(self._frame_stamps), "stamp_ns": stamp_ns, "encoding": encoding,
                              "width_px": width, "height_px": height, "image": image, "path": path})
         self._frame_stamps.append(stamp_ns)
@@ -99,13 +105,9 @@ class Collector:
             yield "frames", sensors.FRAMES.table(cols, where="ingest frames")
 
     def add_scan(self, stamp_ns: int, xyz: np.ndarray, intensity: np.ndarray) -> Iterator[tuple[str, pa.Table]]:
-        st = self.stats["lidar"]
-        st.count += 1
-        if self._last_scan_stamp is not None and stamp_ns <= self._last_scan_stamp:
-            st.drop("duplicate_stamp" if stamp_ns == self._last_scan_stamp else "out_of_order_stamp")
+        if not self._in_order("lidar", stamp_ns, self._last_scan_stamp):
             return
         self._last_scan_stamp = stamp_ns
-        st.stamps.append(stamp_ns)
         self._scans.append((stamp_ns, xyz, intensity))
         if len(self._scans) >= self.config.scans_per_row_group:
             yield from self._flush_scans()

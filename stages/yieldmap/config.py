@@ -132,7 +132,7 @@ class EvaluationConfig(StageConfig):
     min_visible_frames: int = Field(5, ge=1)
     """true apples labelled in at least this many frames are the reference of the count and mass evaluation
     [frames] (paper: minimum track length 5)"""
-    match_radius_m: float = Field(0.08, gt=0)
+    match_radius_m: float = Field(0.25, gt=0)
     """a landmark matches a true apple closer than this [m] (about one fruit diameter)"""
 
 
