@@ -56,9 +56,20 @@ def test_every_apple_keeps_one_identity(tmp_path, seed):
 def test_tracks_start_only_at_query_frames_and_duplicates_are_suppressed():
     w = make_world(n_frames=35, seed=3)
     det = detections_table(w, miss=0.3, seed=4)
-    rows = run_tracker(w, det)
+    rows = run_tracker(w, det, isolated_birth_px=0.0)
     first = {t: rows.frame_id[rows.track_id == t].min() for t in np.unique(rows.track_id)}
     assert all(f % 10 == 0 for f in first.values()), first
+    # between queries only a detection far from every live track starts one: apples entering the view
+    rows = run_tracker(w, det)
+    radius = PointsConfig().isolated_birth_px * w.K.width / TrackConfig().reference_width_px
+    first = {t: rows.frame_id[rows.track_id == t].min() for t in np.unique(rows.track_id)}
+    late = {t: f for t, f in first.items() if f % 10}
+    assert late, "the scenario must have apples that appear between query frames"
+    for t, f in late.items():
+        born = rows.uv[(rows.track_id == t) & (rows.frame_id == f)][0]
+        others = rows.uv[(rows.frame_id == f) & (rows.track_id != t) & np.isin(rows.track_id, [
+            k for k, g in first.items() if g < f])]
+        assert (np.linalg.norm(others - born, axis=1) > radius - 2.0).all(), (t, f)
     # a second, shifted box of the same apple at a query frame: within 17 px it is a duplicate
     w1 = make_world(n_frames=12, n_apples=1, n_leaves=0, seed=5, apples=np.array([[0.2, 1.4, 1.5]]))
     for shift, tracks_expected in ((10.0, 1), (25.0, 2)):

@@ -27,8 +27,61 @@ def assign(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np.ndarray, n
     return pairs, un_r, un_c
 
 
+def cascade_assign(cost: np.ndarray, max_cost: float, level: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`assign` level by level: rows of the lowest ``level (n,)`` choose among all columns first, each
+    next level among the columns still free (DeepSORT's matching cascade).
+
+    A track's predicted position grows less certain with every frame since its last detection, and a
+    minimum-cost matching then lets an uncertain track take a detection that a fresher neighbour explains
+    better (the pair of costs sums lower after the swap). With ``level`` = frames since the last detection,
+    the freshest tracks are served first. Returns ``(pairs (k, 2), unmatched_rows, unmatched_cols)`` as
+    :func:`assign`, pairs sorted by row.
+    """
+    cost = np.asarray(cost, np.float64)
+    n, m = cost.shape
+    level = np.asarray(level).reshape(n)
+    free = np.ones(m, bool)
+    found = []
+    for lv in np.unique(level):
+        rows, cols = np.flatnonzero(level == lv), np.flatnonzero(free)
+        if not len(cols):
+            break
+        pairs, _, _ = assign(cost[np.ix_(rows, cols)], max_cost)
+        if len(pairs):
+            found.append(np.stack([rows[pairs[:, 0]], cols[pairs[:, 1]]], axis=1))
+            free[cols[pairs[:, 1]]] = False
+    pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)
+    pairs = pairs[np.argsort(pairs[:, 0], kind="stable")].astype(np.int64)
+    return pairs, np.setdiff1d(np.arange(n), pairs[:, 0]), np.flatnonzero(free)
+
+
 def pairwise_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Euclidean distances ``(n, m)`` between points ``a (n, 2)`` and ``b (m, 2)``."""
     a = np.asarray(a, np.float64).reshape(-1, 2)
     b = np.asarray(b, np.float64).reshape(-1, 2)
     return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))
+
+
+def segment_distance(centre: np.ndarray, spread: np.ndarray, points: np.ndarray, radius: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances ``(n, m)`` [px] from ``points (m, 2)`` to ``n`` uncertain positions, and for each pair the
+    most plausible position ``(n, m, 2)``.
+
+    Position ``i`` is ``centre[i]`` give or take ``radius`` in every direction and, in addition, anywhere
+    along ``centre[i] +- spread[i]`` (a depth uncertainty moves an expected apple along the image
+    motion). The distance is the Mahalanobis distance under the covariance ``radius^2 I + s s^T``,
+    times ``radius`` so it reads in pixels: ``d^2 = |e|^2 - (e.s)^2 / (radius^2 + |s|^2)`` for the offset
+    ``e``. Across ``s`` it is the plain distance, along it an offset of ``|s|`` counts as about
+    ``radius``; with ``s = 0`` it is the Euclidean distance, so a gate at ``radius`` is the usual one. The
+    most plausible position is the point of the segment nearest the offset's projection.
+    """
+    centre = np.asarray(centre, np.float64).reshape(-1, 2)
+    spread = np.asarray(spread, np.float64).reshape(-1, 2)
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    e = points[None, :, :] - centre[:, None, :]
+    ss = (spread ** 2).sum(-1)[:, None]
+    es = np.einsum("nmk,nk->nm", e, spread)
+    d2 = (e ** 2).sum(-1) - es ** 2 / (radius ** 2 + ss)
+    t = np.clip(es / np.maximum(ss, 1e-12), -1.0, 1.0) * (ss > 0)
+    nearest = centre[:, None, :] + t[..., None] * spread[:, None, :]
+    return np.sqrt(np.maximum(d2, 0.0)), nearest

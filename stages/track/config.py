@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -30,9 +30,21 @@ class MotionPriorConfig(StageConfig):
     max_depth_m: float = Field(5.0, gt=0)
     """triangulated depths are clamped to at most this [m] (the paper's maximum camera-fruit distance)"""
     min_consensus_tracks: int = Field(3, ge=1)
-    """a frame's pose error (and camera vibration) is measured as the median offset between the flow
-    and the step over the followed tracks, and corrects every anchor, when at least this many tracks are
-    followed (fewer: no correction) [tracks]"""
+    """a frame's pose error (and camera vibration) is measured from the offsets between the flow and the
+    step over the followed tracks (see ``consensus``), and corrects every anchor, when at least this many
+    tracks are followed (fewer: no correction) [tracks]"""
+    coast_depth_error: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = (0.1, 0.3)
+    """relative error of a track's depth allowed for while it coasts, (depth triangulated from its own
+    rays, initial depth) [1]: the anchor is uncertain along the image motion by the displacement that
+    this error would have added up to since the last detection, and detections are matched within the
+    match radius of that segment. 0.1: the running triangulation under fused poses with centimetre
+    frame-to-frame jitter; 0.3: apples hang across the canopy's depth, not at the row distance (0, 0:
+    the anchor is a point)"""
+    consensus: Literal["depth", "shift"] = "depth"
+    """how the frame's pose error is measured from the followed tracks: 'depth' fits the offsets between
+    flow and pose step as a shift plus a term in inverse depth (a rotation error moves every apple alike,
+    a translation error moves a near apple more than a far one); 'shift': their median, one shift for
+    every track"""
     gate_px: float = Field(34.0, gt=0)
     """a flow that takes a track further than this from its anchor (the expected position) is rejected
     [px at the reference width]: it follows an occluding leaf or a neighbour (the match radius)"""
@@ -43,11 +55,24 @@ class PointsConfig(StageConfig):
 
     query_interval_frames: int = Field(10, ge=1)
     """new queries (track births) from the detections of every n-th frame [frames] (paper: 10)"""
+    isolated_birth_px: float = Field(100.0, ge=0)
+    """between query frames, a detection farther than this from every live track's expected position
+    (its coasting segment) starts a track at once instead of waiting for the next query [px at the
+    reference width] (about two apple widths at the paper's 1920 px: no drifted track can explain it;
+    0: births at query frames only, the paper's protocol). The periodic queries bound CoTracker3's cost;
+    with Lucas-Kanade a late birth only loses the apple's first frames, and a partly hidden apple
+    detected in a few frames between queries, all of them"""
     min_query_score: float = Field(0.55, ge=0, le=1)
     """detections below this score never start a track (paper: 0.55)"""
     duplicate_radius_px: float = Field(17.0, gt=0)
     """a query within this distance of an existing track's centre is a duplicate [px at the reference width]
     (paper: 17 px)"""
+    fold_separation_m: float = Field(0.08, ge=0)
+    """two visible tracks whose centres stay within the duplicate radius while the camera moves far enough
+    across their viewing ray that two apples this far apart in depth would have parted by the radius
+    follow one apple: the younger is folded into the older and its rows relabelled [m] (default: one
+    fruit diameter, the paper's 8 cm reference fruit, i.e. two touching apples one behind the other;
+    0: never fold). Needs poses: the baseline is the fused poses' translation"""
     visibility_threshold: float = Field(0.6, ge=0, le=1)
     """a track is visible in a frame when its visibility score reaches this (paper: 0.6)"""
     fb_sigma_px: float = Field(1.0, gt=0)
@@ -61,6 +86,11 @@ class PointsConfig(StageConfig):
     """a detection refreshes a track only if its box overlaps the track's box (at the tracked centre) by
     at least this IoU: a neighbouring apple's box overlaps far less than the apple's own (0: the
     distance alone decides)"""
+    match_cascade: bool = True
+    """detections are offered to the tracks in order of frames since their last detection, freshest first
+    (DeepSORT's matching cascade): a coasting track, whose expected position is the least certain, only
+    takes a detection that no recently detected track explains; False: one minimum-distance matching over
+    all tracks, which lets a coasting track swap apples with a detected neighbour"""
     point_offset: float = Field(0.5, ge=0, le=0.9)
     """the four points around the centre sit at this fraction of the box half-size along each diagonal
     (0.5: inside the inscribed disc of a round fruit) [fraction of the box half-size]"""

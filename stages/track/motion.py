@@ -136,6 +136,19 @@ class RayTriangulator:
         self.first[idx[new]] = d[new]
         self.cos_parallax[idx] = np.minimum(self.cos_parallax[idx], np.einsum("ij,ij->i", self.first[idx], d))
 
+    def fold(self, keep: np.ndarray, gone: np.ndarray) -> None:
+        """Add the rays of tracks ``gone`` to tracks ``keep`` (index arrays of equal length): the sums
+        add up; the parallax becomes the widest of either track's own and the angle between their
+        first rays (a lower bound of the union's, kept cheap)."""
+        keep, gone = np.asarray(keep, np.int64), np.asarray(gone, np.int64)
+        self.A[keep] += self.A[gone]
+        self.b[keep] += self.b[gone]
+        fk, fg = self.first[keep], self.first[gone]
+        both = ~np.isnan(fk[:, 0]) & ~np.isnan(fg[:, 0])
+        cross = np.where(both, np.einsum("ij,ij->i", np.nan_to_num(fk), np.nan_to_num(fg)), 1.0)
+        self.cos_parallax[keep] = np.minimum.reduce([self.cos_parallax[keep], self.cos_parallax[gone], cross])
+        self.first[keep] = np.where(np.isnan(fk[:, :1]), fg, fk)
+
     def points(self, min_parallax_deg: float) -> tuple[np.ndarray, np.ndarray]:
         """Triangulated points ``(n, 3)`` [m, ENU] and whether each is usable (parallax reached)."""
         ok = self.cos_parallax <= np.cos(np.radians(min_parallax_deg))

@@ -7,10 +7,17 @@ forward-backward error ``e`` (0 when the flow fails or leaves the image); a trac
 is visible when the mean over its points reaches the visibility threshold and its
 flow centre stays within the prior's gate of where its apple is expected.
 Detections refresh boxes: each frame they are matched one-to-one to track centres
-(followed or expected) within the match radius. Every query interval, unmatched
-detections above the query score that are not within the duplicate radius of a
-live track start new tracks. Tracks that are not seen coast on the expected
-position until a detection picks them up again or they stay lost too long.
+(followed or expected) within the match radius, the most recently detected tracks
+first (a matching cascade). A track that coasts on its expected position is
+uncertain along the image motion by what an error of its depth adds up to since
+its last detection, and the match radius is measured from that segment. Every
+query interval, unmatched detections above the query score that are not within
+the duplicate radius of a live track start new tracks; between queries, so does a
+detection that lies far from every live track's expected position. Tracks that are not seen
+coast on the expected position until a detection picks them up again or they stay
+lost too long. Two tracks that stay within the duplicate radius of each other
+while the camera moves far enough to part two distinct apples are one apple: the
+younger is folded into the older (:mod:`stages.track.duplicates`).
 """
 
 from __future__ import annotations
@@ -20,11 +27,12 @@ from typing import ClassVar
 import numpy as np
 
 from schemas.types import Intrinsics
-from stages.track.assign import assign, pairwise_distance
+from stages.track.assign import assign, cascade_assign, pairwise_distance, segment_distance
 from stages.track.base import FrameInput
-from stages.track.boxes import centres, from_centre, iou_matrix, sizes
+from stages.track.boxes import centres, from_centre, paired_iou, sizes
 from stages.track.config import MotionPriorConfig, PointsConfig
-from stages.track.prior import MotionPrior
+from stages.track.duplicates import DuplicateWatch, fold_merged
+from stages.track.prior import MotionPrior, frame_consensus
 from stages.track.rows import RowBuffer, TrackRows
 
 
@@ -44,6 +52,7 @@ class PointTracker:
         # centre, then the four diagonal points, in units of the box half-size
         self.duplicate_radius = config.duplicate_radius_px * px_scale
         self.match_radius = config.match_radius_px * px_scale
+        self.isolated_radius = config.isolated_birth_px * px_scale
         self.gate = prior.gate_px * px_scale
         self.pattern = np.array([[0, 0], [-o, -o], [o, -o], [-o, o], [o, o]], np.float64)
         self.prior = MotionPrior(prior, K)
@@ -60,8 +69,11 @@ class PointTracker:
         self.prev_frame: int | None = None
         self.prev_pose = None
         self.buf = RowBuffer()
-        # counts: points followed by flow, track flows rejected by the prior's gate
-        self.stats = {"flow_points": 0, "flow_rejected_by_prior": 0}
+        self.watch = DuplicateWatch(self.duplicate_radius, K.fx, config.fold_separation_m)
+        self.merged: dict[int, int] = {}
+        """younger track id -> the older id it was folded into (its rows are relabelled in :meth:`rows`)"""
+        # counts: points followed by flow, track flows rejected by the prior's gate, duplicate tracks folded
+        self.stats = {"flow_points": 0, "flow_rejected_by_prior": 0, "duplicates_folded": 0}
 
     # ------------------------------------------------------------------ helpers
     def _pattern(self, centre: np.ndarray, size: np.ndarray) -> np.ndarray:
@@ -122,6 +134,7 @@ class PointTracker:
         stepped, informed, depth_b = self.prior.step(
             np.concatenate([self.pts, self.prior.anchor[:, None, :]], axis=1), self.prev_pose, frame.pose, dt)
         guess, anchor = stepped[:, :k], stepped[:, k]
+        spread_end = self.prior.step_spread(self.prev_pose, frame.pose)
         informed &= np.isfinite(anchor).all(axis=1)
         old_centre = self.centre.copy()
         visible = np.zeros(n, bool)
@@ -136,11 +149,20 @@ class PointTracker:
             flow_c = np.full((len(fi), 2), np.nan)
             # a visible track has at least one good point (its mean score reached the threshold)
             flow_c[vis] = old_centre[fi[vis]] + _median_of_good(new[vis] - self.pts[fi[vis]], good[vis])
-            # this frame's pose error (and camera vibration) moves every apple alike: the median offset
-            # between flow and step over the followed tracks measures it, and corrects every anchor
+            # this frame's pose error (and camera vibration) moves every apple alike, or by the inverse of its
+            # depth: the offsets between flow and step over the followed tracks measure it, and correct
+            # every anchor
             use = vis & informed[fi]
-            if use.sum() >= self.prior.cfg.min_consensus_tracks:
-                anchor = anchor + np.median(flow_c[use] - guess[fi[use], 0], axis=0)
+            pc = self.prior.cfg
+            if use.sum() >= pc.min_consensus_tracks:
+                off = flow_c[use] - guess[fi[use], 0]
+                if pc.consensus == "depth":
+                    shift, trans = frame_consensus(off, depth_b[fi[use]], pc.min_consensus_tracks)
+                else:
+                    shift, trans = np.median(off, axis=0), np.zeros(2)
+                z = np.where(np.isfinite(depth_b), depth_b, self.prior.depth)
+                anchor = anchor + shift + trans / z[:, None]
+                spread_end = spread_end + shift + trans / z[:, None]
             # the anchor gates the flow: a flow that strayed from it follows something else
             strayed = use & (np.linalg.norm(flow_c - anchor[fi], axis=1) > self.gate)
             self.stats["flow_rejected_by_prior"] += int(strayed.sum())
@@ -158,11 +180,27 @@ class PointTracker:
         boxes = np.asarray(frame.boxes, np.float64).reshape(-1, 4)
         scores = np.asarray(frame.scores, np.float64).reshape(-1)
         det_c = centres(boxes)
-        cost = pairwise_distance(centre, det_c)
+        # a coasting track's apple lies on a segment along the image motion (its depth is uncertain); a
+        # track the flow followed this frame is where the flow put it
+        followed = np.zeros(n, bool)
+        if len(fi):
+            followed[fi[ok]] = True
+        spread = np.where((informed & ~followed)[:, None], spread_end - anchor, 0.0) if n else np.zeros((0, 2))
+        spread = np.where(np.isfinite(spread), spread, 0.0)
+        cost, nearest = segment_distance(centre, spread, det_c, self.match_radius)
+        # a detection near no live track's expected position is a new apple whatever the frame
+        isolated = ~(cost <= self.isolated_radius).any(axis=0) if n else np.ones(len(det_c), bool)
         if cfg.match_min_iou > 0:
-            # a neighbouring apple's box overlaps a track's box far less than the apple's own box does
-            cost[iou_matrix(from_centre(centre, self.size), boxes) < cfg.match_min_iou] = np.inf
-        pairs, _, un_det = assign(cost, self.match_radius)
+            # a neighbouring apple's box overlaps a track's box far less than the apple's own box does (the
+            # track's box at its most plausible place on the segment)
+            n_det = len(det_c)
+            tb = from_centre(nearest.reshape(-1, 2), np.repeat(self.size, n_det, axis=0))
+            db = np.tile(boxes, (n, 1))
+            cost[paired_iou(tb, db).reshape(n, n_det) < cfg.match_min_iou] = np.inf
+        if cfg.match_cascade:
+            pairs, _, un_det = cascade_assign(cost, self.match_radius, self.undetected)
+        else:
+            pairs, _, un_det = assign(cost, self.match_radius)
         detected = np.zeros(n, bool)
         det_score = np.full(n, np.nan)
         if len(pairs):
@@ -178,7 +216,8 @@ class PointTracker:
         self.lost = np.where(visible, 0, self.lost + 1)
 
         # 4. the prior learns from this frame's detections
-        self.prior.advance(depth_b, np.where(informed[:, None], anchor, centre) if n else np.zeros((0, 2)))
+        self.prior.advance(depth_b, np.where(informed[:, None], anchor, centre) if n else np.zeros((0, 2)),
+                           np.where(informed[:, None], spread_end, np.nan) if n else None)
         if len(pairs):
             self.prior.detected(ti, centre[ti], fid, frame.pose)
 
@@ -190,8 +229,18 @@ class PointTracker:
         self._set_state(alive, centre, pts, visible)
         detected, det_score = detected[alive], det_score[alive]
 
-        # 6. queries: new tracks from unmatched detections, every query interval
-        if self.prev_frame is None or fid % cfg.query_interval_frames == 0:
+        # 6. two tracks that have stayed together longer than two apples could become one: the older
+        pairs_dup = self.watch.update(self.ids, self.centre, self.visible, self.prior.depth,
+                                      _lateral_baseline(self.prev_pose, frame.pose))
+        if pairs_dup:
+            detected, det_score = self._fold(np.array(pairs_dup, np.int64), detected, det_score, frame.pose)
+
+        # 7. queries: new tracks from unmatched detections, every query interval; between queries only from
+        # detections that no live track can explain
+        query = self.prev_frame is None or fid % cfg.query_interval_frames == 0
+        if not query:
+            un_det = un_det[isolated[un_det]] if self.isolated_radius > 0 else un_det[:0]
+        if len(un_det):
             sel = self._births(boxes[un_det], scores[un_det])
             if len(sel):
                 new = np.arange(len(self.ids) - len(sel), len(self.ids))
@@ -214,6 +263,28 @@ class PointTracker:
         self.pts, self.visible = pts[alive], visible[alive]
         self.lost, self.undetected = self.lost[alive], self.undetected[alive]
         self.prior.keep(alive)
+
+    def _fold(self, pairs: np.ndarray, detected: np.ndarray, det_score: np.ndarray, pose
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Fold track ``pairs[:, 1]`` into track ``pairs[:, 0]`` (indices, disjoint); returns the frame's
+        detected flags and scores of the remaining tracks. The survivor keeps its identity and takes
+        the other's box when only the other was refreshed by a detection this frame."""
+        keep, gone = pairs[:, 0], pairs[:, 1]
+        take = detected[gone] & ~detected[keep]
+        k, g = keep[take], gone[take]
+        self.centre[k], self.size[k], self.pts[k] = self.centre[g], self.size[g], self.pts[g]
+        detected[k], det_score[k] = True, det_score[g]
+        self.visible[keep] |= self.visible[gone]
+        self.lost[keep] = np.minimum(self.lost[keep], self.lost[gone])
+        self.undetected[keep] = np.minimum(self.undetected[keep], self.undetected[gone])
+        self.prior.fold(keep, gone, pose)
+        for y, o in zip(self.ids[gone].tolist(), self.ids[keep].tolist()):
+            self.merged[y] = o
+        self.stats["duplicates_folded"] += len(gone)
+        alive = np.ones(len(self.ids), bool)
+        alive[gone] = False
+        self._set_state(alive, self.centre, self.pts, self.visible)
+        return detected[alive], det_score[alive]
 
     def _births(self, boxes: np.ndarray, scores: np.ndarray) -> np.ndarray:
         """Start tracks from the query detections that duplicate no live track; returns their indices."""
@@ -248,7 +319,16 @@ class PointTracker:
         return sel
 
     def rows(self) -> TrackRows:
-        return self.buf.rows()
+        """Every emitted row, folded duplicates relabelled to the track they joined."""
+        return fold_merged(self.buf.rows(), self.merged)
+
+
+def _lateral_baseline(pose_a, pose_b) -> float:
+    """Camera translation across the optical axis of ``pose_b`` between two frames [m] (0 without both)."""
+    if pose_a is None or pose_b is None:
+        return 0.0
+    d = (np.asarray(pose_b.c) - np.asarray(pose_a.c)) @ np.asarray(pose_b.R)
+    return float(np.hypot(d[0], d[1]))
 
 
 def _median_of_good(disp: np.ndarray, good: np.ndarray) -> np.ndarray:

@@ -11,9 +11,18 @@ Each track also carries an *anchor*: where its apple is expected in the current
 frame, set by its last detection and moved by the step every frame since — never
 by the flow, so a flow that drifts onto a leaf sliding over the apple strays from
 it. The tracker corrects the step of every anchor by the frame's consensus
-(the median offset between the flow and the step over the tracks it follows):
-the fused poses' frame-to-frame error and the camera's own vibration move all
-apples alike, and the consensus measures exactly that.
+(:func:`frame_consensus`: the offsets between the flow and the step over the
+tracks it follows, fitted as a shift plus a term in inverse depth): the fused
+poses' frame-to-frame error and the camera's own vibration move all apples alike
+(rotation) or by the inverse of their depth (translation), and the consensus
+measures exactly that.
+
+The anchor is only as good as the track's depth: a depth error adds up, frame by
+frame, to an error along the image motion. Each anchor therefore carries a
+*spread*, the displacement that a relative depth error of ``coast_depth_error``
+would have added up to since the last detection (stepped alongside the anchor);
+the tracker measures match distances from that segment rather than from the
+anchor point (:func:`stages.track.assign.segment_distance`).
 
 Only detection-refreshed observations update the anchor, the triangulation and
 the velocity, so flow drift never leaks into them.
@@ -28,6 +37,51 @@ from stages.track.config import MotionPriorConfig
 from stages.track.motion import CameraPose, RayTriangulator, backproject, depth_of, project, world_rays
 
 
+def frame_consensus(offset: np.ndarray, depth: np.ndarray, min_tracks: int,
+                    iterations: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """This frame's pose error in the image, ``(shift (2,), trans (2,))``: a point at depth ``z`` [m] is
+    displaced by ``shift + trans / z`` [px] from where the fused poses put it.
+
+    ``offset (m, 2)`` [px] is the flow minus the pose step of each followed track, ``depth (m,)`` [m] its
+    depth. A small rotation error of the camera shifts every apple alike, a small translation error
+    ``dt`` by ``f dt / z``: the offsets are fitted as ``shift + trans / z`` per image axis by
+    iteratively reweighted least squares (Tukey's biweight), so that a near apple takes the larger share
+    of a translation jitter and flows that follow leaves drop out.
+    With fewer than ``2 * min_tracks`` tracks of finite depth, or depths too alike to separate the two
+    terms (inverse depths within 5 % of their median), ``trans`` is 0 and ``shift`` the median offset.
+    """
+    offset = np.asarray(offset, np.float64).reshape(-1, 2)
+    depth = np.asarray(depth, np.float64).reshape(-1)
+    shift = np.median(offset, axis=0)
+    zero = np.zeros(2)
+    fin = np.isfinite(depth) & (depth > 0)
+    if fin.sum() < 2 * min_tracks:
+        return shift, zero
+    q = 1.0 / depth[fin]
+    r = offset[fin]
+    q0 = np.median(q)
+    x = q - q0
+    if np.median(np.abs(x)) < 0.05 * q0:
+        return shift, zero
+    X = np.stack([np.ones_like(x), x], axis=1)
+    coef = np.zeros((2, 2))
+    res = r - shift
+    for _ in range(iterations):
+        # Tukey biweights at 4.685 robust sigmas (MAD, at least half a pixel) of the last residuals, the
+        # first from the median shift: a flow dragged onto a leaf gets no weight
+        sigma = np.maximum(1.4826 * np.median(np.abs(res - np.median(res, axis=0)), axis=0), 0.5)
+        a = res / (4.685 * sigma)
+        w = np.where(np.abs(a) < 1.0, (1.0 - a ** 2) ** 2, 0.0)
+        for k in range(2):
+            sw = np.sqrt(w[:, k])
+            if (w[:, k] > 0).sum() < 2 * min_tracks:
+                return shift, zero
+            coef[:, k] = np.linalg.lstsq(X * sw[:, None], r[:, k] * sw, rcond=None)[0]
+        res = r - X @ coef
+    # a + b (1/z - q0) = (a - b q0) + b / z
+    return coef[0] - coef[1] * q0, coef[1]
+
+
 class MotionPrior:
     """Depth [m], triangulation, image velocity [px/frame] and anchor [px] of every live track."""
 
@@ -39,6 +93,7 @@ class MotionPrior:
         self.anchor = np.zeros((0, 2))
         self.last_uv = np.zeros((0, 2))
         self.last_frame = np.zeros(0, np.int64)
+        self.spread = np.zeros((0, 2))
         self.tri = RayTriangulator()
 
     def __len__(self) -> int:
@@ -51,12 +106,34 @@ class MotionPrior:
         self.anchor = np.concatenate([self.anchor, np.full((n, 2), np.nan)])
         self.last_uv = np.concatenate([self.last_uv, np.full((n, 2), np.nan)])
         self.last_frame = np.concatenate([self.last_frame, np.zeros(n, np.int64)])
+        self.spread = np.concatenate([self.spread, np.zeros((n, 2))])
         self.tri.extend(n)
 
     def keep(self, mask: np.ndarray) -> None:
         self.depth, self.vel, self.anchor = self.depth[mask], self.vel[mask], self.anchor[mask]
         self.last_uv, self.last_frame = self.last_uv[mask], self.last_frame[mask]
+        self.spread = self.spread[mask]
         self.tri.keep(mask)
+
+    def fold(self, keep: np.ndarray, gone: np.ndarray, pose: CameraPose | None) -> None:
+        """Tracks ``gone`` are the same apples as tracks ``keep`` (index arrays of equal length): each kept
+        track takes the other's rays into its triangulation (re-solved, and its depth with it, when the
+        union spans the minimum parallax and a pose is given), and its last detection when that is the
+        more recent. The folded tracks stay in the arrays until :meth:`keep` drops them."""
+        keep, gone = np.asarray(keep, np.int64), np.asarray(gone, np.int64)
+        if not len(keep):
+            return
+        newer = self.last_frame[gone] > self.last_frame[keep]
+        k, g = keep[newer], gone[newer]
+        self.vel[k], self.anchor[k], self.spread[k] = self.vel[g], self.anchor[g], self.spread[g]
+        self.last_uv[k], self.last_frame[k] = self.last_uv[g], self.last_frame[g]
+        self.tri.fold(keep, gone)
+        if pose is None or self.cfg.mode != "poses":
+            return
+        X, ok = self.tri.points(self.cfg.min_parallax_deg)
+        z = np.where(ok[keep], depth_of(pose, np.nan_to_num(X[keep])), np.nan)
+        good = ok[keep] & (z >= self.cfg.min_depth_m)
+        self.depth[keep[good]] = np.minimum(z[good], self.cfg.max_depth_m)
 
     def step(self, pts: np.ndarray, pose_a: CameraPose | None, pose_b: CameraPose | None,
              dt: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -86,11 +163,34 @@ class MotionPrior:
         informed[known] = True
         return pred, informed, depth_b
 
-    def advance(self, depth_b: np.ndarray, anchor: np.ndarray) -> None:
-        """Take this frame's stepped depths (NaN keeps the old value) and anchors ``(n, 2)`` [px]."""
+    def triangulated(self) -> np.ndarray:
+        """``(n,)``: the track's depth comes from its own rays (they span the minimum parallax)."""
+        return self.tri.cos_parallax <= np.cos(np.radians(self.cfg.min_parallax_deg))
+
+    def step_spread(self, pose_a: CameraPose | None, pose_b: CameraPose | None) -> np.ndarray:
+        """Where each anchor's uncertainty end (``anchor + spread`` of the previous frame) moves [px]:
+        stepped like the anchor but at the depth ``(1 + e)`` times the track's, ``e`` the relative depth
+        error allowed for (``coast_depth_error``, the untriangulated value until the rays span the
+        minimum parallax). NaN where the step carries no pose information."""
+        n = len(self.depth)
+        if n == 0 or self.cfg.mode != "poses" or pose_a is None or pose_b is None:
+            return np.full((n, 2), np.nan)
+        e = np.where(self.triangulated(), self.cfg.coast_depth_error[0], self.cfg.coast_depth_error[1])
+        X = backproject(self.K, pose_a, self.anchor + self.spread, self.depth * (1.0 + e))
+        uv, _ = project(self.K, pose_b, X)
+        return uv
+
+    def advance(self, depth_b: np.ndarray, anchor: np.ndarray, spread_end: np.ndarray | None = None) -> None:
+        """Take this frame's stepped depths (NaN keeps the old value), anchors ``(n, 2)`` [px] and the
+        anchors' uncertainty ends (``anchor + spread``; NaN or None: no spread)."""
         upd = np.isfinite(depth_b)
         self.depth[upd] = depth_b[upd]
         self.anchor = np.asarray(anchor, np.float64).copy()
+        if spread_end is None:
+            self.spread = np.zeros_like(self.anchor)
+        else:
+            sp = np.asarray(spread_end, np.float64) - self.anchor
+            self.spread = np.where(np.isfinite(sp), sp, 0.0)
 
     def detected(self, idx: np.ndarray, uv: np.ndarray, frame_id: int, pose: CameraPose | None) -> None:
         """Tracks ``idx`` were refreshed by detections centred at ``uv (m, 2)`` [px] in this frame.
@@ -110,6 +210,7 @@ class MotionPrior:
         self.last_uv[idx] = uv
         self.last_frame[idx] = frame_id
         self.anchor[idx] = uv
+        self.spread[idx] = 0.0
         if pose is None or self.cfg.mode != "poses":
             return
         self.tri.observe(idx, pose.c, world_rays(self.K, pose, uv))

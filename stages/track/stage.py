@@ -183,7 +183,8 @@ def _result_report(config, results, stitched, counts, rows: TrackRows, needs_ima
     undecodable = sorted({f for r in results for f in r.stats.get("undecodable", [])})
     frames = sum(r.stats["frames"] for r in results)
     n_tracks = int(len(np.unique(rows.track_id))) if len(rows) else 0
-    extra = {k: int(sum(r.stats.get(k, 0) for r in results)) for k in ("flow_points", "flow_rejected_by_prior")
+    extra = {k: int(sum(r.stats.get(k, 0) for r in results))
+             for k in ("flow_points", "flow_rejected_by_prior", "duplicates_folded")
              if any(k in r.stats for r in results)}
     return {
         "frames_decoded": (n_frames - len(undecodable)) if needs_images else 0,
