@@ -54,8 +54,9 @@ APPLES = TableSchema(
         Column("altitude_m", pa.float64(), "height above the WGS84 ellipsoid", unit="m", frame="wgs84"),
         Column("radius_mm", pa.float64(), "radius: median of D/2 over the largest-box views", unit="mm"),
         Column("radius_sd_mm", pa.float64(), "standard deviation of the radius (Monte Carlo)", unit="mm"),
-        Column("radius_source", pa.string(), "'measured' (from its views) or 'imputed' (no usable view: median of"
-               " the measured radii)"),
+        Column("radius_source", pa.string(), "'measured' (from its views), 'imputed' (no usable view) or "
+               "'implausible' (measured outside yield.size.plausible_radius_mm); imputed radii are the median of "
+               "the measured ones"),
         Column("n_size_views", pa.int32(), "views used for the radius (largest boxes with positive depth)"),
         Column("depth_m", pa.float64(), "median depth of the landmark in the size views' cameras (null: no size "
                "view, radius imputed)", unit="m", frame="camera", nullable=True),

@@ -68,8 +68,11 @@ class OrchardParams(SimModel):
     """canopy top above the ground [m]"""
     thickness_range_m: tuple[float, float] = (0.6, 0.8)
     """canopy thickness across the row at mid height, drawn per row from this range [m]"""
-    leaves_per_tree: int = Field(2400, ge=0)
-    """leaves of a nominal tree (each a flat kite-shaped blade) [count]"""
+    leaves_per_tree: int = Field(4000, ge=0)
+    """leaves of a nominal tree (each a flat kite-shaped blade of ~25 cm^2, so ~10 m^2 per tree: a leaf area
+    index of ~2.9 over the 3.5 m x 1 m a tree occupies) [count]. With the wall this dense most fruit is seen
+    from one side of the row only, as the paper reports for its palmettes (sec. 5.9); at 2400 leaves 65 % of
+    the labelled apples were seen in >= 5 frames from both sides, at 4000 36 %"""
     leaf_length_m: float = 0.09
     """mean leaf blade length, tip to base [m]"""
     leaf_width_m: float = 0.055

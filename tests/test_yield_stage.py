@@ -90,3 +90,23 @@ def test_bad_inputs_name_the_field():
         yield_map(*_args(w, landmarks=bad), config=YieldConfig())
     with pytest.raises(InputDataError, match="resolves to 2 files"):
         yield_map(*_args(w), layout=["a.gpkg", "b.gpkg"], config=YieldConfig())
+
+
+def test_implausible_sizes_keep_their_count_and_take_the_imputed_radius():
+    import pyarrow.compute as pc
+
+    w = make_world(rows=1, trees_per_row=3, seed=43)
+    obs = w.observations
+    victim = obs.column("track_id")[0].as_py()
+    big = pc.equal(obs.column("track_id"), victim)
+    # the victim's boxes are 4x too large: its radius would be ~160 mm, outside the 20-60 mm of real fruit
+    scaled = {c: pc.if_else(big, pc.multiply(obs.column(c), 4.0), obs.column(c)) for c in ("w_px", "h_px")}
+    obs = obs.set_column(obs.schema.get_field_index("w_px"), "w_px", scaled["w_px"])
+    obs = obs.set_column(obs.schema.get_field_index("h_px"), "h_px", scaled["h_px"])
+    y = yield_map(*_args(w, observations=obs), config=YieldConfig(size=SizeConfig(border_px=None)))
+    a = y["apples"].to_pandas().set_index("apple_id")
+    assert a.loc[victim, "radius_source"] == "implausible"
+    measured = a[a.radius_source == "measured"]
+    assert a.loc[victim, "radius_mm"] == pytest.approx(np.median(measured.radius_mm), rel=1e-9)
+    assert y["yield_summary"]["count"] == w.landmarks_refined.num_rows
+    assert y["yield_summary"]["count_implausible_size"] == 1

@@ -11,11 +11,6 @@ georef:
   # the twin's GNSS antenna sits on the mast: 5 cm right, 55 cm above and 30 cm behind the camera
   # (camera optical frame: x right, y down, z forward; sim.params RigParams.lever_arm_m)
   lever_arm_m: [0.05, -0.55, -0.30]
-detect:
-  color:
-    # the twin's fruit is red to its rim; the real-image default (1.1) widens the blush mask to the rim that
-    # AppleBBCH81's annotators include. On the twin, 1.0 gives boxes 1.02x the true silhouette (1.11x with 1.1)
-    box_scale: 1.0
 track:
   points:
     # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps

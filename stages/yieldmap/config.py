@@ -121,6 +121,9 @@ class SizeConfig(StageConfig):
     """per-view size model: ``perspective`` inverts the exact silhouette of a sphere seen off the optical axis;
     ``paper`` is eq. 32-33, ``D = w z / fx``, its on-axis limit (it over-sizes fruit away from the image centre:
     by 10 % at 25 deg and 35 % at 45 deg off-axis)"""
+    plausible_radius_mm: tuple[float, float] = (20.0, 60.0)
+    """measured radii outside this range (fruit of 40-120 mm diameter) are not an apple's size: boxes merged over a
+    cluster or cut by leaves; such landmarks keep their count and take the imputed radius [mm]"""
     border_px: float | None = Field(2.0, ge=0)
     """views whose box comes within this distance of the image border are not used for size: the border cuts
     the fruit [px]; unset: every view counts"""

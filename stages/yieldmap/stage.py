@@ -81,7 +81,13 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
                        min_depth_m=sc.min_depth_m, rank_by=sc.rank_by,
                        image_size=None if sc.border_px is None else (intr.width, intr.height),
                        border_px=sc.border_px or 0.0)
-    radius = apple_radius(views, intr.fx, intr.fy, sc.model)
+    raw_radius = apple_radius(views, intr.fx, intr.fy, sc.model)
+    lo_mm, hi_mm = sc.plausible_radius_mm
+    implausible = np.isfinite(raw_radius) & ((raw_radius < lo_mm / 1000.0) | (raw_radius > hi_mm / 1000.0))
+    if implausible.any():
+        log.info("yield: %d landmark(s) measure outside %.0f-%.0f mm radius; their radius is imputed",
+                 int(implausible.sum()), lo_mm, hi_mm)
+    radius = np.where(implausible, np.nan, raw_radius)
     measured = np.isfinite(radius)
     if n and not measured.any():
         raise StageError(f"yield: none of the {n} landmarks has a usable size view (an observation with a box, a "
@@ -150,12 +156,13 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
                               match_radius_m=ec.match_radius_m)
 
     radius_sd = np.std(draws.radius_m, axis=1) if draws is not None else np.zeros(0)
-    apples = apples_table(ids, xyz, en, wgs, radius_nom, radius_sd, measured, views.n_views, views, d_sd, volume,
+    source = np.where(measured, "measured", np.where(implausible, "implausible", "imputed"))
+    apples = apples_table(ids, xyz, en, wgs, radius_nom, radius_sd, source, views.n_views, views, d_sd, volume,
                           per_apple, lm, apple_row, apple_tree, rows, trees, grid)
     grid_t = grid_table(grid, frames, cell_count, cell_iv)
     rows_t = rows_table(rows, frames, row_count, row_iv, row_harvest)
     trees_t = trees_table(trees, rows, frames, tree_count, tree_iv)
-    summary = build_summary(config, frames, n=n, measured=measured, radius_m=radius_nom, radius_sd_m=radius_sd,
+    summary = build_summary(config, frames, n=n, measured=measured, implausible=implausible, radius_m=radius_nom, radius_sd_m=radius_sd,
                             n_views=views.n_views, depth_sd_m=d_sd, box_sigma_px=sigma, box_sigma_source=sigma_src,
                             n_bad_cov=n_bad_cov, rho=rho, total=total, volume_m3=volume, grid=grid,
                             cell_count=cell_count, rows=rows, trees=trees, apple_row=apple_row,

@@ -27,7 +27,8 @@ def _stats(v: np.ndarray) -> dict:
             "p95": float(np.percentile(v, 95))}
 
 
-def build_summary(config: YieldConfig, frames: RunFrames, *, n: int, measured: np.ndarray, radius_m: np.ndarray,
+def build_summary(config: YieldConfig, frames: RunFrames, *, n: int, measured: np.ndarray, implausible: np.ndarray,
+                  radius_m: np.ndarray,
                   radius_sd_m: np.ndarray, n_views: np.ndarray, depth_sd_m: np.ndarray, box_sigma_px: float,
                   box_sigma_source: str, n_bad_cov: int, rho: float, total: Interval, volume_m3: np.ndarray,
                   grid: Grid, cell_count: np.ndarray, rows: RowSet, trees: TreeSet, apple_row: np.ndarray,
@@ -39,6 +40,7 @@ def build_summary(config: YieldConfig, frames: RunFrames, *, n: int, measured: n
         "count": n,
         "count_measured": int(measured.sum()),
         "count_imputed": int(n - measured.sum()),
+        "count_implausible_size": int(implausible.sum()),
         "density_kg_m3": {"nominal": rho, "min": dc.min_kg_m3, "max": dc.max_kg_m3,
                           "reference_diameter_m": dc.reference_diameter_m,
                           "reference_mass_kg": dc.reference_mass_kg},

@@ -18,7 +18,7 @@ def _nullable(values: np.ndarray, valid: np.ndarray, type_: pa.DataType) -> pa.A
     return pa.array(np.where(valid, values, 0), type=type_, mask=~np.asarray(valid, bool))
 
 
-def apples_table(ids, xyz, en, wgs, radius_m, radius_sd_m, measured, n_views, views: SizeViews, depth_sd_m,
+def apples_table(ids, xyz, en, wgs, radius_m, radius_sd_m, source, n_views, views: SizeViews, depth_sd_m,
                  volume_m3, iv: Interval, landmarks: pa.Table, apple_row, apple_tree, rows: RowSet,
                  trees: TreeSet, grid: Grid) -> pa.Table:
     """One row per landmark, in ``track_id`` order."""
@@ -32,7 +32,7 @@ def apples_table(ids, xyz, en, wgs, radius_m, radius_sd_m, measured, n_views, vi
         "easting_m": en[:, 0], "northing_m": en[:, 1],
         "latitude_deg": wgs[:, 0], "longitude_deg": wgs[:, 1], "altitude_m": wgs[:, 2],
         "radius_mm": radius_m * 1000.0, "radius_sd_mm": radius_sd_m * 1000.0,
-        "radius_source": np.where(measured, "measured", "imputed").tolist(),
+        "radius_source": np.asarray(source).tolist(),
         "n_size_views": n_views.astype(np.int32), "depth_m": pa.array(depth, mask=~np.isfinite(depth)),
         "depth_sd_m": pa.array(depth_sd_m, mask=~np.isfinite(depth_sd_m)),
         "volume_cm3": volume_m3 * 1e6, "mass_g": iv.mass_kg * 1000.0, "mass_lo_g": iv.lo_kg * 1000.0,
