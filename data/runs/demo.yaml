@@ -17,7 +17,7 @@ track:
     query_interval_frames: 4
 refine:
   # the paper's 5 cm landmark prior holds each landmark at its DLT point, which was triangulated through the
-  # drifting fused poses, and so holds the drift itself in place: on the twin it leaves the pose error
-  # unchanged (0.276 -> 0.287 m RMSE with ground-truth tracks); at 1 m the reprojection factors correct it
-  # (0.276 -> 0.134 m, 3.17 -> 1.79 deg). See the closing notes of issue 5.
+  # drifting fused poses, and so holds the drift itself in place: on the twin, with ground-truth tracks, pose
+  # APE goes 0.276 -> 0.264 m and 3.17 -> 3.24 deg; at 1 m the reprojection factors correct the drift
+  # (0.276 -> 0.140 m, 3.17 -> 1.90 deg; `python bench/refine.py --demo data/artifacts/demo/sim/work`).
   landmark_prior_sigma_m: 1.0
