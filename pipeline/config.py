@@ -6,8 +6,6 @@ mistyped key is an error naming the file and the key, never a silent default.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -93,7 +91,3 @@ _UNION_TAGS = {"bag", "folder", "synthetic"}
 def dump_config(cfg: RunConfig) -> str:
     """The effective config as YAML (defaults filled in)."""
     return yaml.safe_dump(cfg.model_dump(mode="json", by_alias=True), sort_keys=False)
-
-
-def write_resolved(cfg: RunConfig, path: Path) -> None:
-    path.write_text(dump_config(cfg))

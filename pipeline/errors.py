@@ -1,4 +1,4 @@
-"""The engine's errors; all derive from :class:`schemas.errors.PipelineError`."""
+"""The errors the engine raises, re-exported from :mod:`schemas.errors` (the bottom layer, so stages can raise them)."""
 
 from schemas.errors import (  # noqa: F401 - re-exported for callers of the engine
     ArtifactError,
@@ -12,7 +12,3 @@ from schemas.errors import (  # noqa: F401 - re-exported for callers of the engi
     StageError,
     TopicError,
 )
-
-
-class StageFailedError(StageError):
-    """Raised when a stage function raised an unexpected exception; its outputs were discarded."""

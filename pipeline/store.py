@@ -15,7 +15,7 @@ import os
 import shutil
 import uuid
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -53,11 +53,6 @@ class ArtifactStore:
 
     def staging(self, stage: str) -> "Staging":
         return Staging(self, stage)
-
-    def remove(self, stage: str) -> None:
-        d = self.stage_dir(stage)
-        if d.exists():
-            shutil.rmtree(d)
 
     def _recover(self) -> None:
         trash = self.root / ".trash"

@@ -27,12 +27,6 @@ class SmoothSignal:
         t = np.asarray(t, float).reshape(-1, 1, 1)
         return np.sum(self.amps * np.sin(2 * np.pi * self.freqs * t + self.phases), axis=1)
 
-    def derivative(self, t) -> np.ndarray:
-        """``dx/dt`` at ``t``, ``(N, D)``."""
-        t = np.asarray(t, float).reshape(-1, 1, 1)
-        w = 2 * np.pi * self.freqs
-        return np.sum(self.amps * w * np.cos(w * t + self.phases), axis=1)
-
 
 def smooth_signal(rng: np.random.Generator, sigma, period_range: tuple[float, float], terms: int = 10) -> SmoothSignal:
     """A zero-mean signal with standard deviation ``sigma`` (scalar or per dimension).

@@ -15,9 +15,6 @@ import numpy as np
 
 from stages.detect.color_split import FEATURES
 
-SCORE_FEATURES = FEATURES + ("log_size", "log_size_sq")
-
-
 def design(features: np.ndarray, diameter: np.ndarray, expected: float) -> np.ndarray:
     """Design matrix ``(K, 6)`` from mask features ``(K, 4)`` and candidate diameters ``(K,)`` [px]."""
     lr = np.log(np.maximum(np.asarray(diameter, np.float64), 1e-6) / expected)
