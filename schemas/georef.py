@@ -5,12 +5,10 @@ from __future__ import annotations
 import pyarrow as pa
 
 from schemas.sensors import STAMP, _QUAT
-from schemas.table import Column, TableSchema
+from schemas.table import Column, TableSchema, enu_xyz
 
 _ENU_POSE = (
-    Column("x_m", pa.float64(), "camera centre east", unit="m", frame="enu"),
-    Column("y_m", pa.float64(), "camera centre north", unit="m", frame="enu"),
-    Column("z_m", pa.float64(), "camera centre up", unit="m", frame="enu"),
+    *enu_xyz("camera centre"),
     *_QUAT,
 )
 _PRIOR = (

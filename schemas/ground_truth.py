@@ -29,7 +29,7 @@ import pyarrow as pa
 
 from schemas.errors import InputNotFoundError, SchemaError
 from schemas.sensors import STAMP, _QUAT
-from schemas.table import Column, TableSchema, read_table
+from schemas.table import Column, TableSchema, enu_xyz, read_table
 
 
 class SceneClass(IntEnum):
@@ -40,11 +40,6 @@ class SceneClass(IntEnum):
     BRANCH = 2
     LEAF = 3
     FRUIT = 4
-
-
-def _xyz(what: str, prefix: str = "") -> tuple[Column, ...]:
-    return tuple(Column(f"{prefix}{a}_m", pa.float64(), f"{what} {d}", unit="m", frame="enu")
-                 for a, d in (("x", "east"), ("y", "north"), ("z", "up")))
 
 
 APPLE_ID = Column("apple_id", pa.int64(), "apple identity, 0-based; MOTChallenge id = apple_id + 1")
@@ -58,7 +53,7 @@ APPLES = TableSchema(
     (
         APPLE_ID, ROW_ID, TREE_ID,
         Column("cluster_id", pa.int64(), "fruit cluster (apples hanging from one spur) the apple belongs to"),
-        *_xyz("apple centre"),
+        *enu_xyz("apple centre"),
         Column("radius_m", pa.float64(), "sphere radius", unit="m"),
         Column("mass_kg", pa.float64(), "mass = density * 4/3 pi r^3", unit="kg"),
         Column("density_kg_m3", pa.float64(), "flesh density of this apple", unit="kg/m^3"),
@@ -77,7 +72,7 @@ TREES = TableSchema(
     (
         TREE_ID, ROW_ID,
         Column("index_in_row", pa.int32(), "0-based position along the row, in the row's direction"),
-        *_xyz("trunk base (on the ground)"),
+        *enu_xyz("trunk base (on the ground)"),
         Column("height_m", pa.float64(), "top of the leader above the trunk base", unit="m"),
         Column("load_factor", pa.float64(), "expected apples of this tree relative to the row's mean load"),
         Column("fruitless", pa.bool_(), "the tree bears no fruit (a gap in the row)"),
@@ -93,8 +88,8 @@ ROWS = TableSchema(
         ROW_ID,
         Column("cultivar", pa.string(), "cultivar of the row (Fuji fruit rows, harvested Gala pollinator rows)"),
         Column("fruit_row", pa.bool_(), "the row carries the crop (is scanned on both sides)"),
-        *_xyz("centre line start (first tree base)", "start_"),
-        *_xyz("centre line end (last tree base)", "end_"),
+        *enu_xyz("centre line start (first tree base)", "start_"),
+        *enu_xyz("centre line end (last tree base)", "end_"),
         Column("azimuth_deg", pa.float64(), "bearing of the row direction, clockwise from north", unit="deg"),
         Column("thickness_m", pa.float64(), "canopy thickness across the row at mid height", unit="m"),
         Column("canopy_bottom_m", pa.float64(), "lowest canopy height above ground", unit="m"),
@@ -113,14 +108,14 @@ BRANCHES = TableSchema(
         Column("branch_id", pa.int64(), "cylinder identity, 0-based; the LiDAR object id of trunk/branch points"),
         TREE_ID,
         Column("kind", pa.string(), "'trunk' (leader segment), 'scaffold' or 'lateral'"),
-        *_xyz("axis start", "start_"),
-        *_xyz("axis end", "end_"),
+        *enu_xyz("axis start", "start_"),
+        *enu_xyz("axis end", "end_"),
         Column("radius_start_m", pa.float64(), "radius at the start", unit="m"),
         Column("radius_end_m", pa.float64(), "radius at the end", unit="m"),
     ),
 )
 
-_ENU_POSE = (*_xyz("sensor origin"), *_QUAT)
+_ENU_POSE = (*enu_xyz("sensor origin"), *_QUAT)
 
 CAMERA_POSES = TableSchema(
     "gt_camera_poses",
@@ -183,7 +178,7 @@ GNSS_TRUTH = TableSchema(
     "Every GNSS fix written to the bag with the true antenna position and the simulated error episode.",
     (
         STAMP,
-        *_xyz("true antenna position", "true_"),
+        *enu_xyz("true antenna position", "true_"),
         Column("error_e_m", pa.float64(), "fix minus truth, east", unit="m", frame="enu"),
         Column("error_n_m", pa.float64(), "fix minus truth, north", unit="m", frame="enu"),
         Column("error_u_m", pa.float64(), "fix minus truth, up", unit="m", frame="enu"),

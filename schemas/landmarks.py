@@ -6,14 +6,10 @@ import pyarrow as pa
 
 from schemas.georef import _ENU_POSE
 from schemas.sensors import STAMP
-from schemas.table import Column, TableSchema
+from schemas.table import Column, TableSchema, enu_xyz
 
 TRACK_ID = Column("track_id", pa.int64(), "tracks.track_id; also the landmark id")
-_XYZ = (
-    Column("x_m", pa.float64(), "apple centre east", unit="m", frame="enu"),
-    Column("y_m", pa.float64(), "apple centre north", unit="m", frame="enu"),
-    Column("z_m", pa.float64(), "apple centre up", unit="m", frame="enu"),
-)
+_XYZ = enu_xyz("apple centre")
 
 LANDMARKS_INIT = TableSchema(
     "landmarks_init",

@@ -38,6 +38,12 @@ class Column:
         return pa.field(self.name, self.type, nullable=self.nullable, metadata=meta)
 
 
+def enu_xyz(what: str, prefix: str = "") -> tuple[Column, ...]:
+    """The three float64 columns ``{prefix}x_m, y_m, z_m`` of a position in local ENU: '{what} east/north/up'."""
+    return tuple(Column(f"{prefix}{a}_m", pa.float64(), f"{what} {d}", unit="m", frame="enu")
+                 for a, d in (("x", "east"), ("y", "north"), ("z", "up")))
+
+
 @dataclass(frozen=True)
 class TableSchema:
     """The schema of one Parquet artifact: named, ordered, documented columns."""
