@@ -52,7 +52,8 @@ def page(tmp_path_factory):
     y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, harvest=csv,
                   truth=write_truth(w, tmp / "truth", 746.0), config=YieldConfig(harvest=HarvestConfig(path="h")))
     out = report(y["yield_summary"], y["apples"], y["grid"], y["rows"], w.poses_refined, w.frame_poses,
-                 w.observations, w.landmarks_init, w.landmarks_refined, w.camera, {"solver": "isam2-batch"},
+                 w.observations, w.observations, w.landmarks_init, w.landmarks_refined, w.camera,
+                 {"solver": "isam2-batch"},
                  provenance=PROVENANCE, config=ReportConfig(), workdir=tmp / "work")["report"]
     return out.read_text(), y, w
 

@@ -9,6 +9,30 @@ from pydantic import Field
 from stages.config import StageConfig
 
 
+class AssociationConfig(StageConfig):
+    """Merging landmarks that are one apple, judged on the refined poses (:mod:`stages.refine.associate`).
+
+    Not in the paper, whose count keeps every track's landmark: on the demo twin a fifth of the landmarks
+    were second landmarks of an apple (a broken track, a detection split in two, the row's other side)."""
+
+    rounds: int = Field(2, ge=0)
+    """association rounds, each followed by a new solve with the merged landmarks (0: never merge): a
+    merge across two passes ties their poses, which brings other apples of that stretch together for the
+    next round [rounds]"""
+    search_radius_m: float = Field(0.3, gt=0)
+    """refined landmarks closer than this are tested as one apple [m]: on the demo twin 90 % of second
+    landmarks of an apple lay within 0.26 m of the first after one solve when seen in the same pass
+    (0.45 m across passes)"""
+    max_median_px: float = Field(3.0, gt=0)
+    """the union of the two landmarks' observations must reproject, through the refined poses, with a
+    median error of at most this [px] (a landmark's own median after refinement is ~2 px on the twin; two
+    apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px)"""
+    max_increase_px: float = Field(1.0, ge=0)
+    """... and at most this much above the worse of the two landmarks' own medians [px]"""
+    max_views: int = Field(48, ge=2)
+    """views of a union used for its DLT point, spread over time [views]"""
+
+
 class RefineConfig(StageConfig):
     """Factor-graph refinement of frame poses and apple landmarks (GTSAM), diagnostics and evaluation."""
 
@@ -80,6 +104,8 @@ class RefineConfig(StageConfig):
     default) [updates]"""
     worst_frames: int = Field(10, ge=0)
     """frames listed in the report with the largest median reprojection error after refinement [frames]"""
+    association: AssociationConfig = AssociationConfig()
+    """merging landmarks that are one apple after the solve, then solving again"""
     truth_match_radius_m: float = Field(0.25, gt=0)
     """evaluation: a landmark matches a true apple (one-to-one) only within this distance [m]"""
     truth_max_offset_m: float = Field(5.0, gt=0)

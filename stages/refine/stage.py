@@ -6,6 +6,7 @@ import logging
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 
 from schemas import landmarks as ls
@@ -15,8 +16,9 @@ from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import reprojection_px, summarise
 from stages.refine.evaluate import evaluate
 from stages.refine.graph import paper_graph
-from stages.refine.problem import build_problem
-from stages.refine.solvers import get_solver
+from stages.refine.associate import associate, merge_landmarks
+from stages.refine.problem import Problem, build_problem
+from stages.refine.solvers import Solver, get_solver
 from stages.refine.state import State, extract
 from stages.refine.tables import landmarks_table, poses_table
 
@@ -40,6 +42,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     t0 = time.perf_counter()
     problem, dropped = build_problem(frame_poses, camera, landmarks_init, observations,
                                      inliers_only=config.observations == "inliers")
+    problem0 = problem
     report: dict = {"solver": config.solver, "dropped": dropped,
                     "problem": {"frames": problem.n_frames, "landmarks": problem.n_landmarks,
                                 "observations": int(len(problem.obs_frame))}}
@@ -47,15 +50,24 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
         report["status"] = "nothing to refine: no frame has a finite pose"
         log.warning("refine: %s", report["status"])
         return {"poses_refined": ls.POSES_REFINED.empty(), "landmarks_refined": ls.LANDMARKS_REFINED.empty(),
-                "refine_report": report}
-    graph = paper_graph(problem, config)
-    report["problem"]["factors"] = graph.kinds
+                "observations": observations, "refine_report": report}
     t1 = time.perf_counter()
-    try:
-        result = get_solver(config.solver)(graph, config)
-    except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
-        raise StageError(f"refine: solver {config.solver!r} failed on {problem.n_frames} frames, "
-                         f"{problem.n_landmarks} landmarks, {len(problem.obs_frame)} observations: {exc}") from exc
+    solve = get_solver(config.solver)
+    rounds: list[dict] = []
+    graph, result = _solve(problem, config, solve)
+    for _ in range(config.association.rounds):
+        assoc = associate(problem, extract(result.values, problem.n_frames, problem.n_landmarks),
+                          config.association)
+        rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
+                       "pairs_passed": assoc.passed, "groups": len(assoc.merges),
+                       "merged": int(sum(len(m["merged"]) for m in assoc.merges)), "merges": assoc.merges})
+        if not assoc.merges:
+            break
+        problem = merge_landmarks(problem, assoc, config.association.max_views)
+        graph, result = _solve(problem, config, solve)
+    report["problem"]["factors"] = graph.kinds
+    report["association"] = {"rounds": rounds, "landmarks_in": report["problem"]["landmarks"],
+                             "landmarks_out": problem.n_landmarks}
     t2 = time.perf_counter()
     before = State(problem.R, problem.t, problem.point)
     after = extract(result.values, problem.n_frames, problem.n_landmarks)
@@ -78,7 +90,36 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
              rp["before"].get("median", float("nan")), rp["after"].get("median", float("nan")), result.iterations,
              "" if result.converged else " (not converged)")
     return {"poses_refined": poses_table(problem, before, after),
-            "landmarks_refined": landmarks_table(problem, after, cov, eb, ea), "refine_report": report}
+            "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
+            "observations": relabel(observations, problem0, problem), "refine_report": report}
+
+
+def _solve(problem: Problem, config: RefineConfig, solve: Solver):
+    """The paper's graph of ``problem`` and the solver's result on it."""
+    graph = paper_graph(problem, config)
+    try:
+        return graph, solve(graph, config)
+    except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
+        raise StageError(f"refine: solver {config.solver!r} failed on {problem.n_frames} frames, "
+                         f"{problem.n_landmarks} landmarks, {len(problem.obs_frame)} observations: {exc}") from exc
+
+
+def relabel(observations: pa.Table, before: Problem, after: Problem) -> pa.Table:
+    """``observations`` with every merged landmark's rows under the id of the landmark it joined; rows of
+    landmarks that are not in the problem keep their id."""
+    tid = observations.column("track_id").to_numpy()
+    old = before.landmark_id
+    new = after.landmark_id[after.obs_landmark]
+    # each landmark of ``before`` joined the landmark its first observation now belongs to
+    first = np.full(len(old), len(new), np.int64)
+    np.minimum.at(first, before.obs_landmark, np.arange(len(before.obs_landmark)))
+    target = np.where(first < len(new), new[np.minimum(first, max(len(new) - 1, 0))] if len(new) else old, old)
+    i = np.clip(np.searchsorted(old, tid), 0, max(len(old) - 1, 0))
+    hit = (old[i] == tid) if len(old) else np.zeros(len(tid), bool)
+    out = np.where(hit, target[i] if len(old) else tid, tid)
+    field = observations.schema.field("track_id")
+    return observations.set_column(observations.schema.get_field_index("track_id"), field,
+                                   pa.array(out, type=field.type))
 
 
 __all__ = ["RefineConfig", "refine"]

@@ -154,6 +154,12 @@ def diagnostics_section(s: dict, before: dict, after: dict, refine_report: dict 
         ("row azimuth [deg]", s["rows"].get("azimuth_deg")), ("row spacing [m]", s["rows"].get("spacing_m")),
         ("apples without a row", s["rows"]["unassigned_apples"]), ("trees", s["trees"]["count"]),
         ("trees without fruit", s["trees"]["fruitless"]), ("apples without a tree", s["trees"]["unassigned_apples"])])
+    assoc = (refine_report or {}).get("association")
+    if assoc:
+        out += "<h3>Landmark association (one apple, one landmark)</h3>" + kv(
+            [("landmarks before / after", f"{assoc['landmarks_in']} / {assoc['landmarks_out']}")]
+            + [(f"round {i + 1}: pairs tested / passed / landmarks merged",
+                f"{r['pairs_tested']} / {r['pairs_passed']} / {r['merged']}") for i, r in enumerate(assoc["rounds"])])
     if refine_report:
         out += f"<details><summary>refine report</summary>{pre_json(refine_report)}</details>"
     return out

@@ -29,7 +29,8 @@ def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
 
 
 def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
-           frame_poses: pa.Table, observations: pa.Table, landmarks_init: pa.Table, landmarks_refined: pa.Table,
+           frame_poses: pa.Table, observations: pa.Table, observations_refined: pa.Table, landmarks_init: pa.Table,
+           landmarks_refined: pa.Table,
            camera: pa.Table, refine_report: dict | None = None, *, provenance: dict, config: ReportConfig,
            workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
@@ -37,14 +38,15 @@ def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table
     Inputs: the yield stage's ``yield_summary``, ``apples``, ``grid``, ``rows``;
     ``frame_poses`` (fused) with ``landmarks_init`` (accepted DLT points) for the
     residuals before refinement, ``poses_refined`` with ``landmarks_refined`` for
-    after; ``observations`` (image measurements), ``camera`` (intrinsics); the
+    after; ``observations`` (triangulation's image measurements) and ``observations_refined``
+    (the same, merged landmarks relabelled by refine's association), ``camera`` (intrinsics); the
     optional ``refine_report`` dict; ``provenance`` from the engine (run,
     version, config, every stage's manifest summary).
     """
     intr = Intrinsics.from_camera_table(camera)
     accepted = landmarks_init.filter(pc.equal(landmarks_init.column("status"), "accepted"))
     before = reprojection(observations, accepted, frame_poses, intr)
-    after = reprojection(observations, landmarks_refined, poses_refined, intr)
+    after = reprojection(observations_refined, landmarks_refined, poses_refined, intr)
     s = yield_summary
     run = provenance.get("run", "")
     dpi = config.dpi
