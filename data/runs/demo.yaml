@@ -11,10 +11,20 @@ georef:
   # the twin's GNSS antenna sits on the mast: 5 cm right, 55 cm above and 30 cm behind the camera
   # (camera optical frame: x right, y down, z forward; sim.params RigParams.lever_arm_m)
   lever_arm_m: [0.05, -0.55, -0.30]
+detect:
+  # the colour detector splits a partly hidden apple's blush into discs and can return two boxes on one apple
+  # that overlap by IoU 0.3-0.45, which the paper's NMS at 0.45 (made for YOLO) keeps, and the tracker then
+  # follows one apple twice. Chosen on the calibration twin (data/runs/calib.yaml, seed 1), not on this one:
+  # second landmarks of an apple 274 -> 248, apples found 1017 -> 1013; twin precision 0.933 -> 0.955 and
+  # recall 0.525 -> 0.513 at IoU 0.3 (`orchard eval-detect`)
+  nms_iou: 0.3
 track:
   points:
     # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps
     query_interval_frames: 4
+    # and a track followed by flow alone ends after one query interval, as at the paper's 10 frames; on the
+    # calibration twin (seed 1) this took second landmarks of an apple 248 -> 226 and apples found 1013 -> 1016
+    max_undetected_frames: 4
 refine:
   # the paper's 5 cm landmark prior holds each landmark at its DLT point, which was triangulated through the
   # drifting fused poses, and so holds the drift itself in place: on the twin, with ground-truth tracks, pose
