@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from stages.refine.config import AssociationConfig
+from stages.refine.diagnostics import reprojection_px
 from stages.refine.problem import Problem
 from stages.refine.state import State
 from stages.triangulate.dlt import dlt, normalise
@@ -37,10 +38,12 @@ from stages.triangulate.segments import segment_median
 @dataclass(frozen=True)
 class Association:
     """``survivor`` ``(L,)``: the landmark row each landmark row joins (itself when it stays alone);
-    ``tested``: candidate pairs within the search radius; ``passed``: pairs whose union passed;
-    ``merges``: one record per group of two or more landmarks (ids, union median reprojection [px])."""
+    ``groups``: the rows of each group of two or more, survivor first; ``tested``: candidate pairs within
+    the search radius; ``passed``: pairs whose union passed; ``merges``: one record per group (ids, median
+    reprojection [px] of each member at the union point)."""
 
     survivor: np.ndarray
+    groups: list[np.ndarray]
     tested: int
     passed: int
     merges: list[dict]
@@ -102,26 +105,16 @@ def union_fit(p: Problem, s: State, groups: list[np.ndarray], max_views: int) ->
     return X + origin, med
 
 
-def own_medians(p: Problem, s: State) -> np.ndarray:
-    """Median reprojection error [px] of each landmark's own observations at its point in ``s``."""
-    Xc = np.einsum("nji,nj->ni", s.R[p.obs_frame], s.X[p.obs_landmark] - s.t[p.obs_frame])
-    z = np.where(Xc[:, 2] > 0, Xc[:, 2], np.nan)
-    i = p.intrinsics
-    e = np.hypot(i.fx * Xc[:, 0] / z + i.cx - p.uv[:, 0], i.fy * Xc[:, 1] / z + i.cy - p.uv[:, 1])
-    e = np.where(np.isfinite(e), e, 1e9)
-    return segment_median(e, p.obs_landmark, p.n_landmarks, np.ones(len(e), bool))
-
-
 def associate(p: Problem, s: State, config: AssociationConfig) -> Association:
     """Which landmarks of ``p`` are one apple, judged at the refined state ``s`` (module docstring)."""
     L = p.n_landmarks
     survivor = np.arange(L)
     if L < 2:
-        return Association(survivor, 0, 0, [])
+        return Association(survivor, [], 0, 0, [])
     pairs = cKDTree(s.X).query_pairs(config.search_radius_m, output_type="ndarray")
     if not len(pairs):
-        return Association(survivor, 0, 0, [])
-    own = own_medians(p, s)
+        return Association(survivor, [], 0, 0, [])
+    own = segment_median(reprojection_px(p, s), p.obs_landmark, p.n_landmarks)
     _, med = union_fit(p, s, list(pairs), config.max_views)
     worst = med.max(1)
     ok = (worst <= config.max_median_px) & ((med - own[pairs]).max(1) <= config.max_increase_px)
@@ -149,7 +142,7 @@ def associate(p: Problem, s: State, config: AssociationConfig) -> Association:
     _, gmed = union_fit(p, s, groups, config.max_views)
     for e, g in zip(merges, gmed, strict=True):
         e["union_median_px"] = [round(float(x), 3) for x in g[np.isfinite(g)]]
-    return Association(survivor, int(len(pairs)), int(ok.sum()), merges)
+    return Association(survivor, groups, int(len(pairs)), int(ok.sum()), merges)
 
 
 def merge_landmarks(p: Problem, a: Association, max_views: int) -> Problem:
@@ -159,16 +152,14 @@ def merge_landmarks(p: Problem, a: Association, max_views: int) -> Problem:
     new_row = np.full(p.n_landmarks, -1, np.int64)
     new_row[keep] = np.arange(len(keep))
     point = p.point[keep].copy()
-    grouped = [np.flatnonzero(a.survivor == k) for k in keep]
-    multi = [(r, g) for r, g in enumerate(grouped) if len(g) > 1]
-    if multi:
+    if a.groups:
         fused = State(p.R, p.t, p.point)
-        X, med = union_fit(p, fused, [g for _, g in multi], max_views)
-        for (r, _), x, m in zip(multi, X, med, strict=True):
+        X, med = union_fit(p, fused, a.groups, max_views)
+        for g, x, m in zip(a.groups, X, med, strict=True):
             if not np.isinf(m).any() and np.isfinite(x).all():
-                point[r] = x
+                point[new_row[g[0]]] = x
     return replace(p, landmark_id=p.landmark_id[keep], point=point,
                    obs_landmark=new_row[a.survivor[p.obs_landmark]])
 
 
-__all__ = ["Association", "associate", "merge_landmarks", "own_medians", "union_fit"]
+__all__ = ["Association", "associate", "merge_landmarks", "union_fit"]

@@ -6,21 +6,20 @@ import logging
 import time
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 
 from schemas import landmarks as ls
 from schemas.errors import StageError
+from stages.refine.associate import associate, merge_landmarks
 from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import reprojection_px, summarise
 from stages.refine.evaluate import evaluate
-from stages.refine.graph import paper_graph
-from stages.refine.associate import associate, merge_landmarks
+from stages.refine.graph import Graph, paper_graph
 from stages.refine.problem import Problem, build_problem
-from stages.refine.solvers import Solver, get_solver
+from stages.refine.solvers import SolveResult, Solver, get_solver
 from stages.refine.state import State, extract
-from stages.refine.tables import landmarks_table, poses_table
+from stages.refine.tables import landmarks_table, observations_table, poses_table
 
 log = logging.getLogger(__name__)
 
@@ -91,10 +90,10 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
              "" if result.converged else " (not converged)")
     return {"poses_refined": poses_table(problem, before, after),
             "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
-            "observations": relabel(observations, problem0, problem), "refine_report": report}
+            "observations": observations_table(observations, problem0, problem), "refine_report": report}
 
 
-def _solve(problem: Problem, config: RefineConfig, solve: Solver):
+def _solve(problem: Problem, config: RefineConfig, solve: Solver) -> tuple[Graph, SolveResult]:
     """The paper's graph of ``problem`` and the solver's result on it."""
     graph = paper_graph(problem, config)
     try:
@@ -102,24 +101,6 @@ def _solve(problem: Problem, config: RefineConfig, solve: Solver):
     except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
         raise StageError(f"refine: solver {config.solver!r} failed on {problem.n_frames} frames, "
                          f"{problem.n_landmarks} landmarks, {len(problem.obs_frame)} observations: {exc}") from exc
-
-
-def relabel(observations: pa.Table, before: Problem, after: Problem) -> pa.Table:
-    """``observations`` with every merged landmark's rows under the id of the landmark it joined; rows of
-    landmarks that are not in the problem keep their id."""
-    tid = observations.column("track_id").to_numpy()
-    old = before.landmark_id
-    new = after.landmark_id[after.obs_landmark]
-    # each landmark of ``before`` joined the landmark its first observation now belongs to
-    first = np.full(len(old), len(new), np.int64)
-    np.minimum.at(first, before.obs_landmark, np.arange(len(before.obs_landmark)))
-    target = np.where(first < len(new), new[np.minimum(first, max(len(new) - 1, 0))] if len(new) else old, old)
-    i = np.clip(np.searchsorted(old, tid), 0, max(len(old) - 1, 0))
-    hit = (old[i] == tid) if len(old) else np.zeros(len(tid), bool)
-    out = np.where(hit, target[i] if len(old) else tid, tid)
-    field = observations.schema.field("track_id")
-    return observations.set_column(observations.schema.get_field_index("track_id"), field,
-                                   pa.array(out, type=field.type))
 
 
 __all__ = ["RefineConfig", "refine"]

@@ -37,3 +37,18 @@ def landmarks_table(p: Problem, after: State, cov: np.ndarray, err_before: np.nd
         "cov_m2": cov.reshape(-1, 9), "n_obs": np.bincount(p.obs_landmark, minlength=p.n_landmarks).astype(np.int32),
         "reproj_before_px": _median_px(p, err_before), "reproj_after_px": _median_px(p, err_after),
     }, where="refine landmarks_refined")
+
+
+def observations_table(observations: pa.Table, before: Problem, after: Problem) -> pa.Table:
+    """``observations`` with each landmark of ``before`` that association merged under the id of the
+    landmark of ``after`` it joined (the problems share their observation rows); other rows unchanged."""
+    old = before.landmark_id[before.obs_landmark]
+    ids, first = np.unique(old, return_index=True)
+    target = after.landmark_id[after.obs_landmark][first]
+    tid = observations.column("track_id").to_numpy()
+    i = np.clip(np.searchsorted(ids, tid), 0, max(len(ids) - 1, 0))
+    hit = (ids[i] == tid) if len(ids) else np.zeros(len(tid), bool)
+    out = np.where(hit, target[i] if len(ids) else tid, tid)
+    field = observations.schema.field("track_id")
+    return observations.set_column(observations.schema.get_field_index("track_id"), field,
+                                   pa.array(out, type=field.type))
