@@ -32,6 +32,7 @@ from stages.track.base import FrameInput
 from stages.track.boxes import centres, from_centre, paired_iou, sizes
 from stages.track.config import MotionPriorConfig, PointsConfig
 from stages.track.duplicates import DuplicateWatch, fold_merged
+from stages.track.point_phases import Detected, Followed, FrameDetections, Matches, Prediction, Refreshed
 from stages.track.prior import MotionPrior, frame_consensus
 from stages.track.rows import RowBuffer, TrackRows
 
@@ -121,142 +122,198 @@ class PointTracker:
 
     # ------------------------------------------------------------------ one frame
     def step(self, frame: FrameInput) -> None:
-        cfg = self.cfg
-        fid = frame.frame_id
-        grey = scale = None
-        if frame.image is not None:
-            grey, scale = self._grey(frame.image)
-        dt = 1 if self.prev_frame is None else max(1, fid - self.prev_frame)
-        n = len(self.ids)
+        """Track one frame (see the module docstring): seven phases, each reading the previous one's result."""
+        grey, scale = self._grey(frame.image) if frame.image is not None else (None, None)
+        pred = self._predict(frame)                                  # 1. the prior's step
+        moved = self._follow(grey, scale, pred)                      # 2. the flow
+        dets = _detections(frame)
+        matches = self._match(dets, pred, moved)                     # 3. detections refresh boxes
+        seen = self._refresh(dets, matches, moved)
+        self._learn(frame, pred, moved, seen, matches)               # 4. the prior learns
+        detected = self._drop_lost(seen)                             # 5. lost or gone tracks end
+        detected = self._fold_duplicates(frame, detected)            # 6. duplicate tracks fold
+        detected = self._query(frame, dets, matches, detected)       # 7. births
+        self._emit(frame, detected, grey, scale)
 
-        # 1. step every live track's points and anchor into this frame
+    def _predict(self, frame: FrameInput) -> Prediction:
+        """Phase 1: every live track's points and anchor stepped into this frame by the motion prior.
+
+        Reads the tracks' points, the prior's anchors and the previous frame's id and pose.
+        """
+        dt = 1 if self.prev_frame is None else max(1, frame.frame_id - self.prev_frame)
         k = len(self.pattern)
-        stepped, informed, depth_b = self.prior.step(
+        stepped, informed, depth = self.prior.step(
             np.concatenate([self.pts, self.prior.anchor[:, None, :]], axis=1), self.prev_pose, frame.pose, dt)
-        guess, anchor = stepped[:, :k], stepped[:, k]
         spread_end = self.prior.step_spread(self.prev_pose, frame.pose)
+        anchor = stepped[:, k]
         informed &= np.isfinite(anchor).all(axis=1)
-        old_centre = self.centre.copy()
-        visible = np.zeros(n, bool)
-        # 2. follow the tracks seen last frame with the flow
-        flowing = self.visible & (grey is not None) & (self.prev_grey is not None)
-        fi = np.flatnonzero(flowing)
-        ok = np.zeros(len(fi), bool)
+        return Prediction(stepped[:, :k], anchor, spread_end, informed, depth)
+
+    def _follow(self, grey: np.ndarray | None, scale, pred: Prediction) -> Followed:
+        """Phase 2: the flow follows the tracks seen last frame; the others coast on their anchor (or on the
+        step where it carries no information).
+
+        Reads the tracks' state and the previous grey image; counts the flows the prior's gate rejects.
+        """
+        n = len(self.ids)
+        anchor, spread_end = pred.anchor, pred.spread_end
+        fi = np.flatnonzero(self.visible & (grey is not None) & (self.prev_grey is not None))
         if len(fi):
-            new, score = self._flow(grey, scale, self.pts[fi], guess[fi])
-            vis = score.mean(axis=1) >= cfg.visibility_threshold
-            good = score >= cfg.visibility_threshold
-            flow_c = np.full((len(fi), 2), np.nan)
-            # a visible track has at least one good point (its mean score reached the threshold)
-            flow_c[vis] = old_centre[fi[vis]] + _median_of_good(new[vis] - self.pts[fi[vis]], good[vis])
-            # this frame's pose error (and camera vibration) moves every apple alike, or by the inverse of its
-            # depth: the offsets between flow and step over the followed tracks measure it, and correct
-            # every anchor
-            use = vis & informed[fi]
-            pc = self.prior.cfg
-            if use.sum() >= pc.min_consensus_tracks:
-                off = flow_c[use] - guess[fi[use], 0]
-                if pc.consensus == "depth":
-                    shift, trans = frame_consensus(off, depth_b[fi[use]], pc.min_consensus_tracks)
-                else:
-                    shift, trans = np.median(off, axis=0), np.zeros(2)
-                z = np.where(np.isfinite(depth_b), depth_b, self.prior.depth)
-                anchor = anchor + shift + trans / z[:, None]
-                spread_end = spread_end + shift + trans / z[:, None]
+            new, good, vis, flow_c = self._flow_centres(grey, scale, self.pts[fi], pred.guess[fi], self.centre[fi])
+            use = vis & pred.informed[fi]
+            anchor, spread_end = self._consensus(pred, fi[use], flow_c[use])
             # the anchor gates the flow: a flow that strayed from it follows something else
             strayed = use & (np.linalg.norm(flow_c - anchor[fi], axis=1) > self.gate)
             self.stats["flow_rejected_by_prior"] += int(strayed.sum())
             ok = vis & ~strayed
-        # tracks not followed coast on their anchor (or on the step where it carries no information)
-        centre = np.where(informed[:, None], anchor, guess[:, 0]) if n else np.zeros((0, 2))
+        centre = np.where(pred.informed[:, None], anchor, pred.guess[:, 0]) if n else np.zeros((0, 2))
         pts = self._pattern(centre, self.size)
+        followed = np.zeros(n, bool)
         if len(fi):
             vi = fi[ok]
             centre[vi] = flow_c[ok]
             pts[vi] = np.where(good[ok][..., None], new[ok], self._pattern(centre[vi], self.size[vi]))
-            visible[vi] = True
+            followed[vi] = True
+        return Followed(anchor, spread_end, centre, pts, followed)
 
-        # 3. detections refresh the boxes of the tracks they match
-        boxes = np.asarray(frame.boxes, np.float64).reshape(-1, 4)
-        scores = np.asarray(frame.scores, np.float64).reshape(-1)
-        det_c = centres(boxes)
-        # a coasting track's apple lies on a segment along the image motion (its depth is uncertain); a
-        # track the flow followed this frame is where the flow put it
-        followed = np.zeros(n, bool)
-        if len(fi):
-            followed[fi[ok]] = True
-        spread = np.where((informed & ~followed)[:, None], spread_end - anchor, 0.0) if n else np.zeros((0, 2))
+    def _flow_centres(self, grey: np.ndarray, scale, pts: np.ndarray, guess: np.ndarray, centre: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The flow of tracks' points ``pts (f, k, 2)`` seeded at ``guess``.
+
+        Returns their new points ``(f, k, 2)``, which points are good ``(f, k)``, which tracks are visible
+        ``(f,)`` (mean point score at least the visibility threshold) and each visible track's ``centre``
+        moved by the median of its good points' displacements ``(f, 2)`` (NaN where not visible).
+        """
+        new, score = self._flow(grey, scale, pts, guess)
+        vis = score.mean(axis=1) >= self.cfg.visibility_threshold
+        good = score >= self.cfg.visibility_threshold
+        flow_c = np.full((len(pts), 2), np.nan)
+        # a visible track has at least one good point (its mean score reached the threshold)
+        flow_c[vis] = centre[vis] + _median_of_good(new[vis] - pts[vis], good[vis])
+        return new, good, vis, flow_c
+
+    def _consensus(self, pred: Prediction, idx: np.ndarray, flow_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every anchor and segment end corrected by this frame's pose error.
+
+        This frame's pose error (and camera vibration) moves every apple alike, or by the inverse of its
+        depth: the offsets ``flow_c (u, 2)`` minus the step of the followed, informed tracks ``idx`` measure
+        it. Fewer than ``min_consensus_tracks`` of them leave the prediction as it is.
+        """
+        pc = self.prior.cfg
+        if len(idx) < pc.min_consensus_tracks:
+            return pred.anchor, pred.spread_end
+        off = flow_c - pred.guess[idx, 0]
+        if pc.consensus == "depth":
+            shift, trans = frame_consensus(off, pred.depth[idx], pc.min_consensus_tracks)
+        else:
+            shift, trans = np.median(off, axis=0), np.zeros(2)
+        z = np.where(np.isfinite(pred.depth), pred.depth, self.prior.depth)
+        return pred.anchor + shift + trans / z[:, None], pred.spread_end + shift + trans / z[:, None]
+
+    def _match(self, dets: FrameDetections, pred: Prediction, moved: Followed) -> Matches:
+        """Phase 3: detections matched one-to-one to the tracks' centres within the match radius.
+
+        A coasting track's apple lies on a segment along the image motion (its depth is uncertain); a track
+        the flow followed this frame is where the flow put it. Reads the tracks' sizes and undetected counts.
+        """
+        cfg = self.cfg
+        n = len(self.ids)
+        coasting = pred.informed & ~moved.followed
+        spread = np.where(coasting[:, None], moved.spread_end - moved.anchor, 0.0) if n else np.zeros((0, 2))
         spread = np.where(np.isfinite(spread), spread, 0.0)
-        cost, nearest = segment_distance(centre, spread, det_c, self.match_radius)
+        cost, nearest = segment_distance(moved.centre, spread, dets.centres, self.match_radius)
         # a detection near no live track's expected position is a new apple whatever the frame
-        isolated = ~(cost <= self.isolated_radius).any(axis=0) if n else np.ones(len(det_c), bool)
+        isolated = ~(cost <= self.isolated_radius).any(axis=0) if n else np.ones(len(dets.centres), bool)
         if cfg.match_min_iou > 0:
             # a neighbouring apple's box overlaps a track's box far less than the apple's own box does (the
             # track's box at its most plausible place on the segment)
-            n_det = len(det_c)
-            tb = from_centre(nearest.reshape(-1, 2), np.repeat(self.size, n_det, axis=0))
-            db = np.tile(boxes, (n, 1))
-            cost[paired_iou(tb, db).reshape(n, n_det) < cfg.match_min_iou] = np.inf
+            m = len(dets.centres)
+            tb = from_centre(nearest.reshape(-1, 2), np.repeat(self.size, m, axis=0))
+            cost[paired_iou(tb, np.tile(dets.boxes, (n, 1))).reshape(n, m) < cfg.match_min_iou] = np.inf
         if cfg.match_cascade:
-            pairs, _, un_det = cascade_assign(cost, self.match_radius, self.undetected)
+            pairs, _, unmatched = cascade_assign(cost, self.match_radius, self.undetected)
         else:
-            pairs, _, un_det = assign(cost, self.match_radius)
+            pairs, _, unmatched = assign(cost, self.match_radius)
+        return Matches(pairs, unmatched, isolated)
+
+    def _refresh(self, dets: FrameDetections, matches: Matches, moved: Followed) -> Refreshed:
+        """Phase 3 applied: a matched track takes its detection's centre and box.
+
+        Writes the tracks' sizes and their undetected and lost counts.
+        """
+        cfg = self.cfg
+        n = len(self.ids)
+        centre, pts, visible = moved.centre.copy(), moved.pts.copy(), moved.followed.copy()
         detected = np.zeros(n, bool)
         det_score = np.full(n, np.nan)
-        if len(pairs):
-            ti, di = pairs[:, 0], pairs[:, 1]
-            centre[ti] = det_c[di]
-            self.size[ti] = sizes(boxes[di])
+        if len(matches.pairs):
+            ti, di = matches.pairs[:, 0], matches.pairs[:, 1]
+            centre[ti] = dets.centres[di]
+            self.size[ti] = sizes(dets.boxes[di])
             pts[ti] = self._pattern(centre[ti], self.size[ti])
             visible[ti] = True
             detected[ti] = True
-            det_score[ti] = scores[di]
+            det_score[ti] = dets.scores[di]
         self.undetected = np.where(detected, 0, self.undetected + 1)
         visible &= self.undetected <= cfg.max_undetected_frames
         self.lost = np.where(visible, 0, self.lost + 1)
+        return Refreshed(centre, pts, visible, Detected(detected, det_score))
 
-        # 4. the prior learns from this frame's detections
-        self.prior.advance(depth_b, np.where(informed[:, None], anchor, centre) if n else np.zeros((0, 2)),
-                           np.where(informed[:, None], spread_end, np.nan) if n else None)
-        if len(pairs):
-            self.prior.detected(ti, centre[ti], fid, frame.pose)
+    def _learn(self, frame: FrameInput, pred: Prediction, moved: Followed, seen: Refreshed,
+               matches: Matches) -> None:
+        """Phase 4: the prior takes this frame's depths, anchors and segment ends, and the detections."""
+        n = len(self.ids)
+        informed = pred.informed[:, None]
+        self.prior.advance(pred.depth, np.where(informed, moved.anchor, seen.centre) if n else np.zeros((0, 2)),
+                           np.where(informed, moved.spread_end, np.nan) if n else None)
+        if len(matches.pairs):
+            ti = matches.pairs[:, 0]
+            self.prior.detected(ti, seen.centre[ti], frame.frame_id, frame.pose)
 
-        # 5. tracks lost too long or gone out of the image end
-        b = cfg.border_px
-        inside = ((centre[:, 0] >= -b) & (centre[:, 0] <= self.K.width - 1 + b)
-                  & (centre[:, 1] >= -b) & (centre[:, 1] <= self.K.height - 1 + b))
-        alive = (self.lost <= cfg.max_lost_frames) & inside
-        self._set_state(alive, centre, pts, visible)
-        detected, det_score = detected[alive], det_score[alive]
+    def _drop_lost(self, seen: Refreshed) -> Detected:
+        """Phase 5: the refreshed tracks become the state; those lost too long or gone out of the image end.
+        Returns the detection flags of the tracks that remain."""
+        b = self.cfg.border_px
+        c = seen.centre
+        inside = ((c[:, 0] >= -b) & (c[:, 0] <= self.K.width - 1 + b)
+                  & (c[:, 1] >= -b) & (c[:, 1] <= self.K.height - 1 + b))
+        alive = (self.lost <= self.cfg.max_lost_frames) & inside
+        self._set_state(alive, seen.centre, seen.pts, seen.visible)
+        return seen.detected.take(alive)
 
-        # 6. two tracks that have stayed together longer than two apples could become one: the older
-        pairs_dup = self.watch.update(self.ids, self.centre, self.visible, self.prior.depth,
-                                      _lateral_baseline(self.prev_pose, frame.pose))
-        if pairs_dup:
-            detected, det_score = self._fold(np.array(pairs_dup, np.int64), detected, det_score, frame.pose)
+    def _fold_duplicates(self, frame: FrameInput, detected: Detected) -> Detected:
+        """Phase 6: two tracks that have stayed together longer than two apples could become one, the older."""
+        pairs = self.watch.update(self.ids, self.centre, self.visible, self.prior.depth,
+                                  _lateral_baseline(self.prev_pose, frame.pose))
+        return self._fold(np.array(pairs, np.int64), detected, frame.pose) if pairs else detected
 
-        # 7. queries: new tracks from unmatched detections, every query interval; between queries only from
-        # detections that no live track can explain
-        query = self.prev_frame is None or fid % cfg.query_interval_frames == 0
-        if not query:
-            un_det = un_det[isolated[un_det]] if self.isolated_radius > 0 else un_det[:0]
-        if len(un_det):
-            sel = self._births(boxes[un_det], scores[un_det])
-            if len(sel):
-                new = np.arange(len(self.ids) - len(sel), len(self.ids))
-                self.prior.detected(new, self.centre[new], fid, frame.pose)
-                detected = np.concatenate([detected, np.ones(len(sel), bool)])
-                det_score = np.concatenate([det_score, scores[un_det][sel]])
+    def _query(self, frame: FrameInput, dets: FrameDetections, matches: Matches, detected: Detected) -> Detected:
+        """Phase 7: new tracks from unmatched detections, every query interval; between queries only from
+        detections that no live track can explain. Returns the flags with the new tracks' appended."""
+        fid = frame.frame_id
+        unmatched = matches.unmatched
+        if not (self.prev_frame is None or fid % self.cfg.query_interval_frames == 0):
+            unmatched = unmatched[matches.isolated[unmatched]] if self.isolated_radius > 0 else unmatched[:0]
+        if not len(unmatched):
+            return detected
+        sel = self._births(dets.boxes[unmatched], dets.scores[unmatched])
+        if not len(sel):
+            return detected
+        new = np.arange(len(self.ids) - len(sel), len(self.ids))
+        self.prior.detected(new, self.centre[new], fid, frame.pose)
+        return detected.extended(dets.scores[unmatched][sel])
 
-        self.buf.add(fid, self.ids, self.centre, from_centre(self.centre, self.size), self.visible, detected,
-                     det_score)
+    def _emit(self, frame: FrameInput, detected: Detected, grey: np.ndarray | None, scale) -> None:
+        """The frame's rows, and what the next frame flows from."""
+        self.buf.add(frame.frame_id, self.ids, self.centre, from_centre(self.centre, self.size), self.visible,
+                     detected.mask, detected.score)
         if grey is not None:
             self.prev_grey, self.prev_scale = grey, scale
         else:
             # no image: nothing to flow from next frame; every track coasts until a detection
             self.prev_grey = None
             self.visible = np.zeros(len(self.ids), bool)
-        self.prev_frame, self.prev_pose = fid, frame.pose
+        self.prev_frame, self.prev_pose = frame.frame_id, frame.pose
 
     def _set_state(self, alive, centre, pts, visible) -> None:
         self.ids, self.centre, self.size = self.ids[alive], centre[alive], self.size[alive]
@@ -264,16 +321,16 @@ class PointTracker:
         self.lost, self.undetected = self.lost[alive], self.undetected[alive]
         self.prior.keep(alive)
 
-    def _fold(self, pairs: np.ndarray, detected: np.ndarray, det_score: np.ndarray, pose
-              ) -> tuple[np.ndarray, np.ndarray]:
+    def _fold(self, pairs: np.ndarray, detected: Detected, pose) -> Detected:
         """Fold track ``pairs[:, 1]`` into track ``pairs[:, 0]`` (indices, disjoint); returns the frame's
-        detected flags and scores of the remaining tracks. The survivor keeps its identity and takes
+        detection flags of the remaining tracks. The survivor keeps its identity and takes
         the other's box when only the other was refreshed by a detection this frame."""
         keep, gone = pairs[:, 0], pairs[:, 1]
-        take = detected[gone] & ~detected[keep]
+        mask, score = detected.mask.copy(), detected.score.copy()
+        take = mask[gone] & ~mask[keep]
         k, g = keep[take], gone[take]
         self.centre[k], self.size[k], self.pts[k] = self.centre[g], self.size[g], self.pts[g]
-        detected[k], det_score[k] = True, det_score[g]
+        mask[k], score[k] = True, score[g]
         self.visible[keep] |= self.visible[gone]
         self.lost[keep] = np.minimum(self.lost[keep], self.lost[gone])
         self.undetected[keep] = np.minimum(self.undetected[keep], self.undetected[gone])
@@ -284,7 +341,7 @@ class PointTracker:
         alive = np.ones(len(self.ids), bool)
         alive[gone] = False
         self._set_state(alive, self.centre, self.pts, self.visible)
-        return detected[alive], det_score[alive]
+        return Detected(mask, score).take(alive)
 
     def _births(self, boxes: np.ndarray, scores: np.ndarray) -> np.ndarray:
         """Start tracks from the query detections that duplicate no live track; returns their indices."""
@@ -321,6 +378,12 @@ class PointTracker:
     def rows(self) -> TrackRows:
         """Every emitted row, folded duplicates relabelled to the track they joined."""
         return fold_merged(self.buf.rows(), self.merged)
+
+
+def _detections(frame: FrameInput) -> FrameDetections:
+    """The frame's detection boxes and scores as float arrays, and the boxes' centres."""
+    boxes = np.asarray(frame.boxes, np.float64).reshape(-1, 4)
+    return FrameDetections(boxes, np.asarray(frame.scores, np.float64).reshape(-1), centres(boxes))
 
 
 def _lateral_baseline(pose_a, pose_b) -> float:
