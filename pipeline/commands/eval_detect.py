@@ -97,53 +97,25 @@ def cmd_eval_detect(args) -> int:
         return _evaluate(args, Path(tmp))
 
 
-def _twin_inputs(folder: Path, tmp: Path):
-    """FRAMES artifact (written to ``tmp``) and CAMERA table of a twin folder, read from its bag by ingest."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from schemas.ground_truth import read_scene
-    from schemas.sensors import FRAMES
-    from stages.ingest import IngestConfig, ingest
-    from stages.ingest.config import SyntheticSource, TopicMap
-
-    scene = read_scene(folder / "truth")
-    topics = SyntheticSource().topics
-    cfg = IngestConfig(source=SyntheticSource(topics=TopicMap(image=topics.image, camera_info=topics.camera_info)))
-    frames = tmp / "frames.parquet"
-    camera = []
-    with pq.ParquetWriter(str(frames), FRAMES.arrow()) as writer:
-        for name, chunk in ingest([folder / scene["bag"]], config=cfg):
-            if name == "frames":
-                writer.write_table(chunk)
-            elif name == "camera":
-                camera.append(chunk)
-    return frames, (pa.concat_tables(camera) if camera else None)
-
-
 def _evaluate(args, tmp: Path) -> int:
     import json
 
     import numpy as np
 
     from stages.detect import with_expected_size
-    from stages.detect.datasets import load_dataset
+    from stages.detect.evaluation_set import load_evaluation_set
+    from stages.ingest import ingest_camera
 
     cfg = _config(args)
-    dataset, frames, camera = args.dataset, args.frames, None
-    if (args.dataset / "truth" / "scene.json").is_file():  # a twin folder written by `orchard sim`
-        frames, camera = _twin_inputs(args.dataset, tmp)
-        dataset = args.dataset / "truth" / "mot"
-    cfg, size = with_expected_size(cfg, camera)
-    items = load_dataset(dataset, args.format, class_id=args.class_id or 0, frames=frames)
-    items = items[:: max(args.stride, 1)]
-    if args.limit:
-        items = items[: args.limit]
+    # the pipeline layer joins the stages: a twin's bag is read by ingest, on behalf of detect's loader
+    data = load_evaluation_set(args.dataset, args.format, class_id=args.class_id or 0, frames=args.frames,
+                               stride=args.stride, limit=args.limit, read_camera=ingest_camera, workdir=tmp)
+    cfg, size = with_expected_size(cfg, data.camera)
     if args.fit_score:
-        return _fit(items, cfg, args)
+        return _fit(data.items, cfg, args)
     from stages.detect.eval_dataset import box_diameters, evaluate_dataset
 
-    run = evaluate_dataset(items, cfg, iou_threshold=args.iou)
+    run = evaluate_dataset(data.items, cfg, iou_threshold=args.iou)
     m = run.metrics
     diam = box_diameters(run.truths)
     expected = cfg.color.apple_diameter_px or cfg.color.fallback_diameter_px
@@ -167,7 +139,7 @@ def _evaluate(args, tmp: Path) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(doc, indent=1))
     if args.figures:
-        _figures(args.figures, items, run, m)
+        _figures(args.figures, data.items, run, m)
     return 0
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from schemas.errors import ConfigError
-from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource
+from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource, TopicMap
 
 
 def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:
@@ -33,4 +33,14 @@ def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[
         raise ConfigError(f"unknown ingest source kind {src!r}")
 
 
-__all__ = ["IngestConfig", "ingest"]
+def ingest_camera(bag: Path) -> Iterator[tuple[str, object]]:
+    """Ingest of a synthetic twin's ``bag`` that reads only its camera: the image and camera_info topics of
+    :class:`SyntheticSource`. Yields what :func:`ingest` yields: the ``frames`` chunks (FRAMES, in frame
+    order), then ``camera`` (CAMERA), the other outputs (empty) and the ``ingest_report``."""
+    topics = SyntheticSource().topics
+    config = IngestConfig(source=SyntheticSource(topics=TopicMap(image=topics.image,
+                                                                 camera_info=topics.camera_info)))
+    return ingest([Path(bag)], config=config)
+
+
+__all__ = ["IngestConfig", "ingest", "ingest_camera"]
