@@ -62,15 +62,20 @@ class ByteTracker:
         self.end[idx] = self.frames
 
     def step(self, frame: FrameInput) -> None:
-        cfg = self.cfg
+        """Track one frame: predict, associate high then low scores, remove the stale, start new tracks."""
         self.frames += 1
         boxes = np.asarray(frame.boxes, np.float64).reshape(-1, 4)
         scores = np.asarray(frame.scores, np.float64).reshape(-1)
-        high = np.flatnonzero(scores >= cfg.track_threshold)
-        low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.track_threshold))
-        removed = np.zeros(len(self.ids), bool)
+        pool, unconfirmed = self._predict()
+        left, removed = self._associate(pool, unconfirmed, boxes, scores)
+        self._keep(~removed)
+        self._births(boxes, scores, left)
+        self._remove_duplicates()
+        self._emit(frame.frame_id)
 
-        # confirmed tracked tracks and all lost tracks are predicted and form the pool
+    def _predict(self) -> tuple[np.ndarray, np.ndarray]:
+        """Confirmed tracked tracks and all lost tracks are predicted and form the pool; returns the pool's
+        and the unconfirmed tracked tracks' indices."""
         pool = np.flatnonzero(self.confirmed | (self.state == LOST))
         unconfirmed = np.flatnonzero(~self.confirmed & (self.state == TRACKED))
         if len(pool):
@@ -78,7 +83,16 @@ class ByteTracker:
             x = self.x[pool].copy()
             x[lost, 7] = 0.0  # a lost track's height stops changing
             self.x[pool], self.P[pool] = self.kf.predict(x, self.P[pool])
+        return pool, unconfirmed
 
+    def _associate(self, pool: np.ndarray, unconfirmed: np.ndarray, boxes: np.ndarray, scores: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """ByteTrack's three associations; returns the high detections no track took (indices) and the
+        tracks to remove (mask): unconfirmed tracks left unmatched and lost tracks past the buffer."""
+        cfg = self.cfg
+        high = np.flatnonzero(scores >= cfg.track_threshold)
+        low = np.flatnonzero((scores >= cfg.low_threshold) & (scores < cfg.track_threshold))
+        removed = np.zeros(len(self.ids), bool)
         # first association: high-score detections against the pool
         pairs, un_t, un_h = assign(self._cost(pool, boxes[high], scores[high], cfg.fuse_score), cfg.match_threshold)
         self._update(pool[pairs[:, 0]], boxes[high[pairs[:, 1]]], scores[high[pairs[:, 1]]])
@@ -98,29 +112,31 @@ class ByteTracker:
 
         # lost tracks past the buffer go
         removed |= (self.state == LOST) & (self.frames - self.end > cfg.track_buffer_frames)
-        self._keep(~removed)
+        return left[un_l], removed
 
-        # new tracks from the remaining confident detections
-        new = left[un_l]
-        new = new[scores[new] >= cfg.track_threshold + cfg.new_track_margin]
-        if len(new):
-            x, P = self.kf.initiate(boxes[new])
-            m = len(new)
-            self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + m)])
-            self.next_id += m
-            self.x, self.P = np.vstack([self.x, x]), np.concatenate([self.P, P])
-            self.state = np.concatenate([self.state, np.full(m, TRACKED, np.int8)])
-            self.confirmed = np.concatenate([self.confirmed, np.full(m, self.frames == 1)])
-            self.score = np.concatenate([self.score, scores[new]])
-            self.start = np.concatenate([self.start, np.full(m, self.frames, np.int64)])
-            self.end = np.concatenate([self.end, np.full(m, self.frames, np.int64)])
+    def _births(self, boxes: np.ndarray, scores: np.ndarray, left: np.ndarray) -> None:
+        """New tracks from the detections ``left`` (indices) confident enough to start one."""
+        cfg = self.cfg
+        new = left[scores[left] >= cfg.track_threshold + cfg.new_track_margin]
+        if not len(new):
+            return
+        x, P = self.kf.initiate(boxes[new])
+        m = len(new)
+        self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + m)])
+        self.next_id += m
+        self.x, self.P = np.vstack([self.x, x]), np.concatenate([self.P, P])
+        self.state = np.concatenate([self.state, np.full(m, TRACKED, np.int8)])
+        self.confirmed = np.concatenate([self.confirmed, np.full(m, self.frames == 1)])
+        self.score = np.concatenate([self.score, scores[new]])
+        self.start = np.concatenate([self.start, np.full(m, self.frames, np.int64)])
+        self.end = np.concatenate([self.end, np.full(m, self.frames, np.int64)])
 
-        self._remove_duplicates()
-        # a tracked track was updated in this frame (or born, in the first frame)
+    def _emit(self, frame_id: int) -> None:
+        """The frame's rows: the confirmed tracked tracks updated in this frame (or born, in the first)."""
         out = np.flatnonzero((self.state == TRACKED) & self.confirmed & (self.end == self.frames))
         box = self.kf.to_box(self.x[out])
         n = len(out)
-        self.buf.add(frame.frame_id, self.ids[out], centres(box), box, np.ones(n, bool), np.ones(n, bool),
+        self.buf.add(frame_id, self.ids[out], centres(box), box, np.ones(n, bool), np.ones(n, bool),
                      self.score[out])
 
     def _remove_duplicates(self) -> None:
