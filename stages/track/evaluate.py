@@ -67,9 +67,23 @@ def evaluate_mot(gt_file: Path, seq_length: int, trackers: dict[str, Path], work
     if not trackers:
         return {}
     workdir = Path(workdir)
+    _write_tree(workdir, gt_file, seq_length, trackers, seq, f"{BENCHMARK}-{split}", image_size)
+    res, msg = _run_trackeval(trackeval, workdir, list(trackers), split)
+    scores = {}
+    for name in trackers:
+        r = res["MotChallenge2DBox"].get(name)
+        if r is None:
+            raise StageError(f"TrackEval could not evaluate tracker {name!r}: {msg['MotChallenge2DBox'][name]}")
+        scores[name] = _scores(r["COMBINED_SEQ"]["pedestrian"])
+    return scores
+
+
+def _write_tree(workdir: Path, gt_file: Path, seq_length: int, trackers: dict[str, Path], seq: str,
+                set_name: str, image_size: tuple[int, int] | None) -> None:
+    """TrackEval's folder tree under ``workdir`` (replaced if present): the ground truth, its seqinfo.ini
+    and seqmap, and every tracker's result file."""
     if workdir.exists():
         shutil.rmtree(workdir)
-    set_name = f"{BENCHMARK}-{split}"
     gt_seq = workdir / "gt" / set_name / seq
     (gt_seq / "gt").mkdir(parents=True)
     shutil.copyfile(gt_file, gt_seq / "gt" / "gt.txt")
@@ -82,11 +96,15 @@ def evaluate_mot(gt_file: Path, seq_length: int, trackers: dict[str, Path], work
         d = workdir / "trackers" / set_name / name / "data"
         d.mkdir(parents=True)
         shutil.copyfile(path, d / f"{seq}.txt")
+
+
+def _run_trackeval(trackeval, workdir: Path, trackers: list[str], split: str) -> tuple[dict, dict]:
+    """TrackEval's HOTA, CLEAR and Identity over the tree in ``workdir``: its results and messages."""
     eval_cfg = {"USE_PARALLEL": False, "PRINT_RESULTS": False, "PRINT_CONFIG": False, "TIME_PROGRESS": False,
                 "OUTPUT_SUMMARY": False, "OUTPUT_DETAILED": False, "PLOT_CURVES": False, "BREAK_ON_ERROR": True,
                 "LOG_ON_ERROR": None}
     ds_cfg = {"GT_FOLDER": str(workdir / "gt"), "TRACKERS_FOLDER": str(workdir / "trackers"),
-              "OUTPUT_FOLDER": str(workdir / "out"), "TRACKERS_TO_EVAL": list(trackers), "BENCHMARK": BENCHMARK,
+              "OUTPUT_FOLDER": str(workdir / "out"), "TRACKERS_TO_EVAL": trackers, "BENCHMARK": BENCHMARK,
               "SPLIT_TO_EVAL": split, "DO_PREPROC": False, "PRINT_CONFIG": False, "CLASSES_TO_EVAL": ["pedestrian"]}
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -97,17 +115,15 @@ def evaluate_mot(gt_file: Path, seq_length: int, trackers: dict[str, Path], work
                    trackeval.metrics.Identity({"THRESHOLD": 0.5, "PRINT_CONFIG": False})]
         res, msg = evaluator.evaluate([dataset], metrics)
     log.debug("trackeval output:\n%s", out.getvalue())
-    scores = {}
-    for name in trackers:
-        r = res["MotChallenge2DBox"].get(name)
-        if r is None:
-            raise StageError(f"TrackEval could not evaluate tracker {name!r}: {msg['MotChallenge2DBox'][name]}")
-        c = r["COMBINED_SEQ"]["pedestrian"]
-        scores[name] = TrackScores(
-            hota=100 * float(np.mean(c["HOTA"]["HOTA"])), deta=100 * float(np.mean(c["HOTA"]["DetA"])),
-            assa=100 * float(np.mean(c["HOTA"]["AssA"])), mota=100 * float(c["CLEAR"]["MOTA"]),
-            idf1=100 * float(c["Identity"]["IDF1"]), ids=int(c["Count"]["IDs"]), gt_ids=int(c["Count"]["GT_IDs"]),
-            id_switches=int(c["CLEAR"]["IDSW"]),
-            **{k: 100 * float(np.mean(c["HOTA"][f])) for k, f in (("det_re", "DetRe"), ("det_pr", "DetPr"),
-                                                                   ("ass_re", "AssRe"), ("ass_pr", "AssPr"))})
-    return scores
+    return res, msg
+
+
+def _scores(c: dict) -> TrackScores:
+    """The Table-1 figures of TrackEval's combined-sequence results ``c`` of one tracker and class."""
+    return TrackScores(
+        hota=100 * float(np.mean(c["HOTA"]["HOTA"])), deta=100 * float(np.mean(c["HOTA"]["DetA"])),
+        assa=100 * float(np.mean(c["HOTA"]["AssA"])), mota=100 * float(c["CLEAR"]["MOTA"]),
+        idf1=100 * float(c["Identity"]["IDF1"]), ids=int(c["Count"]["IDs"]), gt_ids=int(c["Count"]["GT_IDs"]),
+        id_switches=int(c["CLEAR"]["IDSW"]),
+        **{k: 100 * float(np.mean(c["HOTA"][f])) for k, f in (("det_re", "DetRe"), ("det_pr", "DetPr"),
+                                                               ("ass_re", "AssRe"), ("ass_pr", "AssPr"))})
