@@ -155,10 +155,12 @@ def cmd_stages(args) -> int:
 def cmd_clean(args) -> int:
     import shutil
 
+    from pipeline.graph import DAG
     from pipeline.runs import RunPaths
 
     paths = RunPaths(args.root, args.run)
-    targets = [paths.artifacts / s for s in args.stage] if args.stage else [paths.artifacts, paths.reports]
+    # stage names go through the DAG (former names resolve; anything else is an error, never a path)
+    targets = [paths.artifacts / DAG.resolve(s) for s in args.stage] if args.stage else [paths.artifacts, paths.reports]
     for t in targets:
         if t.exists():
             shutil.rmtree(t)

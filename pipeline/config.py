@@ -7,8 +7,9 @@ mistyped key is an error naming the file and the key, never a silent default.
 from __future__ import annotations
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from pipeline.dag import STAGE_ALIASES
 from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths, available_runs
 from stages.detect.config import DetectConfig
@@ -30,8 +31,8 @@ class RunConfig(BaseModel):
 
     description: str = ""
     """free text shown in reports"""
-    sim: SimConfig = SimConfig()
-    """sim: the synthetic twin (used when ingest.source.kind is synthetic)"""
+    simulate: SimConfig = Field(SimConfig(), validation_alias=AliasChoices("simulate", "sim"))
+    """simulate: the synthetic twin (used when ingest.source.kind is synthetic); former name ``sim`` accepted"""
     ingest: IngestConfig = IngestConfig()
     """ingest: recording -> sensor tables"""
     georef: GeorefConfig = GeorefConfig()
@@ -44,12 +45,22 @@ class RunConfig(BaseModel):
     """triangulate: tracks -> initial 3D landmarks (DLT + RANSAC + gates)"""
     refine: RefineConfig = RefineConfig()
     """refine: factor-graph refinement of poses and landmarks (GTSAM)"""
-    yield_: YieldConfig = Field(YieldConfig(), alias="yield")
-    """yield: radius, mass and intervals; grid, row and tree totals"""
+    yieldmap: YieldConfig = Field(YieldConfig(), validation_alias=AliasChoices("yieldmap", "yield"))
+    """yieldmap: radius, mass and intervals; grid, row and tree totals; former name ``yield`` accepted"""
     export: ExportConfig = ExportConfig()
     """export: GeoPackage, KML, GeoTIFF, PLY, CSV, MOT deliverables"""
     report: ReportConfig = ReportConfig()
     """report: the HTML report"""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_name_per_section(cls, data):
+        if isinstance(data, dict):
+            for old, new in STAGE_ALIASES.items():
+                if old in data and new in data:
+                    raise ValueError(f"sections {old!r} and {new!r} are the same stage ({old!r} is its former "
+                                     f"name): keep one")
+        return data
 
     def section(self, name: str) -> BaseModel:
         return getattr(self, name)

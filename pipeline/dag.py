@@ -8,7 +8,7 @@ query, not special code.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Literal
 
@@ -62,10 +62,9 @@ class StageSpec:
     """Declaration of one stage."""
 
     name: str
+    """the stage's name: also its package (``stages/<name>``) and its config section"""
     func: str
-    """the stage function as ``"package.module:function"``, imported only when the stage runs"""
-    config: str
-    """attribute of :class:`pipeline.config.RunConfig` holding the stage's config model"""
+    """the stage function as ``"stages.<name>:function"``, imported only when the stage runs"""
     inputs: tuple[Input, ...] = ()
     outputs: tuple[Output, ...] = ()
     external: Callable[["RunConfig", "RunPaths"], dict[str, list[Path]]] | None = None
@@ -77,12 +76,15 @@ class StageSpec:
     """the function takes ``workdir``, a folder to write its file outputs into"""
     extras: tuple[str, ...] = ()
     """further engine-provided arguments: ``run_name``, ``provenance``"""
-    code: tuple[str, ...] = field(default=())
-    """extra package folders (relative to the project root) whose source counts as this stage's code"""
 
     @property
     def module(self) -> str:
         return self.func.split(":", 1)[0]
+
+    @property
+    def config(self) -> str:
+        """The section of :class:`pipeline.config.RunConfig` holding the stage's config model."""
+        return self.name
 
     def load(self) -> Callable:
         """Import and return the stage function."""
@@ -101,6 +103,10 @@ class StageSpec:
         raise KeyError(name)
 
 
+STAGE_ALIASES = {"yield": "yieldmap", "sim": "simulate"}
+"""former stage names, still accepted on the command line and as run-config sections"""
+
+
 class Dag:
     """The declared stages, in declaration order, with graph queries for a given run config."""
 
@@ -109,6 +115,8 @@ class Dag:
         if len(self.specs) != len(specs):
             raise ConfigError("two stages share a name")
         for s in specs:
+            if s.module != f"stages.{s.name}":
+                raise ConfigError(f"stage {s.name!r} must live in package stages.{s.name}, not {s.module}")
             for i in s.inputs:
                 if i.stage not in self.specs:
                     raise ConfigError(f"stage {s.name!r} reads {i.artifact!r} from an undeclared stage")
@@ -116,9 +124,13 @@ class Dag:
 
     def __getitem__(self, name: str) -> StageSpec:
         try:
-            return self.specs[name]
+            return self.specs[STAGE_ALIASES.get(name, name)]
         except KeyError:
             raise ConfigError(f"unknown stage {name!r}; stages: {', '.join(self.specs)}") from None
+
+    def resolve(self, name: str) -> str:
+        """The stage's current name for ``name`` or a former name of it (``yield`` -> ``yieldmap``)."""
+        return self[name].name
 
     def enabled(self, cfg: "RunConfig") -> list[str]:
         return [n for n, s in self.specs.items() if s.enabled(cfg)]
@@ -168,8 +180,10 @@ class Dag:
                until: str | None = None, downstream: bool = False) -> list[str]:
         """Stages to consider, in order: ``only`` (plus dependents with ``downstream``), from/until bounds."""
         order = self.order(cfg)
-        for n in (only or []) + [x for x in (from_, until) if x]:
-            self[n]
+        only = [self.resolve(n) for n in only or []]
+        from_ = self.resolve(from_) if from_ else None
+        until = self.resolve(until) if until else None
+        for n in only + [x for x in (from_, until) if x]:
             if n not in order:
                 raise ConfigError(f"stage {n!r} is disabled for this run (e.g. sim runs only for synthetic sources)")
         chosen = set(order)

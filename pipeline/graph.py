@@ -68,19 +68,19 @@ def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
 
 def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
     """Optional user files of the yield stage: a row/tree layout and a harvest CSV."""
-    y = cfg.yield_
-    return {"layout": _optional_file(paths, y.rows.layout, "yield.rows.layout"),
-            "harvest": _optional_file(paths, y.harvest.path, "yield.harvest.path")}
+    y = cfg.yieldmap
+    return {"layout": _optional_file(paths, y.rows.layout, "yieldmap.rows.layout"),
+            "harvest": _optional_file(paths, y.harvest.path, "yieldmap.harvest.path")}
 
 
 STAGES = [
     StageSpec(
-        name="sim", func="stages.simulate:simulate", config="sim", workdir=True, enabled=_synthetic, code=("sim",),
+        name="simulate", func="stages.simulate:simulate", workdir=True, enabled=_synthetic,
         outputs=(Output("bag", "file"), Output("truth", "file")),
     ),
     StageSpec(
-        name="ingest", func="stages.ingest:ingest", config="ingest",
-        inputs=(Input("sim.bag", "sources", when=_synthetic),),
+        name="ingest", func="stages.ingest:ingest",
+        inputs=(Input("simulate.bag", "sources", when=_synthetic),),
         external=ingest_sources,
         outputs=(
             Output("frames", "table", ss.FRAMES), Output("frame_index", "table", ss.FRAME_INDEX),
@@ -91,63 +91,62 @@ STAGES = [
         ),
     ),
     StageSpec(
-        name="georef", func="stages.georef:georef", config="georef",
+        name="georef", func="stages.georef:georef",
         inputs=(Input("ingest.gnss", "gnss"), Input("ingest.poses_fused", "poses_fused"),
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
                  Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json")),
     ),
     StageSpec(
-        name="detect", enabled=_has_camera, func="stages.detect:detect", config="detect", parallel=True, external=detect_model,
+        name="detect", enabled=_has_camera, func="stages.detect:detect", parallel=True, external=detect_model,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("ingest.camera", "camera")),
         outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json")),
     ),
     StageSpec(
-        name="track", enabled=_has_camera, func="stages.track:track", config="track", parallel=True,
+        name="track", enabled=_has_camera, func="stages.track:track", parallel=True,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("detect.detections", "detections"),
                 Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera")),
         outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json")),
     ),
     StageSpec(
-        name="triangulate", enabled=_has_camera, func="stages.triangulate:triangulate", config="triangulate", parallel=True,
+        name="triangulate", enabled=_has_camera, func="stages.triangulate:triangulate", parallel=True,
         inputs=(Input("track.tracks", "tracks"), Input("georef.frame_poses", "frame_poses"),
                 Input("ingest.camera", "camera")),
         outputs=(Output("landmarks_init", "table", ls.LANDMARKS_INIT),
                  Output("observations", "table", ls.OBSERVATIONS), Output("triangulate_report", "json")),
     ),
     StageSpec(
-        name="refine", enabled=_has_camera, func="stages.refine:refine", config="refine",
+        name="refine", enabled=_has_camera, func="stages.refine:refine",
         inputs=(Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera"),
                 Input("triangulate.landmarks_init", "landmarks_init"),
                 Input("triangulate.observations", "observations"), Input("georef.georef", "georef"),
-                Input("sim.truth", "truth", optional=True)),
+                Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
                  Output("observations", "table", ls.OBSERVATIONS), Output("refine_report", "json")),
     ),
     StageSpec(
-        name="yield", enabled=_has_camera, func="stages.yieldmap:yield_map", config="yield_", external=yield_sources, code=("stages/georef",),
+        name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,
         inputs=(Input("refine.landmarks_refined", "landmarks_refined"),
                 Input("refine.observations", "observations"), Input("refine.poses_refined", "poses_refined"),
                 Input("ingest.camera", "camera"), Input("georef.georef", "georef"),
-                Input("sim.truth", "truth", optional=True)),
+                Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
                  Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
                  Output("yield_summary", "json")),
     ),
     StageSpec(
-        name="export", enabled=_has_camera, func="stages.export:export", config="export", workdir=True,
-        code=("stages/yieldmap", "stages/georef", "stages/track"),
-        inputs=(Input("yield.apples", "apples"), Input("yield.grid", "grid"), Input("yield.rows", "rows"),
-                Input("yield.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
+        name="export", enabled=_has_camera, func="stages.export:export", workdir=True,
+        inputs=(Input("yieldmap.apples", "apples"), Input("yieldmap.grid", "grid"), Input("yieldmap.rows", "rows"),
+                Input("yieldmap.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
                 Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
-                Input("georef.georef", "georef"), Input("yield.yield_summary", "yield_summary")),
+                Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary")),
         outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot")),
     ),
     StageSpec(
-        name="report", enabled=_has_camera, func="stages.report:report", config="report", workdir=True, extras=("provenance",),
-        inputs=(Input("yield.yield_summary", "yield_summary"), Input("yield.apples", "apples"),
-                Input("yield.grid", "grid"), Input("yield.rows", "rows"),
+        name="report", enabled=_has_camera, func="stages.report:report", workdir=True, extras=("provenance",),
+        inputs=(Input("yieldmap.yield_summary", "yield_summary"), Input("yieldmap.apples", "apples"),
+                Input("yieldmap.grid", "grid"), Input("yieldmap.rows", "rows"),
                 Input("refine.poses_refined", "poses_refined"), Input("georef.frame_poses", "frame_poses"),
                 Input("triangulate.observations", "observations"),
                 Input("refine.observations", "observations_refined"),

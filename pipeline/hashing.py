@@ -32,10 +32,12 @@ def canonical_json(obj: Any) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str).encode()
 
 
-def sources_sha256(files: Iterable[Path]) -> str:
+def sources_sha256(files: Iterable[Path], root: Path) -> str:
+    """Hash of source files: each one's path relative to ``root`` and its bytes, in sorted order (a file
+    moved between packages changes the hash)."""
     h = hashlib.sha256()
     for p in sorted(set(Path(f) for f in files)):
-        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
     return "sha256:" + h.hexdigest()
 
 

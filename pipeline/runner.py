@@ -22,7 +22,8 @@ from pipeline import __version__
 from pipeline.config import RunConfig
 from pipeline.dag import Dag, StageSpec
 from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, SchemaError
-from pipeline.hashing import json_sha256, path_sha256, sources_sha256, stat_of
+from pipeline.codehash import code_version
+from pipeline.hashing import json_sha256, path_sha256, stat_of
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
 from pipeline.store import ArtifactStore, quick_check, verify_entry
@@ -68,19 +69,6 @@ class StageOutcome:
     rows: dict[str, int] = field(default_factory=dict)
 
 
-def code_version(spec: StageSpec) -> str:
-    """Hash of the source a stage's result depends on: its package, shared stage helpers, schemas.
-
-    Found from the module path alone, so checking freshness imports none of the stage's code.
-    """
-    base = PROJECT_ROOT.joinpath(*spec.module.split("."))
-    files: list[Path] = sorted(base.rglob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
-    for extra in ("stages/common", "stages/config.py", "stages/parallel.py", "schemas", *spec.code):
-        p = PROJECT_ROOT / extra
-        files += sorted(p.rglob("*.py")) if p.is_dir() else ([p] if p.is_file() else [])
-    return sources_sha256(files)
-
-
 class Runner:
     """Executes stages of one run against its artifact store."""
 
@@ -99,7 +87,7 @@ class Runner:
 
     def code(self, name: str) -> str:
         if name not in self._code:
-            self._code[name] = code_version(self.dag[name])
+            self._code[name] = code_version(self.dag[name].module, PROJECT_ROOT)
         return self._code[name]
 
     def params(self, spec: StageSpec) -> dict:

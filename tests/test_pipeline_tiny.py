@@ -9,7 +9,7 @@ import pytest
 
 from tests.conftest import ROOT, Project
 
-STAGES = ["sim", "ingest", "georef", "detect", "track", "triangulate", "refine", "yield", "export", "report"]
+STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "refine", "yieldmap", "export", "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "tracks_mot.txt",
                 "report.html"]
 
@@ -63,7 +63,7 @@ def test_local_cluster_gives_byte_identical_parquet(tiny, tmp_path, capsys):
     (other / "data" / "runs").mkdir(parents=True)
     shutil.copy(tiny / "data" / "runs" / "tiny.yaml", other / "data" / "runs" / "tiny.yaml")
     # the generated recording is an input here, not what is compared: reuse it (it is deterministic)
-    shutil.copytree(tiny / "data" / "artifacts" / "tiny" / "sim", other / "data" / "artifacts" / "tiny" / "sim")
+    shutil.copytree(tiny / "data" / "artifacts" / "tiny" / "simulate", other / "data" / "artifacts" / "tiny" / "simulate")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert main(["-q", "run", "tiny", "--root", str(other), "--scheduler", cluster.scheduler_address]) == 0
     compared = 0
@@ -90,6 +90,37 @@ def test_parameter_change_reruns_only_downstream(tiny, tmp_path, capsys):
         assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0
         after = {s: proj.manifest("tiny", s)["build"] for s in STAGES}
         changed = {s for s in STAGES if after[s] != before[s]}
-        assert changed == {"yield", "export", "report"}
+        assert changed == {"yieldmap", "export", "report"}
     finally:
         cfg.write_text(original)
+
+
+def _status(src: Path, root: Path) -> dict[str, str]:
+    """``orchard status tiny`` run with the source tree ``src``: stage -> state (with its reason)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    out = subprocess.run([sys.executable, "-m", "pipeline.cli", "status", "tiny", "--root", str(root)], env=env,
+                         capture_output=True, text=True, check=True, cwd=src).stdout
+    rows = [line.split(None, 1) for line in out.splitlines()[1:]]
+    return {name: rest.split("s  ", 1)[-1].strip() for name, rest in rows}
+
+
+def test_an_edit_to_a_shared_module_makes_every_dependent_stage_stale(tiny, tmp_path):
+    """The code hash follows imports: edit stages/common in a copy of the source, and `orchard status`
+    (run with that copy) calls every stage stale; edit one stage's own module and only that stage is."""
+    src = tmp_path / "src"
+    for p in ("pipeline", "stages", "schemas", "sim"):
+        shutil.copytree(ROOT / p, src / p, ignore=shutil.ignore_patterns("__pycache__"))
+    assert set(_status(src, tiny).values()) == {"up to date"}
+    shared = src / "stages" / "common" / "interp.py"
+    original = shared.read_text()
+    shared.write_text(original + "\n# edited\n")
+    assert _status(src, tiny) == {s: "stale (code changed)" for s in STAGES}
+    shared.write_text(original)
+    own = src / "stages" / "triangulate" / "config.py"
+    own.write_text(own.read_text() + "\n# edited\n")
+    status = _status(src, tiny)
+    assert {s for s, v in status.items() if v != "up to date"} == {"triangulate"}

@@ -1,7 +1,7 @@
 # A tiny synthetic twin for smoke tests: every stage runs in seconds.
-# The sim stage writes the bag into data/artifacts/tiny/sim/; ingest reads it like a field bag.
+# The simulate stage writes the bag into data/artifacts/tiny/simulate/; ingest reads it like a field bag.
 description: "Tiny synthetic twin (a few trees, seconds): a smoke test of every stage"
-sim:
+simulate:
   preset: tiny
   seed: 0
 ingest:

@@ -84,7 +84,7 @@ class FolderSource(StageConfig):
 
 
 class SyntheticSource(StageConfig):
-    """The synthetic twin: the sim stage writes the bag, ingest reads it like field data."""
+    """The synthetic twin: the simulate stage writes the bag, ingest reads it like field data."""
 
     kind: Literal["synthetic"] = "synthetic"
     topics: TopicMap = TopicMap(

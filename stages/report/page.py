@@ -91,7 +91,7 @@ def _a1(block: dict, unit: str, what: str) -> str:
 def harvest_section(s: dict) -> str:
     h = s.get("harvest")
     if not h:
-        return '<p class="note">No harvest file was supplied (yield.harvest.path).</p>'
+        return '<p class="note">No harvest file was supplied (yieldmap.harvest.path).</p>'
     out = f'<p class="note">Harvest file: {esc(h["file"])}</p>'
     if "count" in h:
         out += _a1(h["count"], h["unit"], "Apples")

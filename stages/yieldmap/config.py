@@ -1,4 +1,4 @@
-"""Configuration of the yield stage (run config section ``yield``)."""
+"""Configuration of the yield stage (run config section ``yieldmap``; the former name ``yield`` is accepted)."""
 
 from __future__ import annotations
 

@@ -58,8 +58,8 @@ def build_grid(apples_en: np.ndarray, trajectory_en: np.ndarray, size_m: float, 
         nx, ny = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
         if nx * ny > max_cells:
             raise ConfigError(
-                f"yield.grid.size_m = {size_m} m gives {nx} x {ny} = {nx * ny} cells over the surveyed area, more "
-                f"than yield.grid.max_cells = {max_cells}; use a larger cell size")
+                f"yieldmap.grid.size_m = {size_m} m gives {nx} x {ny} = {nx * ny} cells over the surveyed area, more "
+                f"than yieldmap.grid.max_cells = {max_cells}; use a larger cell size")
         tree = cKDTree(trajectory_en)
         # query column by column so memory stays at one column of cell centres
         gx = np.arange(lo[0], hi[0] + 1)

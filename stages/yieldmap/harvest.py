@@ -43,7 +43,7 @@ def read_harvest(path: Path, *, row_column: str, tree_column: str | None, count_
     """Parse the harvest CSV; errors name the file, line, column and value."""
     path = Path(path)
     if not path.is_file():
-        raise InputNotFoundError(f"harvest file {path} does not exist (yield.harvest.path)")
+        raise InputNotFoundError(f"harvest file {path} does not exist (yieldmap.harvest.path)")
     with open(path, newline="", encoding="utf-8-sig") as fh:
         reader = csv.DictReader(fh)
         cols = reader.fieldnames or []

@@ -31,7 +31,7 @@ def read_layout(path: Path, frames: RunFrames, *, layer: str | None, row_field: 
 
     path = Path(path)
     if not path.exists():
-        raise InputNotFoundError(f"layout file {path} does not exist (yield.rows.layout)")
+        raise InputNotFoundError(f"layout file {path} does not exist (yieldmap.rows.layout)")
     try:
         df = pyogrio.read_dataframe(path, layer=layer)
     except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, OSError) as exc:

@@ -62,8 +62,8 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     """
     frames = RunFrames.from_georef(georef)
     intr = Intrinsics.from_camera_table(camera)
-    layout_path = _one_path(layout, "yield.rows.layout")
-    harvest_path = _one_path(harvest, "yield.harvest.path")
+    layout_path = _one_path(layout, "yieldmap.rows.layout")
+    harvest_path = _one_path(harvest, "yieldmap.harvest.path")
     lm = landmarks_refined.sort_by("track_id")
     ids = lm.column("track_id").to_numpy()
     if len(np.unique(ids)) != len(ids):

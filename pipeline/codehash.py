@@ -1,0 +1,70 @@
+"""The source a stage's result depends on: its package and every project package it imports, transitively.
+
+A stage's code version is a hash of those files, so an edit anywhere a stage's code reaches (a shared
+helper in ``stages/common``, a schema, the twin's ``sim`` package) makes the stage stale, and nobody has
+to list the dependencies by hand. The imports are found with a regular expression over the source
+(``import a.b`` and ``from a.b import c``, at any indentation, so imports inside functions count too):
+freshness checks import none of the stage's code.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from pipeline.hashing import sources_sha256
+
+PROJECT_PACKAGES = ("stages", "schemas", "sim", "pipeline")
+"""top-level packages of the project; imports of anything else (numpy, gtsam...) are not followed"""
+
+ALWAYS = ("stages/common", "stages/config.py", "stages/parallel.py", "schemas")
+"""counted for every stage whether it imports them or not: the contract layer and the shared helpers"""
+
+_IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+([A-Za-z_][\w.]*)[ \t]+import\b|import[ \t]+([A-Za-z_][\w.]*))", re.M)
+
+
+def _unit(dotted: str, root: Path) -> Path | None:
+    """The folder or file that stands for an imported module: a stage package (``stages.track.mot`` ->
+    ``stages/track``) or a whole top-level package (``sim.render`` -> ``sim``); ``None`` outside the project."""
+    parts = dotted.split(".")
+    if parts[0] not in PROJECT_PACKAGES:
+        return None
+    if parts[0] == "stages" and len(parts) > 1:
+        p = root / "stages" / parts[1]
+        return p if p.is_dir() else p.with_suffix(".py") if p.with_suffix(".py").is_file() else None
+    p = root / parts[0]
+    return p if p.is_dir() else None
+
+
+def _files(unit: Path) -> list[Path]:
+    return sorted(unit.rglob("*.py")) if unit.is_dir() else [unit]
+
+
+def imported_units(files: list[Path], root: Path) -> set[Path]:
+    """The project units (see :func:`_unit`) that ``files`` import."""
+    out: set[Path] = set()
+    for f in files:
+        for m in _IMPORT.finditer(f.read_text(encoding="utf-8")):
+            u = _unit(m.group(1) or m.group(2), root)
+            if u is not None:
+                out.add(u)
+    return out
+
+
+def stage_sources(module: str, root: Path) -> list[Path]:
+    """Every source file the stage function in ``module`` (``"stages.refine"``) depends on, sorted."""
+    start = _unit(module, root)
+    if start is None:
+        raise ValueError(f"stage module {module!r} is not under {root}")
+    seen: set[Path] = {start, *(root / a for a in ALWAYS if (root / a).exists())}
+    todo = list(seen)
+    while todo:
+        found = imported_units(_files(todo.pop()), root) - seen
+        seen |= found
+        todo.extend(found)
+    return sorted(f for u in seen for f in _files(u))
+
+
+def code_version(module: str, root: Path) -> str:
+    """Hash of :func:`stage_sources` (relative paths and contents)."""
+    return sources_sha256(stage_sources(module, root), root)
