@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from schemas import landmarks as ls
 from stages.triangulate import TriangulateConfig, triangulate
-from stages.triangulate.dlt import dlt, normalise
+from stages.common.triangulation import dlt, normalise
 from stages.triangulate.sampling import view_pairs
 from stages.triangulate.views import spread_views
 from test_triangulate_world import K, frame_poses_table, project, row_world

@@ -1,1 +1,1 @@
-"""Helpers shared by several stages (pose interpolation, projection)."""
+"""Helpers shared by several stages: poses, projection, triangulation, interpolation, segment reductions."""

@@ -27,12 +27,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from stages.common.projection import reprojection_px, to_camera
+from stages.common.segments import segment_median
+from stages.common.triangulation import dlt, normalise
 from stages.refine.config import AssociationConfig
-from stages.refine.diagnostics import reprojection_px
+from stages.refine.diagnostics import observation_errors_px
 from stages.refine.problem import Problem
 from stages.refine.state import State
-from stages.triangulate.dlt import dlt, normalise
-from stages.triangulate.segments import segment_median
 
 
 @dataclass(frozen=True)
@@ -91,10 +92,8 @@ def union_fit(p: Problem, s: State, groups: list[np.ndarray], max_views: int) ->
     R_cw = np.swapaxes(s.R[f], -1, -2)
     xn = normalise(p.uv[idx], i.fx, i.fy, i.cx, i.cy)
     X, ok = dlt(xn, R_cw, centre, mask)
-    Xc = np.einsum("gvij,gvj->gvi", R_cw, np.where(ok[:, None], X, 0.0)[:, None] - centre)
-    z = np.where(Xc[..., 2] > 0, Xc[..., 2], np.nan)
-    err = np.hypot(i.fx * (Xc[..., 0] / z - xn[..., 0]), i.fy * (Xc[..., 1] / z - xn[..., 1]))
-    err = np.where(np.isfinite(err), err, np.inf)
+    Xc = to_camera(np.where(ok[:, None], X, 0.0)[:, None], s.R[f], centre)
+    err = reprojection_px(i, Xc, p.uv[idx])
     med = np.full((G, M), np.nan)
     for j in range(M):
         sel = member == j
@@ -114,7 +113,7 @@ def associate(p: Problem, s: State, config: AssociationConfig) -> Association:
     pairs = cKDTree(s.X).query_pairs(config.search_radius_m, output_type="ndarray")
     if not len(pairs):
         return Association(survivor, [], 0, 0, [])
-    own = segment_median(reprojection_px(p, s), p.obs_landmark, p.n_landmarks)
+    own = segment_median(observation_errors_px(p, s), p.obs_landmark, p.n_landmarks)
     _, med = union_fit(p, s, list(pairs), config.max_views)
     worst = med.max(1)
     ok = (worst <= config.max_median_px) & ((med - own[pairs]).max(1) <= config.max_increase_px)

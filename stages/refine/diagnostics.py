@@ -8,20 +8,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from stages.common.projection import reprojection_px, to_camera
+from stages.common.segments import segment_median
 from stages.refine.problem import Problem
 from stages.refine.state import State
-from stages.triangulate.segments import segment_median
 
 
-def reprojection_px(p: Problem, s: State) -> np.ndarray:
-    """Pixel reprojection error ``(M,)`` of every observation; ``inf`` behind or at the camera."""
-    Xc = np.einsum("nji,nj->ni", s.R[p.obs_frame], s.X[p.obs_landmark] - s.t[p.obs_frame])
-    z = Xc[:, 2]
-    ok = z > 0
-    zs = np.where(ok, z, 1.0)
-    e = np.hypot(p.intrinsics.fx * Xc[:, 0] / zs + p.intrinsics.cx - p.uv[:, 0],
-                 p.intrinsics.fy * Xc[:, 1] / zs + p.intrinsics.cy - p.uv[:, 1])
-    return np.where(ok, e, np.inf)
+def observation_errors_px(p: Problem, s: State) -> np.ndarray:
+    """Pixel reprojection error ``(M,)`` of every observation of ``p`` at the state ``s``; ``inf`` behind or
+    at the camera (:func:`stages.common.projection.reprojection_px`)."""
+    Xc = to_camera(s.X[p.obs_landmark], s.R[p.obs_frame], s.t[p.obs_frame])
+    return reprojection_px(p.intrinsics, Xc, p.uv)
 
 
 def distribution(v: np.ndarray, thresholds: tuple[float, ...] = ()) -> dict[str, float]:
@@ -82,7 +79,7 @@ def worst_frames(p: Problem, before: np.ndarray, after: np.ndarray, n: int) -> l
 
 def summarise(p: Problem, before: State, after: State, sigma_t: float, sigma_r_deg: float, n_worst: int) -> dict:
     """The report's ``diagnostics`` section."""
-    eb, ea = reprojection_px(p, before), reprojection_px(p, after)
+    eb, ea = observation_errors_px(p, before), observation_errors_px(p, after)
     dt, dr = pose_corrections(before, after)
     has_prior = np.isfinite(p.prior).all(1)
     big = np.argsort(-dt, kind="stable")[:n_worst]

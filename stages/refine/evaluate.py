@@ -14,7 +14,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from schemas.ground_truth import read_scene, read_truth
-from schemas.types import matrix_to_quat, quat_to_matrix
+from schemas.types import matrix_to_quat
+from stages.common.poses import Poses
 from stages.refine.config import RefineConfig
 from stages.refine.diagnostics import distribution
 from stages.refine.problem import Problem
@@ -99,13 +100,11 @@ def evaluate(truth: Path, p: Problem, before: State, after: State, config: Refin
     times), ``count`` (landmarks vs true apples seen in enough frames), or ``skipped`` and why."""
     scene = read_scene(truth)
     apples = read_truth(truth, "apples")
-    poses = read_truth(truth, "camera_poses")
+    poses = Poses.from_table(read_truth(truth, "camera_poses"))
     axyz = truth_to_run_enu(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, georef)
     seen = apples.column("n_frames_visible").to_numpy() >= config.truth_min_frames
-    fid = poses.column("frame_id").to_numpy()
-    txyz = truth_to_run_enu(np.stack([poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, georef)
-    tq = np.stack([poses.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1)
-    common, ip, it = np.intersect1d(p.frame_id, fid, return_indices=True)
+    txyz = truth_to_run_enu(poses.centre, scene, georef)
+    common, ip, it = np.intersect1d(p.frame_id, poses.frame_id, return_indices=True)
     out: dict = {"frame": "run ENU (georef origin)" if georef and "origin" in georef else "truth ENU assumed equal",
                  "frames_compared": int(len(common))}
     offset = float(np.median(np.linalg.norm(before.t[ip] - txyz[it], axis=1))) if len(common) else float("nan")
@@ -114,7 +113,7 @@ def evaluate(truth: Path, p: Problem, before: State, after: State, config: Refin
         out["skipped"] = (f"truth and run frames differ: median fused-to-true camera distance {offset:.2f} m > "
                           f"refine.truth_max_offset_m {config.truth_max_offset_m} m (pass the georef report)")
         return out
-    Rt = quat_to_matrix(tq[it])
+    Rt = poses.R_wc[it]
     stamps = p.stamp_ns[ip] * 1e-9
     out["poses"] = {"fused": _ape(stamps, (Rt, txyz[it]), (before.R[ip], before.t[ip])),
                     "refined": _ape(stamps, (Rt, txyz[it]), (after.R[ip], after.t[ip]))}

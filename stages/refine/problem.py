@@ -8,7 +8,8 @@ import numpy as np
 import pyarrow as pa
 
 from schemas.errors import InputDataError
-from schemas.types import Intrinsics, quat_to_matrix
+from schemas.types import Intrinsics
+from stages.common.poses import Poses
 
 
 @dataclass(frozen=True)
@@ -58,12 +59,9 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     if len(np.unique(fid)) != len(fid):
         dup = np.unique(fid[np.r_[False, np.diff(np.sort(fid)) == 0]])
         raise InputDataError(f"frame_poses: column 'frame_id' repeats value(s) {dup[:5].tolist()}; one pose per frame")
-    order = np.argsort(fid, kind="stable")
-    t = np.stack([_col(frame_poses, c) for c in ("x_m", "y_m", "z_m")], 1).reshape(-1, 3)[order]
-    q = np.stack([_col(frame_poses, c) for c in ("qx", "qy", "qz", "qw")], 1).reshape(-1, 4)[order]
-    prior = np.stack([_col(frame_poses, c) for c in ("prior_x_m", "prior_y_m", "prior_z_m")], 1).reshape(-1, 3)[order]
-    fid, stamp = fid[order], _col(frame_poses, "stamp_ns", np.int64)[order]
-    good = np.isfinite(t).all(1) & np.isfinite(q).all(1) & (np.linalg.norm(q, axis=1) > 0)
+    poses = Poses.from_table(frame_poses)
+    prior = np.stack([_col(frame_poses, c) for c in ("prior_x_m", "prior_y_m", "prior_z_m")], 1).reshape(-1, 3)
+    prior = prior[poses.table_row]
     prior[~np.isfinite(prior).all(1)] = np.nan
 
     status = np.asarray(landmarks_init.column("status").to_pylist(), dtype=object)
@@ -76,21 +74,18 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     o_tid, o_fid = _col(observations, "track_id", np.int64), _col(observations, "frame_id", np.int64)
     uv = np.stack([_col(observations, "u_px"), _col(observations, "v_px")], 1).reshape(-1, 2)
     inl = observations.column("inlier").to_numpy(zero_copy_only=False).astype(bool)
-    kf = fid[good]
-    fi = np.clip(np.searchsorted(kf, o_fid), 0, max(len(kf) - 1, 0))
+    fi, has_f = poses.rows(o_fid)
     li = np.clip(np.searchsorted(lm_id, o_tid), 0, max(len(lm_id) - 1, 0))
-    has_f = (kf[fi] == o_fid) if len(kf) else np.zeros(len(o_fid), bool)
     has_l = (lm_id[li] == o_tid) if len(lm_id) else np.zeros(len(o_tid), bool)
     use = has_f & has_l & np.isfinite(uv).all(1) & (inl | (not inliers_only))
     dropped = {
-        "frames_non_finite_pose": int((~good).sum()),
-        "frames_non_finite_pose_ids": fid[~good][:20].tolist(),
-        "frames_without_prior": int(np.isnan(prior[good]).any(1).sum()),
+        "frames_non_finite_pose": int(len(poses.dropped_frame_id)),
+        "frames_non_finite_pose_ids": poses.dropped_frame_id[:20].tolist(),
+        "frames_without_prior": int(np.isnan(prior).any(1).sum()),
         "observations_unknown_landmark": int((~has_l).sum()),
         "observations_frame_without_pose": int((has_l & ~has_f).sum()),
         "observations_outlier": int((has_l & has_f & ~inl).sum()) if inliers_only else 0,
         "observations_non_finite": int((has_l & has_f & ~np.isfinite(uv).all(1)).sum()),
     }
-    R = quat_to_matrix(q[good]) if good.any() else np.zeros((0, 3, 3))
-    return Problem(Intrinsics.from_camera_table(camera), fid[good], stamp[good], R, t[good], prior[good],
-                   lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use]), dropped
+    return Problem(Intrinsics.from_camera_table(camera), poses.frame_id, poses.stamp_ns, poses.R_wc, poses.centre,
+                   prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use]), dropped

@@ -13,7 +13,7 @@ from schemas.errors import StageError
 from stages.refine.associate import associate, merge_landmarks
 from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
-from stages.refine.diagnostics import reprojection_px, summarise
+from stages.refine.diagnostics import observation_errors_px, summarise
 from stages.refine.evaluate import evaluate
 from stages.refine.graph import Graph, paper_graph
 from stages.refine.problem import Problem, build_problem
@@ -82,7 +82,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     })
     if truth is not None:
         report["evaluation"] = evaluate(Path(truth), problem, before, after, config, georef)
-    eb, ea = reprojection_px(problem, before), reprojection_px(problem, after)
+    eb, ea = observation_errors_px(problem, before), observation_errors_px(problem, after)
     rp = report["diagnostics"]["reprojection_px"]
     log.info("refine (%s): %d frames, %d landmarks, %d observations; reprojection median %.2f -> %.2f px, "
              "%d iterations%s", config.solver, problem.n_frames, problem.n_landmarks, len(problem.obs_frame),

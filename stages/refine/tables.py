@@ -7,10 +7,10 @@ import pyarrow as pa
 
 from schemas import landmarks as ls
 from schemas.types import matrix_to_quat
+from stages.common.segments import segment_median
 from stages.refine.diagnostics import pose_corrections
 from stages.refine.problem import Problem
 from stages.refine.state import State
-from stages.triangulate.segments import segment_median
 
 
 def poses_table(p: Problem, before: State, after: State) -> pa.Table:

@@ -9,6 +9,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from schemas.types import Intrinsics
+from stages.common.projection import reprojection_px
 from stages.triangulate.config import TriangulateConfig
 
 
@@ -38,13 +40,27 @@ class Reject(IntEnum):
         return self.name.lower()
 
 
+def line_error_px(K: Intrinsics, Xc: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Pixel error ``(...)`` of optical-frame points ``Xc (..., 3)`` [m] against pixels ``uv (..., 2)`` along
+    the whole viewing line, cheirality ignored: a point behind the camera is turned through the camera
+    centre (``-Xc``, the same line) before it is projected, so it is as consistent as its mirror image.
+
+    The RANSAC consensus is counted with this error and then again with the explicit depth test
+    ``z > min_depth_m``; a large consensus that is lost to the depth test is :attr:`Reject.BEHIND_CAMERA`,
+    not :attr:`Reject.TOO_FEW_INLIERS`. Points at zero depth or non-finite give ``inf``.
+    """
+    behind = Xc[..., 2:3] < 0
+    return reprojection_px(K, np.where(behind, -Xc, Xc), uv)
+
+
 def verdict(config: TriangulateConfig, *, n_obs, baseline_m, any_hypothesis, point_ok, behind_support,
             n_inliers, parallax_deg, range_m, median_px) -> np.ndarray:
     """Reject code ``(T,)`` of every track from its statistics (all ``(T,)`` arrays).
 
     ``baseline_m``: largest distance of a camera centre from the track's mean centre [m];
     ``any_hypothesis``: some view pair gave a finite point; ``point_ok``: the final re-triangulation is
-    finite; ``behind_support``: the largest RANSAC consensus, cheirality ignored, reaches ``min_inliers``.
+    finite; ``behind_support``: the largest RANSAC consensus, cheirality ignored (:func:`line_error_px`),
+    reaches ``min_inliers``.
     """
     checks = [
         (Reject.TOO_FEW_OBSERVATIONS, n_obs < config.min_observations),

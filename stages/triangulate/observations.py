@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from schemas.types import quat_to_matrix
+from stages.common.poses import Poses
 
 
 @dataclass(frozen=True)
@@ -42,20 +42,6 @@ class TrackBatch:
                           self.uv[a:b], self.wh[a:b], self.R_wc[a:b], self.centre[a:b])
 
 
-def pose_lookup(frame_poses: pa.Table) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Sorted frame ids, rotations ``(F, 3, 3)``, centres ``(F, 3)`` and finiteness ``(F,)`` of ``frame_poses``."""
-    fid = frame_poses.column("frame_id").to_numpy()
-    xyz = np.stack([frame_poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1).reshape(-1, 3)
-    q = np.stack([frame_poses.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1).reshape(-1, 4)
-    order = np.argsort(fid, kind="stable")
-    fid, xyz, q = fid[order], xyz[order], q[order]
-    finite = np.isfinite(xyz).all(1) & np.isfinite(q).all(1) & (np.linalg.norm(q, axis=1) > 0)
-    R = np.full((len(fid), 3, 3), np.nan)
-    if finite.any():
-        R[finite] = quat_to_matrix(q[finite])
-    return fid, R, xyz, finite
-
-
 def gather(tracks: pa.Table, frame_poses: pa.Table) -> tuple[TrackBatch, np.ndarray, dict]:
     """Join the visible rows of ``tracks`` with ``frame_poses``.
 
@@ -70,10 +56,9 @@ def gather(tracks: pa.Table, frame_poses: pa.Table) -> tuple[TrackBatch, np.ndar
             for c in ("u_px", "v_px", "x1_px", "y1_px", "x2_px", "y2_px")}
     uv = np.stack([cols["u_px"], cols["v_px"]], 1).reshape(-1, 2)
     wh = np.stack([cols["x2_px"] - cols["x1_px"], cols["y2_px"] - cols["y1_px"]], 1).reshape(-1, 2)
-    p_fid, p_R, p_c, p_ok = pose_lookup(frame_poses)
-    j = np.clip(np.searchsorted(p_fid, fid), 0, max(len(p_fid) - 1, 0))
-    has_pose = (p_fid[j] == fid) if len(p_fid) else np.zeros(len(fid), bool)
-    finite_pose = has_pose & (p_ok[j] if len(p_fid) else has_pose)
+    poses = Poses.from_table(frame_poses)
+    j, finite_pose = poses.rows(fid)
+    has_pose = finite_pose | np.isin(fid, poses.dropped_frame_id)
     finite_uv = np.isfinite(uv).all(1)
     keep = vis & finite_uv & finite_pose
     order = np.flatnonzero(keep)[np.lexsort((fid[keep], tid[keep]))]
@@ -84,7 +69,8 @@ def gather(tracks: pa.Table, frame_poses: pa.Table) -> tuple[TrackBatch, np.ndar
     order = order[~dup]
     ids, start, count = np.unique(tid[order], return_index=True, return_counts=True)
     batch = TrackBatch(ids.astype(np.int64), start.astype(np.int64), count.astype(np.int64),
-                       fid[order].astype(np.int64), uv[order], wh[order], p_R[j[order]], p_c[j[order]])
+                       fid[order].astype(np.int64), uv[order], wh[order], poses.R_wc[j[order]],
+                       poses.centre[j[order]])
     dropped = {"not_visible": int((~vis).sum()), "no_pose": int((vis & ~has_pose).sum()),
                "non_finite_pose": int((vis & has_pose & ~finite_pose).sum()),
                "non_finite_uv": int((vis & finite_pose & ~finite_uv).sum()), "duplicate": int(dup.sum())}

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas.types import Intrinsics
+from stages.common.projection import reprojection_px, to_camera
+from stages.common.segments import segment_max, segment_mean, segment_median
+from stages.common.triangulation import dlt, normalise
 from stages.triangulate.config import TriangulateConfig
-from stages.triangulate.dlt import dlt, normalise
-from stages.triangulate.gates import verdict
+from stages.triangulate.gates import line_error_px, verdict
 from stages.triangulate.observations import TrackBatch
-from stages.triangulate.projection import max_parallax_deg, reprojection_px, to_camera
+from stages.triangulate.parallax import max_parallax_deg
 from stages.triangulate.sampling import view_pairs
-from stages.triangulate.segments import segment_max, segment_mean, segment_median
 from stages.triangulate.views import spread_views
 
 
@@ -42,14 +43,13 @@ class BatchResult:
 def triangulate_batch(batch: TrackBatch, *, intrinsics: Intrinsics, config: TriangulateConfig) -> BatchResult:
     """DLT/RANSAC triangulation and gating of every track of ``batch`` (module-level: a partition task)."""
     T, seg = len(batch.track_id), batch.segment
-    f = (intrinsics.fx, intrinsics.fy)
     xn = normalise(batch.uv, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
     origin = segment_mean(batch.centre, seg, T)  # per-track origin keeps the DLT well conditioned
     c_rel = batch.centre - origin[seg]
     baseline = segment_max(np.linalg.norm(c_rel, axis=1), seg, T)
     idx, vmask = spread_views(batch.start, batch.count, config.max_views)
     vmask &= (batch.count >= config.min_observations)[:, None] & (2 * baseline >= config.min_baseline_m)[:, None]
-    xs, Rs, cs = xn[idx], batch.R_wc[idx], c_rel[idx]
+    xs, uvs, Rs, cs = xn[idx], batch.uv[idx], batch.R_wc[idx], c_rel[idx]
     R_cw = np.swapaxes(Rs, -1, -2)
 
     a, b, hyp = view_pairs(vmask.sum(1), batch.track_id, config.ransac_iterations, config.max_views, config.seed)
@@ -60,7 +60,9 @@ def triangulate_batch(batch: TrackBatch, *, intrinsics: Intrinsics, config: Tria
                   cs[t_ix, pick].reshape(T * H, 2, 3), np.repeat(hyp.reshape(-1, 1), 2, axis=1))
     X2, ok2 = X2.reshape(T, H, 3), ok2.reshape(T, H) & hyp
     Xc = to_camera(X2[:, :, None, :], Rs[:, None], cs[:, None])
-    err = reprojection_px(Xc, xs[:, None], *f)
+    # consensus along the viewing lines (either side of the camera), then in front of it: the consensus
+    # alone tells "consistent but behind the camera" from "inconsistent" (gates.Reject.BEHIND_CAMERA)
+    err = line_error_px(intrinsics, Xc, uvs[:, None])
     fit = vmask[:, None] & ok2[..., None] & (err <= config.inlier_gate_px)
     inl = fit & (Xc[..., 2] > config.min_depth_m)
     cnt = inl.sum(-1)
@@ -71,7 +73,7 @@ def triangulate_batch(batch: TrackBatch, *, intrinsics: Intrinsics, config: Tria
 
     X, ok = dlt(xs, R_cw, cs, best_inl)  # re-triangulation on all inliers of the best hypothesis
     Xc_o = to_camera(X[seg], batch.R_wc, c_rel)
-    err_o = reprojection_px(Xc_o, xn, *f)
+    err_o = reprojection_px(intrinsics, Xc_o, batch.uv)
     inlier = ok[seg] & (err_o <= config.inlier_gate_px) & (Xc_o[:, 2] > config.min_depth_m)
     n_inl = np.bincount(seg, weights=inlier, minlength=T).astype(np.int64)
     med = segment_median(err_o, seg, T, inlier)
