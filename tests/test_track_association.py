@@ -11,7 +11,8 @@ from stages.track.assign import assign, cascade_assign, pairwise_distance, segme
 from stages.track.base import FrameInput
 from stages.track.config import MotionPriorConfig, PointsConfig, TrackConfig, pixel_scale
 from stages.track.duplicates import DuplicateWatch, fold_merged, resolve
-from stages.track.motion import CameraPose, RayTriangulator, project
+from stages.common.poses import Poses
+from stages.track.motion import RayTriangulator
 from stages.track.points import PointTracker
 from stages.track.prior import frame_consensus
 from stages.track.rows import TrackRows
@@ -23,13 +24,13 @@ STEP_M = 0.04
 HALF_PX = 12.0
 
 
-def poses(n: int) -> list[CameraPose]:
-    return [CameraPose(R_NORTH, np.array([t * STEP_M, 0.0, 1.5])) for t in range(n)]
+def poses(n: int) -> list[Poses]:
+    return [Poses.from_arrays([R_NORTH], [np.array([t * STEP_M, 0.0, 1.5])]) for t in range(n)]
 
 
-def boxes_of(pose: CameraPose, apples: np.ndarray) -> np.ndarray:
+def boxes_of(pose: Poses, apples: np.ndarray) -> np.ndarray:
     """True boxes ``(m, 4)`` of ``apples (m, 3)`` [m, ENU], ``HALF_PX`` around each projected centre."""
-    uv, _ = project(K, pose, apples)
+    uv, _ = pose.project(K, apples, 0)
     return np.hstack([uv - HALF_PX, uv + HALF_PX])
 
 
@@ -47,7 +48,7 @@ def ids_per_apple(rows: TrackRows, apples: np.ndarray, n: int) -> list[set[int]]
     frames where two apples are that close to each other are ambiguous and skipped."""
     out = [set() for _ in apples]
     for t, pose in enumerate(poses(n)):
-        uv, _ = project(K, pose, apples)
+        uv, _ = pose.project(K, apples, 0)
         gap = pairwise_distance(uv, uv) + np.eye(len(uv)) * 1e9
         if (gap < HALF_PX / 2).any():
             continue
@@ -154,7 +155,7 @@ def test_fold_merged_relabels_and_keeps_the_better_row_per_frame():
 def test_folded_rays_triangulate_like_one_track():
     X = np.array([0.3, 1.6, 1.4])
     ps = poses(12)
-    rays = [(p.c, (X - p.c) / np.linalg.norm(X - p.c)) for p in ps]
+    rays = [(p.centre[0], (X - p.centre[0]) / np.linalg.norm(X - p.centre[0])) for p in ps]
     one, two = RayTriangulator(), RayTriangulator()
     one.extend(1)
     two.extend(2)

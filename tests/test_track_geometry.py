@@ -11,7 +11,9 @@ from schemas.types import Intrinsics
 from stages.track.assign import assign
 from stages.track.boxes import from_centre, iou_matrix
 from stages.track.config import MotionPriorConfig
-from stages.track.motion import CameraPose, RayTriangulator, backproject, project, world_rays
+from stages.common.poses import Poses
+from stages.common.projection import pixel_rays, world_rays
+from stages.track.motion import RayTriangulator
 from stages.track.prior import MotionPrior
 
 K = Intrinsics(500.0, 500.0, 319.5, 239.5, 640, 480)
@@ -57,19 +59,19 @@ def test_assign_takes_the_gated_optimum_and_reports_leftovers():
 @given(st.floats(-0.5, 0.5), st.floats(-3, 3), st.floats(-2, 2), st.floats(0.3, 8.0),
        st.floats(5, 635), st.floats(5, 475))
 def test_backproject_then_project_returns_the_pixel(yaw, cx, cy, depth, u, v):
-    pose = CameraPose(rot_z(yaw) @ R_NORTH, np.array([cx, cy, 1.5]))
-    X = backproject(K, pose, np.array([[u, v]]), np.array([depth]))
-    uv, z = project(K, pose, X)
+    pose = Poses.from_arrays([rot_z(yaw) @ R_NORTH], [np.array([cx, cy, 1.5])])
+    X = pose.to_world(pixel_rays(K, np.array([[u, v]])) * depth, 0)
+    uv, z = pose.project(K, X, 0)
     np.testing.assert_allclose(uv, [[u, v]], atol=1e-8)
     assert z[0] == pytest.approx(depth)
 
 
 def test_prior_step_with_the_true_depth_predicts_the_true_pixel():
     X = np.array([[0.3, 1.4, 1.7], [-0.2, 1.9, 1.2], [0.8, 1.6, 1.5]])
-    a = CameraPose(rot_z(0.01) @ R_NORTH, np.array([0.0, 0.0, 1.5]))
-    b = CameraPose(rot_z(-0.02) @ R_NORTH, np.array([0.05, 0.01, 1.49]))
-    uv_a, z_a = project(K, a, X)
-    uv_b, z_b = project(K, b, X)
+    a = Poses.from_arrays([rot_z(0.01) @ R_NORTH], [np.array([0.0, 0.0, 1.5])])
+    b = Poses.from_arrays([rot_z(-0.02) @ R_NORTH], [np.array([0.05, 0.01, 1.49])])
+    uv_a, z_a = a.project(K, X, 0)
+    uv_b, z_b = b.project(K, X, 0)
     prior = MotionPrior(MotionPriorConfig(), K)
     prior.extend(3)
     prior.depth[:] = z_a
@@ -83,13 +85,13 @@ def test_prior_error_under_sideways_motion_is_the_parallax_of_the_depth_error():
     # camera translates b metres along its own x: a point at depth z moves by fx * b / z pixels, so a
     # prediction made with depth z0 misses by fx * b * |1/z - 1/z0|
     b, z, z0 = 0.046, 1.4, MotionPriorConfig().initial_depth_m
-    a_pose = CameraPose(R_NORTH, np.zeros(3))
-    b_pose = CameraPose(R_NORTH, np.array([b, 0.0, 0.0]))
-    X = backproject(K, a_pose, np.array([[300.0, 200.0]]), np.array([z]))
+    a_pose = Poses.from_arrays([R_NORTH], [np.zeros(3)])
+    b_pose = Poses.from_arrays([R_NORTH], [np.array([b, 0.0, 0.0])])
+    X = a_pose.to_world(pixel_rays(K, np.array([[300.0, 200.0]])) * z, 0)
     prior = MotionPrior(MotionPriorConfig(), K)
     prior.extend(1)
     pred, _, _ = prior.step(np.array([[[300.0, 200.0]]]), a_pose, b_pose, dt=1)
-    truth, _ = project(K, b_pose, X)
+    truth, _ = b_pose.project(K, X, 0)
     assert np.linalg.norm(pred[0, 0] - truth[0]) == pytest.approx(K.fx * b * abs(1 / z - 1 / z0), rel=1e-9)
 
 
@@ -107,15 +109,15 @@ def test_prior_modes_velocity_and_none():
     assert informed.tolist() == [True, False]
     none = MotionPrior(MotionPriorConfig(mode="none"), K)
     none.extend(2)
-    none.detected(np.array([0, 1]), pts[:, 0], 0, CameraPose(R_NORTH, np.zeros(3)))
-    pred, informed, _ = none.step(pts, CameraPose(R_NORTH, np.zeros(3)), CameraPose(R_NORTH, np.ones(3)), 1)
+    none.detected(np.array([0, 1]), pts[:, 0], 0, Poses.from_arrays([R_NORTH], [np.zeros(3)]))
+    pred, informed, _ = none.step(pts, Poses.from_arrays([R_NORTH], [np.zeros(3)]), Poses.from_arrays([R_NORTH], [np.ones(3)]), 1)
     np.testing.assert_allclose(pred, pts)
     assert not informed.any()
     # poses mode without a pose falls back to the velocity
     poses = MotionPrior(MotionPriorConfig(), K)
     poses.extend(2)
     poses.vel[1] = [-2.0, 0.0]
-    pred, informed, _ = poses.step(pts, None, CameraPose(R_NORTH, np.zeros(3)), dt=1)
+    pred, informed, _ = poses.step(pts, None, Poses.from_arrays([R_NORTH], [np.zeros(3)]), dt=1)
     np.testing.assert_allclose(pred[:, 0], [[100.0, 50.0], [8.0, 20.0]])
     assert informed.tolist() == [False, True]
 
@@ -126,13 +128,13 @@ def test_triangulation_recovers_the_point_once_the_parallax_is_reached():
     tri.extend(1)
     theta = MotionPriorConfig().min_parallax_deg
     # camera steps of 1 cm sideways at 1.6 m: the ray angle grows by about 0.36 deg per step
-    steps = [CameraPose(R_NORTH, np.array([0.01 * k, 0.0, 1.5])) for k in range(8)]
+    steps = [Poses.from_arrays([R_NORTH], [np.array([0.01 * k, 0.0, 1.5])]) for k in range(8)]
     angles = []
     for pose in steps:
-        uv, _ = project(K, pose, X[None])
-        tri.observe(np.array([0]), pose.c, world_rays(K, pose, uv))
-        d0 = X - steps[0].c
-        dk = X - pose.c
+        uv, _ = pose.project(K, X[None], 0)
+        tri.observe(np.array([0]), pose.centre[0], world_rays(K, uv, pose.R_wc[0]))
+        d0 = X - steps[0].centre[0]
+        dk = X - pose.centre[0]
         angles.append(np.degrees(np.arccos(np.clip(d0 @ dk / np.linalg.norm(d0) / np.linalg.norm(dk), -1, 1))))
         P, ok = tri.points(theta)
         assert ok[0] == (angles[-1] >= theta - 1e-9)
@@ -146,20 +148,20 @@ def test_detections_triangulate_the_depth_and_the_step_then_predicts_the_true_pi
     cfg = MotionPriorConfig()
     prior = MotionPrior(cfg, K)
     prior.extend(1)
-    poses = [CameraPose(R_NORTH, np.array([0.05 * k, 0.0, 1.5])) for k in range(3)]
+    poses = [Poses.from_arrays([R_NORTH], [np.array([0.05 * k, 0.0, 1.5])]) for k in range(3)]
     for k, pose in enumerate(poses):
-        uv, z = project(K, pose, X)
+        uv, z = pose.project(K, X, 0)
         prior.detected(np.array([0]), uv, k, pose)
     # after 10 cm of baseline at 1.3 m the rays span ~4.4 deg > 1.2 deg: the depth is the true one
     assert prior.depth[0] == pytest.approx(z[0], abs=1e-9)
-    later = CameraPose(rot_z(0.05) @ R_NORTH, np.array([0.2, 0.1, 1.5]))
+    later = Poses.from_arrays([rot_z(0.05) @ R_NORTH], [np.array([0.2, 0.1, 1.5])])
     pred, informed, depth_b = prior.step(prior.anchor[:, None, :], poses[-1], later, dt=1)
-    np.testing.assert_allclose(pred[0, 0], project(K, later, X)[0][0], atol=1e-6)
-    assert depth_b[0] == pytest.approx(project(K, later, X)[1][0])
+    np.testing.assert_allclose(pred[0, 0], later.project(K, X, 0)[0][0], atol=1e-6)
+    assert depth_b[0] == pytest.approx(later.project(K, X, 0)[1][0])
     # one detection: no parallax yet, the depth stays the camera-to-row distance
     fresh = MotionPrior(cfg, K)
     fresh.extend(1)
-    uv, _ = project(K, poses[0], X)
+    uv, _ = poses[0].project(K, X, 0)
     fresh.detected(np.array([0]), uv, 0, poses[0])
     assert fresh.depth[0] == cfg.initial_depth_m
 

@@ -165,11 +165,11 @@ def sliding_patch_sequence(n: int = 8, shift_px: float = 6.0):
 
 def test_the_gate_stops_a_flow_that_leaves_the_anchor():
     from schemas.types import Intrinsics
-    from stages.track.motion import CameraPose
+    from stages.common.poses import Poses
 
     images, cs = sliding_patch_sequence()
     K = Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)
-    pose = CameraPose(np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]), np.zeros(3))
+    pose = Poses.from_arrays([np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])], [np.zeros(3)])
     half = np.array([12.0, 12.0])
     runs = {}
     for mode in ("poses", "none"):

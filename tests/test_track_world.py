@@ -21,7 +21,7 @@ from schemas import perception as ps
 from schemas import sensors as ss
 from schemas.table import TableRef
 from schemas.types import Intrinsics, matrix_to_quat
-from stages.track.motion import CameraPose, project
+from stages.common.poses import Poses
 
 T0_NS = 1_741_000_000_000_000_000
 FRAME_NS = 33_333_333
@@ -40,7 +40,7 @@ class World:
     """A rendered sequence: intrinsics, true poses, apples (ENU centres, radii) and per-frame truth."""
 
     K: Intrinsics
-    poses: list[CameraPose]
+    poses: list[Poses]
     apples: np.ndarray
     radii: np.ndarray
     images: list[np.ndarray] = field(default_factory=list)
@@ -66,8 +66,8 @@ def make_world(n_frames: int = 40, width: int = 640, height: int = 480, fx: floa
     rng = np.random.default_rng(seed)
     K = Intrinsics(fx, fx, (width - 1) / 2, (height - 1) / 2, width, height)
     cam_h = 1.5
-    poses = [CameraPose(yaw(np.radians(yaw_amp_deg) * np.sin(2 * np.pi * t / 25.0)) @ R_NORTH,
-                        np.array([t * step_m, 0.0, cam_h])) for t in range(n_frames)]
+    poses = [Poses.from_arrays([yaw(np.radians(yaw_amp_deg) * np.sin(2 * np.pi * t / 25.0)) @ R_NORTH],
+                               [np.array([t * step_m, 0.0, cam_h])]) for t in range(n_frames)]
     half_w = (width / 2) / fx * canopy_m
     x_lo, x_hi = -half_w, (n_frames - 1) * step_m + half_w
     if apples is None:
@@ -98,14 +98,14 @@ def make_world(n_frames: int = 40, width: int = 640, height: int = 480, fx: floa
     rays_c = np.stack([(u - K.cx) / fx, (v - K.cy) / fx, np.ones_like(u)], axis=2)
     yy, xx = np.mgrid[-64:65, -64:65].astype(np.float64)
     for pose in poses:
-        d = rays_c @ pose.R.T
-        s = (canopy_m - pose.c[1]) / d[..., 1]
-        px, pz = pose.c[0] + s * d[..., 0], pose.c[2] + s * d[..., 2]
+        d = rays_c @ pose.R_wc[0].T
+        s = (canopy_m - pose.centre[0][1]) / d[..., 1]
+        px, pz = pose.centre[0][0] + s * d[..., 0], pose.centre[0][2] + s * d[..., 2]
         mapx = ((px - tex_x0) / res).astype(np.float32)
         mapy = ((tex_z1 - pz) / res).astype(np.float32)
         img = cv2.remap(tex, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT).astype(np.float64)
         ids = np.full((height, width), -1, np.int32)
-        uv, z = project(K, pose, apples)
+        uv, z = pose.project(K, apples, 0)
         r_px = fx * radii / np.where(z > 0, z, np.nan)
         order = np.argsort(-np.nan_to_num(z, nan=-1.0))
         for i in order:
@@ -129,7 +129,7 @@ def make_world(n_frames: int = 40, width: int = 640, height: int = 480, fx: floa
             patch = img[v0:v1, u0:u1]
             patch[inside] = np.clip(col[inside], 0, 255)
             ids[v0:v1, u0:u1][inside] = i
-        luv, lz = project(K, pose, leaves)
+        luv, lz = pose.project(K, leaves, 0)
         for j in np.argsort(-lz):
             if not (lz[j] > 0) or not np.isfinite(luv[j]).all():
                 continue
@@ -178,8 +178,8 @@ def detections_table(world: World, min_visible: float = 0.5, miss: float = 0.0, 
 def frame_poses_table(world: World, skip: tuple[int, ...] = ()) -> pa.Table:
     """FRAME_POSES of every frame (except ``skip``) from the true poses."""
     fid = [t for t in range(world.n_frames) if t not in skip]
-    R = np.stack([world.poses[t].R for t in fid]) if fid else np.zeros((0, 3, 3))
-    c = np.stack([world.poses[t].c for t in fid]) if fid else np.zeros((0, 3))
+    R = np.stack([world.poses[t].R_wc[0] for t in fid]) if fid else np.zeros((0, 3, 3))
+    c = np.stack([world.poses[t].centre[0] for t in fid]) if fid else np.zeros((0, 3))
     q = matrix_to_quat(R) if fid else np.zeros((0, 4))
     cols = {"frame_id": fid, "stamp_ns": [T0_NS + t * FRAME_NS for t in fid],
             "x_m": c[:, 0], "y_m": c[:, 1], "z_m": c[:, 2],

@@ -7,7 +7,7 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
-from stages.track.motion import CameraPose
+from stages.common.poses import Poses
 from stages.track.rows import TrackRows
 
 
@@ -16,7 +16,7 @@ class FrameInput:
     """What a tracker sees of one frame.
 
     ``boxes (n, 4)`` x1 y1 x2 y2 [px] and ``scores (n,)`` are the frame's detections;
-    ``pose`` is the camera-to-ENU pose (None when the frame has none); ``image`` is the
+    ``pose`` is the camera-to-ENU pose, a one-row :class:`Poses` (None when the frame has none); ``image`` is the
     decoded BGR ``uint8 (H, W, 3)`` frame for trackers that use images (None when it could not
     be decoded, or the tracker needs no images).
     """
@@ -24,7 +24,7 @@ class FrameInput:
     frame_id: int
     boxes: np.ndarray
     scores: np.ndarray
-    pose: CameraPose | None
+    pose: Poses | None
     image: np.ndarray | None = None
 
 

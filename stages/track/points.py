@@ -324,10 +324,11 @@ class PointTracker:
 
 
 def _lateral_baseline(pose_a, pose_b) -> float:
-    """Camera translation across the optical axis of ``pose_b`` between two frames [m] (0 without both)."""
+    """Camera translation across the optical axis of ``pose_b`` between two frames (one-row poses) [m] (0 without
+    both)."""
     if pose_a is None or pose_b is None:
         return 0.0
-    d = (np.asarray(pose_b.c) - np.asarray(pose_a.c)) @ np.asarray(pose_b.R)
+    d = (pose_b.centre[0] - pose_a.centre[0]) @ pose_b.R_wc[0]
     return float(np.hypot(d[0], d[1]))
 
 

@@ -34,7 +34,9 @@ import numpy as np
 
 from schemas.types import Intrinsics
 from stages.track.config import MotionPriorConfig
-from stages.track.motion import CameraPose, RayTriangulator, backproject, depth_of, project, world_rays
+from stages.common.poses import Poses
+from stages.common.projection import pixel_rays, world_rays
+from stages.track.motion import RayTriangulator
 
 
 def frame_consensus(offset: np.ndarray, depth: np.ndarray, min_tracks: int,
@@ -115,7 +117,7 @@ class MotionPrior:
         self.spread = self.spread[mask]
         self.tri.keep(mask)
 
-    def fold(self, keep: np.ndarray, gone: np.ndarray, pose: CameraPose | None) -> None:
+    def fold(self, keep: np.ndarray, gone: np.ndarray, pose: Poses | None) -> None:
         """Tracks ``gone`` are the same apples as tracks ``keep`` (index arrays of equal length): each kept
         track takes the other's rays into its triangulation (re-solved, and its depth with it, when the
         union spans the minimum parallax and a pose is given), and its last detection when that is the
@@ -131,11 +133,11 @@ class MotionPrior:
         if pose is None or self.cfg.mode != "poses":
             return
         X, ok = self.tri.points(self.cfg.min_parallax_deg)
-        z = np.where(ok[keep], depth_of(pose, np.nan_to_num(X[keep])), np.nan)
+        z = np.where(ok[keep], pose.to_camera(np.nan_to_num(X[keep]), 0)[:, 2], np.nan)
         good = ok[keep] & (z >= self.cfg.min_depth_m)
         self.depth[keep[good]] = np.minimum(z[good], self.cfg.max_depth_m)
 
-    def step(self, pts: np.ndarray, pose_a: CameraPose | None, pose_b: CameraPose | None,
+    def step(self, pts: np.ndarray, pose_a: Poses | None, pose_b: Poses | None,
              dt: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points ``pts (n, k, 2)`` [px] of the previous frame (``dt`` frames ago) moved to this frame.
 
@@ -150,8 +152,8 @@ class MotionPrior:
         if n == 0 or self.cfg.mode == "none":
             return pred, informed, depth_b
         if self.cfg.mode == "poses" and pose_a is not None and pose_b is not None:
-            X = backproject(self.K, pose_a, pts.reshape(-1, 2), np.repeat(self.depth, k))
-            uv, z = project(self.K, pose_b, X)
+            X = pose_a.to_world(pixel_rays(self.K, pts.reshape(-1, 2)) * np.repeat(self.depth, k)[:, None], 0)
+            uv, z = pose_b.project(self.K, X, 0)
             uv = uv.reshape(n, k, 2)
             ok = np.isfinite(uv).all(axis=(1, 2))
             pred[ok] = uv[ok]
@@ -167,7 +169,7 @@ class MotionPrior:
         """``(n,)``: the track's depth comes from its own rays (they span the minimum parallax)."""
         return self.tri.cos_parallax <= np.cos(np.radians(self.cfg.min_parallax_deg))
 
-    def step_spread(self, pose_a: CameraPose | None, pose_b: CameraPose | None) -> np.ndarray:
+    def step_spread(self, pose_a: Poses | None, pose_b: Poses | None) -> np.ndarray:
         """Where each anchor's uncertainty end (``anchor + spread`` of the previous frame) moves [px]:
         stepped like the anchor but at the depth ``(1 + e)`` times the track's, ``e`` the relative depth
         error allowed for (``coast_depth_error``, the untriangulated value until the rays span the
@@ -176,8 +178,8 @@ class MotionPrior:
         if n == 0 or self.cfg.mode != "poses" or pose_a is None or pose_b is None:
             return np.full((n, 2), np.nan)
         e = np.where(self.triangulated(), self.cfg.coast_depth_error[0], self.cfg.coast_depth_error[1])
-        X = backproject(self.K, pose_a, self.anchor + self.spread, self.depth * (1.0 + e))
-        uv, _ = project(self.K, pose_b, X)
+        X = pose_a.to_world(pixel_rays(self.K, self.anchor + self.spread) * (self.depth * (1.0 + e))[:, None], 0)
+        uv, _ = pose_b.project(self.K, X, 0)
         return uv
 
     def advance(self, depth_b: np.ndarray, anchor: np.ndarray, spread_end: np.ndarray | None = None) -> None:
@@ -192,7 +194,7 @@ class MotionPrior:
             sp = np.asarray(spread_end, np.float64) - self.anchor
             self.spread = np.where(np.isfinite(sp), sp, 0.0)
 
-    def detected(self, idx: np.ndarray, uv: np.ndarray, frame_id: int, pose: CameraPose | None) -> None:
+    def detected(self, idx: np.ndarray, uv: np.ndarray, frame_id: int, pose: Poses | None) -> None:
         """Tracks ``idx`` were refreshed by detections centred at ``uv (m, 2)`` [px] in this frame.
 
         The anchor moves to the detection; the velocity is measured from the previous detection; with
@@ -213,10 +215,10 @@ class MotionPrior:
         self.spread[idx] = 0.0
         if pose is None or self.cfg.mode != "poses":
             return
-        self.tri.observe(idx, pose.c, world_rays(self.K, pose, uv))
+        self.tri.observe(idx, pose.centre[0], world_rays(self.K, uv, pose.R_wc[0]))
         X, ok = self.tri.points(self.cfg.min_parallax_deg)
         X, ok = X[idx], ok[idx]
-        z = np.where(ok, depth_of(pose, np.nan_to_num(X)), np.nan)
+        z = np.where(ok, pose.to_camera(np.nan_to_num(X), 0)[:, 2], np.nan)
         # a triangulation in front of the minimum depth (noisy rays, a moving apple) is not trusted
         good = ok & (z >= self.cfg.min_depth_m)
         self.depth[idx[good]] = np.minimum(z[good], self.cfg.max_depth_m)

@@ -20,10 +20,10 @@ from schemas import perception as ps
 from schemas.errors import InputDataError
 from schemas.table import TableRef
 from schemas.types import Intrinsics
+from stages.common.poses import Poses
 from stages.parallel import PartitionMap, serial_map
 from stages.track.config import TrackConfig, pixel_scale
 from stages.track.cotracker3 import check_available
-from stages.track.motion import PoseLookup
 from stages.track.registry import tracker_entry
 from stages.track.rows import TrackRows, trim_and_filter
 from stages.track.windows import WindowTask, plan_windows, run_window, stitch
@@ -50,7 +50,7 @@ def track(frames: TableRef, detections: pa.Table, frame_poses: pa.Table, camera:
         check_available(config.cotracker3)
     frame_ids = np.sort(frames.read(columns=["frame_id"]).column("frame_id").to_numpy())
     det_frame, det_boxes, det_scores = _detections(detections, frame_ids)
-    poses = PoseLookup.from_table(frame_poses)
+    poses = Poses.from_table(frame_poses)
     report: dict = _input_report(config, frame_ids, det_frame, det_scores, poses)
     if not len(frame_ids):
         # an empty recording may have no camera info either: nothing to track, nothing to fail on
@@ -67,7 +67,7 @@ def track(frames: TableRef, detections: pa.Table, frame_poses: pa.Table, camera:
         dm = (det_frame >= w.begin) & (det_frame < w.stop)
         rg = tuple(i for i, (lo, hi) in enumerate(groups) if hi >= w.begin and lo < w.stop)
         tasks.append(WindowTask(w, frame_ids[in_w], det_frame[dm], det_boxes[dm], det_scores[dm],
-                                poses.subset(w.begin, w.stop), K, config,
+                                poses.take((poses.frame_id >= w.begin) & (poses.frame_id < w.stop)), K, config,
                                 frames if entry.needs_images else None, rg))
     log.info("track: %s tracker over %d frames in %d window(s)", config.tracker, len(frame_ids), len(windows))
     results = pmap(run_window, tasks)
@@ -150,7 +150,7 @@ def _table(rows: TrackRows) -> pa.Table:
     }, where="track tracks")
 
 
-def _input_report(config: TrackConfig, frame_ids, det_frame, det_scores, poses: PoseLookup) -> dict:
+def _input_report(config: TrackConfig, frame_ids, det_frame, det_scores, poses: Poses) -> dict:
     with_det = np.unique(det_frame)
     no_det = np.setdiff1d(frame_ids, with_det)
     no_pose = np.setdiff1d(frame_ids, poses.frame_id)

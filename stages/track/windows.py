@@ -31,7 +31,7 @@ from stages.common.images import decode_frame
 from stages.track.assign import assign, pairwise_distance
 from stages.track.base import FrameInput
 from stages.track.config import TrackConfig
-from stages.track.motion import PoseLookup
+from stages.common.poses import Poses
 from stages.track.registry import tracker_entry
 from stages.track.rows import TrackRows
 
@@ -74,7 +74,7 @@ class WindowTask:
     det_frame: np.ndarray
     det_boxes: np.ndarray
     det_scores: np.ndarray
-    poses: PoseLookup
+    poses: Poses
     K: Intrinsics
     config: TrackConfig
     frames: TableRef | None = None
@@ -105,8 +105,9 @@ def run_window(task: WindowTask) -> WindowResult:
     dfid, dbox, dsc = task.det_frame[order], task.det_boxes[order], task.det_scores[order]
     lo = np.searchsorted(dfid, task.frame_ids, side="left")
     hi = np.searchsorted(dfid, task.frame_ids, side="right")
+    pose_row, has_pose = task.poses.rows(task.frame_ids)
     t1 = time.perf_counter()
-    for fid, a, b in zip(task.frame_ids.tolist(), lo, hi):
+    for k, (fid, a, b) in enumerate(zip(task.frame_ids.tolist(), lo, hi)):
         image = None
         if entry.needs_images:
             td = time.perf_counter()
@@ -115,7 +116,8 @@ def run_window(task: WindowTask) -> WindowResult:
             decode_s += time.perf_counter() - td
             if image is None:
                 undecodable.append(fid)
-        tracker.step(FrameInput(fid, dbox[a:b], dsc[a:b], task.poses.get(fid), image))
+        pose = task.poses.take(pose_row[k:k + 1]) if has_pose[k] else None
+        tracker.step(FrameInput(fid, dbox[a:b], dsc[a:b], pose, image))
     rows = tracker.rows()
     total = time.perf_counter() - t1
     stats = {"frames": int(len(task.frame_ids)), "undecodable": undecodable, "read_s": t_read,
