@@ -10,6 +10,7 @@ import pyarrow as pa
 from schemas import georef as gs
 from schemas.errors import InputDataError
 from schemas.types import matrix_to_quat, quat_to_matrix
+from stages.common.poses import Poses
 from stages.common.interp import interp_poses, interp_positions
 from stages.georef.align import Similarity, align
 from stages.georef.config import GeorefConfig
@@ -47,11 +48,12 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
     if finite.any():
         enu[finite] = geodetic_to_enu(lat[finite], lon[finite], alt[finite], origin)
 
-    p_stamp = poses_fused.column("stamp_ns").to_numpy()
-    p_xyz = np.stack([poses_fused.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1) if len(p_stamp) \
-        else np.zeros((0, 3))
-    p_q = np.stack([poses_fused.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1) if len(p_stamp) \
-        else np.zeros((0, 4))
+    fused = Poses.from_table(poses_fused)
+    if len(fused.dropped_stamp_ns) or not np.array_equal(fused.table_row, np.arange(poses_fused.num_rows)):
+        # frame_index.pose_index counts rows of poses_fused: they must all be usable, in stamp order
+        raise InputDataError(f"poses_fused: {len(fused.dropped_stamp_ns)} non-finite or zero pose(s) or rows out "
+                             "of stamp order (ingest writes finite poses in stamp order)")
+    p_stamp, p_xyz, p_R = fused.stamp_ns, fused.centre, fused.R_wc
     gap = int(config.max_pair_gap_s * 1e9)
 
     report: dict = {"origin": {"latitude_deg": origin[0], "longitude_deg": origin[1], "altitude_m": origin[2]},
@@ -65,7 +67,7 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
         gi = np.flatnonzero(used)
         # the GNSS measures the antenna, not the camera: align the antenna's track in the source frame,
         # C + R_wc @ lever (rotating the source track rotates the lever arm with it)
-        antenna = p_xyz + np.einsum("nij,j->ni", quat_to_matrix(p_q), np.asarray(config.lever_arm_m, float))
+        antenna = p_xyz + np.einsum("nij,j->ni", p_R, np.asarray(config.lever_arm_m, float))
         traj_at_fix, ok = interp_positions(p_stamp, antenna, g_stamp[gi], gap)
         gi, traj_at_fix = gi[ok], traj_at_fix[ok]
         sim, inl = align(traj_at_fix, enu[gi], with_scale=config.align == "sim3", yaw_only=config.rotation == "yaw",
@@ -89,8 +91,8 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
                  len(gi), report["alignment"]["residual_rms_m"], extent)
 
     a_xyz = sim.apply(p_xyz) if len(p_xyz) else p_xyz
-    a_R = np.einsum("ij,njk->nik", sim.R, quat_to_matrix(p_q)) if len(p_q) else np.zeros((0, 3, 3))
-    a_q = matrix_to_quat(a_R) if len(a_R) else p_q
+    a_R = np.einsum("ij,njk->nik", sim.R, p_R) if len(p_R) else np.zeros((0, 3, 3))
+    a_q = matrix_to_quat(a_R) if len(a_R) else np.zeros((0, 4))
     prior, prior_ok = _priors(config, p_stamp, a_xyz, a_R, g_stamp[used], enu[used])
     report["priors"] = {"source": config.prior, "poses": int(len(p_stamp)), "with_prior": int(prior_ok.sum())}
 

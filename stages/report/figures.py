@@ -57,8 +57,9 @@ def reprojection_histograms(before: np.ndarray, after: np.ndarray, max_px: float
     for r, label, colour in ((before, "before (fused poses, DLT landmarks)", "#ff7f0e"),
                              (after, "after refinement", "#1f77b4")):
         if len(r):
+            f = r[np.isfinite(r)]  # behind the camera: infinite, in the last bin and out of the median
             ax.hist(np.minimum(r, max_px), bins=bins, alpha=0.55, color=colour,
-                    label=f"{label}: median {np.median(r):.2f} px, n={len(r)}")
+                    label=f"{label}: median {np.median(f) if len(f) else np.nan:.2f} px, n={len(r)}")
     ax.set_xlabel(f"reprojection error [px] (values above {max_px:g} px in the last bin)")
     ax.set_ylabel("observations")
     ax.legend(fontsize=8)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from schemas.types import quat_to_matrix
+from stages.common.poses import Poses
 
 
 @dataclass(frozen=True)
@@ -84,23 +84,16 @@ def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, po
     lm = order[pos]
     keep &= track_id[lm] == obs_tid
 
-    # pose row of every observation
-    p_fid = poses.column("frame_id").to_numpy()
-    p_order = np.argsort(p_fid, kind="stable")
-    ppos = np.clip(np.searchsorted(p_fid[p_order], obs_fid), 0, max(len(p_fid) - 1, 0))
-    has_pose = (p_fid[p_order][ppos] == obs_fid) if len(p_fid) else np.zeros(len(obs_fid), bool)
+    # pose row of every observation (frames without a finite pose give no view)
+    cams = Poses.from_table(poses)
+    prow, has_pose = cams.rows(obs_fid)
     keep &= has_pose
-    prow = p_order[ppos]
 
     idx = np.flatnonzero(keep)
     lm, prow = lm[idx], prow[idx]
     w, h = w[idx], h[idx]
-    centre = np.stack([poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)[prow] if len(idx) \
-        else np.zeros((0, 3))
-    quat = np.stack([poses.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1)[prow] if len(idx) \
-        else np.zeros((0, 4))
-    rot = np.swapaxes(quat_to_matrix(quat), 1, 2) if len(idx) else np.zeros((0, 3, 3))  # ENU -> camera
-    cam = np.einsum("nij,nj->ni", rot, xyz[lm] - centre) if len(idx) else np.zeros((0, 3))
+    rot = np.swapaxes(cams.R_wc[prow], 1, 2)  # ENU -> camera
+    cam = cams.to_camera(xyz[lm], prow).reshape(-1, 3)
     front = cam[:, 2] >= min_depth_m
     lm, w, h, cam, rot = lm[front], w[front], h[front], cam[front], rot[front]
 
