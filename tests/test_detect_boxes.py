@@ -1,4 +1,4 @@
-"""Box utilities of the detect stage: IoU, greedy NMS, finalize, letterbox geometry."""
+"""Box utilities of the detect stage: greedy NMS, finalize, letterbox geometry."""
 
 from __future__ import annotations
 
@@ -7,24 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stages.detect.boxes import Detections, box_area, clip_boxes, finalize, iou_matrix, nms
+from stages.common.boxes import iou_matrix
+from stages.detect.boxes import Detections, clip_boxes, finalize, nms
 from stages.detect.letterbox import Letterbox, letterbox
-
-
-def test_iou_matrix_by_hand():
-    a = np.array([[0, 0, 10, 10], [0, 0, 2, 2]], float)
-    b = np.array([[5, 0, 15, 10], [20, 20, 30, 30], [0, 0, 10, 10]], float)
-    iou = iou_matrix(a, b)
-    # 10x10 boxes shifted by 5: intersection 5*10 = 50, union 100 + 100 - 50 = 150
-    assert iou[0, 0] == pytest.approx(50 / 150)
-    assert iou[0, 1] == 0.0
-    assert iou[0, 2] == pytest.approx(1.0)
-    # a 2x2 box inside a 10x10 box: 4 / 100
-    assert iou[1, 2] == pytest.approx(4 / 100)
-    assert iou_matrix(np.zeros((0, 4)), b).shape == (0, 3)
-    # degenerate boxes have zero area and zero IoU, never NaN
-    assert iou_matrix(np.array([[1, 1, 1, 1]], float), np.array([[1, 1, 1, 1]], float))[0, 0] == 0.0
-    assert box_area(np.array([[0, 0, 3, 4], [5, 5, 4, 4]], float)).tolist() == [12.0, 0.0]
 
 
 def test_nms_suppresses_overlaps_above_threshold_only():

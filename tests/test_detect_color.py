@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.detect.boxes import iou_matrix
+from stages.common.boxes import iou_matrix
 from stages.detect.color import ColorDetector
 from stages.detect.color_mask import fill_holes, fruit_mask, redness
 from stages.detect.color_split import fruit_peaks

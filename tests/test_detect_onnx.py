@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from schemas.errors import ConfigError, InputNotFoundError
+from stages.common.boxes import iou_matrix
 from stages.detect.backends import make_detector
-from stages.detect.boxes import iou_matrix
 from stages.detect.config import DetectConfig, OnnxConfig
 
 torch = pytest.importorskip("torch")

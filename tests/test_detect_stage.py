@@ -15,8 +15,8 @@ from schemas import sensors as ss
 from schemas.errors import InputNotFoundError
 from schemas.perception import DETECTIONS
 from schemas.table import TableRef
+from stages.common.boxes import iou_matrix
 from stages.detect import detect, detect_partition
-from stages.detect.boxes import iou_matrix
 from stages.detect.config import ColorConfig, DetectConfig, OnnxConfig
 from test_detect_color import canopy, truth
 

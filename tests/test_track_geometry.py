@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from schemas.types import Intrinsics
+from stages.common.boxes import iou_matrix
 from stages.track.assign import assign
-from stages.track.boxes import from_centre, iou_matrix
+from stages.track.boxes import from_centre
 from stages.track.config import MotionPriorConfig
 from stages.track.motion import CameraPose, RayTriangulator, backproject, project, world_rays
 from stages.track.prior import MotionPrior
@@ -21,16 +22,6 @@ R_NORTH = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 def rot_z(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-
-
-def test_iou_of_worked_examples():
-    a = np.array([[0, 0, 2, 2], [0, 0, 1, 1]], float)
-    b = np.array([[1, 1, 3, 3], [0, 0, 2, 2], [5, 5, 6, 6]], float)
-    iou = iou_matrix(a, b)
-    # overlap 1 px^2 of two 4 px^2 boxes: 1 / (4 + 4 - 1); a box inside another: its area over the larger one
-    np.testing.assert_allclose(iou, [[1 / 7, 1.0, 0.0], [0.0, 1 / 4, 0.0]])
-    assert iou_matrix(np.zeros((0, 4)), b).shape == (0, 3)
-    assert iou_matrix(np.array([[1, 1, 1, 1.0]]), np.array([[1, 1, 1, 1.0]]))[0, 0] == 0.0
 
 
 def test_iou_of_a_shifted_box_is_w_minus_d_over_w_plus_d():

@@ -217,7 +217,7 @@ def identity_report(tracks: pa.Table, world: World, min_visible: float = 0.5, io
     A track row covers an apple in a frame when it is visible and its box has IoU >= ``iou_min``
     with the apple's true box; only apples at least ``min_visible`` visible count.
     """
-    from stages.track.boxes import iou_matrix
+    from stages.common.boxes import iou_matrix
 
     out: dict[int, dict] = {}
     fid = tracks.column("frame_id").to_numpy()

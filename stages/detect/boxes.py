@@ -1,4 +1,4 @@
-"""Axis-aligned boxes in image pixels: the ``Detections`` value type, IoU, greedy NMS, clipping.
+"""Axis-aligned boxes in image pixels: the ``Detections`` value type, greedy NMS, clipping.
 
 Boxes are ``(x1, y1, x2, y2)`` in pixels of the image they were found in
 (x right, y down, origin at the top-left corner of the top-left pixel), with
@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from stages.common.boxes import iou_matrix
 
 
 @dataclass(frozen=True)
@@ -41,23 +43,6 @@ class Detections:
     def take(self, index: np.ndarray) -> "Detections":
         """The detections selected by an index array or boolean mask."""
         return Detections(self.boxes[index], self.scores[index])
-
-
-def box_area(boxes: np.ndarray) -> np.ndarray:
-    """Areas ``(N,)`` [px^2] of ``(N, 4)`` boxes; degenerate boxes have area 0."""
-    b = np.asarray(boxes, np.float64).reshape(-1, 4)
-    return np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
-
-
-def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Intersection over union ``(N, M)`` of boxes ``a (N, 4)`` and ``b (M, 4)``; 0 where the union is empty."""
-    a = np.asarray(a, np.float64).reshape(-1, 4)
-    b = np.asarray(b, np.float64).reshape(-1, 4)
-    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
-    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
-    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
-    union = box_area(a)[:, None] + box_area(b)[None, :] - inter
-    return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
 
 
 _NMS_MATRIX = 1024

@@ -14,7 +14,8 @@ from typing import Sequence
 import numpy as np
 
 from schemas.errors import InputDataError
-from stages.detect.boxes import Detections, finalize, iou_matrix
+from stages.common.boxes import iou_matrix
+from stages.detect.boxes import Detections, finalize
 from stages.detect.color import ColorDetector
 from stages.detect.color_score import fit_logistic, logit, operating_shift, sigmoid
 from stages.detect.config import DetectConfig

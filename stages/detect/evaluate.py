@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from stages.detect.boxes import iou_matrix
+from stages.common.boxes import iou_matrix
 
 
 def match_image(boxes: np.ndarray, scores: np.ndarray, gt: np.ndarray, iou_threshold: float

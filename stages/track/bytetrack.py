@@ -17,9 +17,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from stages.common.boxes import iou_matrix
 from stages.track.assign import assign
 from stages.track.base import FrameInput
-from stages.track.boxes import centres, iou_matrix
+from stages.track.boxes import centres
 from stages.track.config import ByteTrackConfig
 from stages.track.kalman import XyahKalman
 from stages.track.rows import RowBuffer, TrackRows

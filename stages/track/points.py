@@ -27,9 +27,10 @@ from typing import ClassVar
 import numpy as np
 
 from schemas.types import Intrinsics
+from stages.common.boxes import paired_iou
 from stages.track.assign import assign, cascade_assign, pairwise_distance, segment_distance
 from stages.track.base import FrameInput
-from stages.track.boxes import centres, from_centre, paired_iou, sizes
+from stages.track.boxes import centres, from_centre, sizes
 from stages.track.config import MotionPriorConfig, PointsConfig
 from stages.track.duplicates import DuplicateWatch, fold_merged
 from stages.track.prior import MotionPrior, frame_consensus

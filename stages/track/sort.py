@@ -14,9 +14,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from stages.common.boxes import iou_matrix
 from stages.track.assign import assign
 from stages.track.base import FrameInput
-from stages.track.boxes import centres, iou_matrix
+from stages.track.boxes import centres
 from stages.track.config import SortConfig
 from stages.track.kalman import SortKalman
 from stages.track.rows import RowBuffer, TrackRows
