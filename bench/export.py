@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     from stages.export.base import ExportBundle
     from stages.export.registry import EXPORTERS
     from stages.yieldmap import YieldConfig, yield_map
-    from stages.yieldmap.geo import RunFrames
+    from stages.common.frames import RunFrames
     from test_yield_world import make_world
 
     per_tree = 12.0

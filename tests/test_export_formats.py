@@ -10,10 +10,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from stages.common.frames import RunFrames
 from stages.export import ExportConfig, export
 from stages.export.kml import KML_NS
 from stages.yieldmap import YieldConfig, yield_map
-from stages.yieldmap.geo import RunFrames
 from test_yield_world import make_world
 
 

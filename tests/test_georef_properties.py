@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stages.common.frames import enu_to_geodetic, geodetic_to_enu, utm_epsg
 from stages.georef.align import align, kabsch
-from stages.georef.enu import enu_to_geodetic, geodetic_to_enu, utm_epsg
 
 lat = st.floats(-80.0, 80.0)
 lon = st.floats(-179.9, 179.9)

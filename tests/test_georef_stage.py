@@ -8,8 +8,8 @@ import pytest
 
 from schemas import sensors
 from schemas.types import matrix_to_quat
+from stages.common.frames import enu_to_geodetic
 from stages.georef import GeorefConfig, georef
-from stages.georef.enu import enu_to_geodetic
 
 ORIGIN = (-28.51, -50.88, 960.0)
 LEVER = (0.05, -0.55, -0.30)  # antenna 55 cm above, 30 cm behind the camera (optical frame)

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from schemas.errors import ConfigError
 from schemas.yieldmap import APPLES, GRID, ROWS, TREES
+from stages.common.frames import RunFrames
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import GridConfig, UncertaintyConfig
-from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import build_grid, cell_ids
 from test_yield_world import make_world
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from schemas.errors import InputDataError
+from stages.common.frames import RunFrames
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import RowsConfig
-from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.rows import infer_rows
 from test_yield_world import make_world
 

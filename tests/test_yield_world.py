@@ -27,7 +27,7 @@ from schemas import landmarks as ls
 from schemas import perception as ps
 from schemas import sensors as ss
 from schemas.types import matrix_to_quat
-from stages.georef.enu import utm_epsg
+from stages.common.frames import utm_epsg
 from stages.yieldmap.size import silhouette_extent
 
 ORIGIN = (-28.51, -50.88, 960.0)

@@ -15,8 +15,8 @@ from typing import Protocol
 import numpy as np
 import pyarrow as pa
 
+from stages.common.frames import RunFrames
 from stages.export.config import ExportConfig
-from stages.yieldmap.geo import RunFrames
 
 
 @dataclass(frozen=True)

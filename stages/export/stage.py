@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from stages.common.frames import RunFrames
 from stages.export.base import ExportBundle
 from stages.export.config import ExportConfig
-from stages.yieldmap.geo import RunFrames
 
 log = logging.getLogger(__name__)
 

@@ -10,10 +10,10 @@ import pyarrow as pa
 from schemas import georef as gs
 from schemas.errors import InputDataError
 from schemas.types import matrix_to_quat, quat_to_matrix
+from stages.common.frames import geodetic_to_enu, utm_epsg
 from stages.common.interp import interp_poses, interp_positions
 from stages.georef.align import Similarity, align
 from stages.georef.config import GeorefConfig
-from stages.georef.enu import geodetic_to_enu, utm_epsg
 
 log = logging.getLogger(__name__)
 

@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from schemas.ground_truth import read_scene, read_truth
 from schemas.types import matrix_to_quat, quat_to_matrix
+from stages.common.frames import parse_origin, reframe
 from stages.refine.config import RefineConfig
 from stages.refine.diagnostics import distribution
 from stages.refine.problem import Problem
@@ -26,13 +27,7 @@ def truth_to_run_enu(xyz: np.ndarray, scene: dict, georef: dict | None) -> np.nd
     a georef origin (the frames are then assumed equal)."""
     if not georef or "origin" not in georef:
         return xyz
-    import pymap3d
-
-    so, ro = scene["origin"], georef["origin"]
-    lat, lon, h = pymap3d.enu2geodetic(xyz[:, 0], xyz[:, 1], xyz[:, 2], so["latitude_deg"], so["longitude_deg"],
-                                       so["altitude_m"])
-    e, n, u = pymap3d.geodetic2enu(lat, lon, h, ro["latitude_deg"], ro["longitude_deg"], ro["altitude_m"])
-    return np.stack([e, n, u], 1)
+    return reframe(xyz, parse_origin(scene["origin"], "scene.json"), parse_origin(georef["origin"], "georef.json"))
 
 
 def match(points: np.ndarray, truth: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.errors import InputDataError, InputNotFoundError
-from stages.yieldmap.geo import RunFrames
+from stages.common.frames import RunFrames
 from stages.yieldmap.polyline import project
 from stages.yieldmap.rows import RowSet, TreeSet, infer_rows
 

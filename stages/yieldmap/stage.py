@@ -11,9 +11,9 @@ import pyarrow as pa
 
 from schemas.errors import InputDataError, StageError
 from schemas.types import Intrinsics
+from stages.common.frames import RunFrames
 from stages.yieldmap import harvest as hv
 from stages.yieldmap.config import YieldConfig
-from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import build_grid
 from stages.yieldmap.layout import read_layout
 from stages.yieldmap.polyline import project

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from stages.common.frames import RunFrames
 from stages.yieldmap.config import YieldConfig
-from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import Grid
 from stages.yieldmap.harvest import RowHarvest
 from stages.yieldmap.rows import RowSet, TreeSet

@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow as pa
 
 from schemas import yieldmap as ys
-from stages.yieldmap.geo import RunFrames
+from stages.common.frames import RunFrames
 from stages.yieldmap.grid import Grid
 from stages.yieldmap.harvest import RowHarvest
 from stages.yieldmap.rows import RowSet, TreeSet

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.yieldmap.geo import RunFrames
+from stages.common.frames import RunFrames, parse_origin, reframe
 from stages.yieldmap.harvest import calibrate
 from stages.yieldmap.polyline import project
 
@@ -64,13 +64,10 @@ def evaluate(truth: Path, frames: RunFrames, apple_xyz: np.ndarray, apple_radius
     scene = read_scene(truth)
     t_apples = read_truth(truth, "apples")
     t_rows = read_truth(truth, "rows")
-    o = scene["origin"]
-    scene_frames = RunFrames((float(o["latitude_deg"]), float(o["longitude_deg"]), float(o["altitude_m"])),
-                             frames.crs_epsg)
+    scene_origin = parse_origin(scene["origin"], "scene.json")
 
     def to_run(xyz: np.ndarray) -> np.ndarray:
-        g = scene_frames.enu_to_wgs84(xyz)
-        return frames.wgs84_to_enu(g[:, 0], g[:, 1], g[:, 2])
+        return reframe(xyz, scene_origin, frames.origin)
 
     txyz = to_run(np.stack([t_apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1))
     t_mass = t_apples.column("mass_kg").to_numpy()
