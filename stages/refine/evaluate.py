@@ -11,11 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from schemas.ground_truth import read_scene, read_truth
 from schemas.types import matrix_to_quat, quat_to_matrix
 from stages.common.frames import parse_origin, reframe
+from stages.common.matching import greedy_match
 from stages.refine.config import RefineConfig
 from stages.refine.diagnostics import distribution
 from stages.refine.problem import Problem
@@ -30,35 +30,13 @@ def truth_to_run_enu(xyz: np.ndarray, scene: dict, georef: dict | None) -> np.nd
     return reframe(xyz, parse_origin(scene["origin"], "scene.json"), parse_origin(georef["origin"], "georef.json"))
 
 
-def match(points: np.ndarray, truth: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-to-one matches (closest pairs first) of ``points`` to ``truth`` within ``radius_m``: index
-    arrays ``(K,)`` into each."""
-    if not len(points) or not len(truth):
-        return np.zeros(0, int), np.zeros(0, int)
-    k = min(8, len(truth))
-    d, j = cKDTree(truth).query(points, k=k, distance_upper_bound=radius_m)
-    d, j = d.reshape(len(points), k), j.reshape(len(points), k)
-    i = np.repeat(np.arange(len(points)), k)
-    d, j = d.ravel(), j.ravel()
-    ok = np.isfinite(d)
-    order = np.argsort(d[ok], kind="stable")
-    pi, tj = i[ok][order], j[ok][order]
-    used_p = np.zeros(len(points), bool)
-    used_t = np.zeros(len(truth), bool)
-    keep = np.zeros(len(pi), bool)
-    for n, (a, b) in enumerate(zip(pi.tolist(), tj.tolist())):
-        if not used_p[a] and not used_t[b]:
-            used_p[a] = used_t[b] = keep[n] = True
-    return pi[keep], tj[keep]
-
-
 def _landmarks(before: np.ndarray, after: np.ndarray, apples: np.ndarray, radius: float) -> dict:
     """Matched error of the initial and refined points, and of the landmarks that match the same apple
     both times (a paired before/after comparison)."""
     out = {}
     pairs = {}
     for name, pts in (("initial", before), ("refined", after)):
-        i, j = match(pts, apples, radius)
+        i, j = greedy_match(pts, apples, radius)
         pairs[name] = dict(zip(i.tolist(), j.tolist()))
         out[name] = {"matched": int(len(i)), "unmatched_landmarks": int(len(pts) - len(i)),
                      "error_m": distribution(np.linalg.norm(pts[i] - apples[j], axis=1))}

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.common.frames import RunFrames, parse_origin, reframe
+from stages.common.matching import greedy_match
 from stages.yieldmap.harvest import calibrate
 from stages.yieldmap.polyline import project
 
@@ -35,24 +36,6 @@ log = logging.getLogger(__name__)
 
 def _pct(pred: float, ref: float) -> float | None:
     return 100.0 * (pred - ref) / ref if ref else None
-
-
-def match_nearest(pred: np.ndarray, truth: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-to-one matches ``(i_pred, j_truth)`` within ``radius_m``, closest pairs first (greedy)."""
-    from scipy.spatial import cKDTree
-
-    if len(pred) == 0 or len(truth) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    pairs = cKDTree(pred).sparse_distance_matrix(cKDTree(truth), radius_m, output_type="ndarray")
-    order = np.argsort(pairs["v"], kind="stable")
-    used_p, used_t = np.zeros(len(pred), bool), np.zeros(len(truth), bool)
-    ip, jt = [], []
-    for i, j in zip(pairs["i"][order], pairs["j"][order]):
-        if not used_p[i] and not used_t[j]:
-            used_p[i] = used_t[j] = True
-            ip.append(i)
-            jt.append(j)
-    return np.array(ip, np.int64), np.array(jt, np.int64)
 
 
 def evaluate(truth: Path, frames: RunFrames, apple_xyz: np.ndarray, apple_radius_m: np.ndarray,
@@ -125,7 +108,7 @@ def evaluate(truth: Path, frames: RunFrames, apple_xyz: np.ndarray, apple_radius
             cal[key] = c
         out["calibrated_half_rows"] = cal
 
-    ip, jt = match_nearest(apple_xyz, txyz, match_radius_m)
+    ip, jt = greedy_match(apple_xyz, txyz, match_radius_m)
     if len(ip):
         pos = np.linalg.norm(apple_xyz[ip] - txyz[jt], axis=1)
         dr = (apple_radius_m[ip] - t_radius[jt]) * 1000.0
