@@ -344,10 +344,12 @@ def child_ceres(problem: Path, mode: str) -> dict:
 
 
 def mot_tracks(gt_txt: Path):
-    """TRACKS rows from a MOTChallenge truth file: frame_id = frame - 1, the box centre, visible."""
+    """TRACKS rows from the considered rows of a MOTChallenge truth file: frame_id = frame - 1, the box centre,
+    visible."""
     from schemas import perception as ps
+    from stages.common.mot import read_mot_truth
 
-    a = np.loadtxt(gt_txt, delimiter=",", ndmin=2)
+    a = read_mot_truth(gt_txt)
     x, y, w, h = a[:, 2], a[:, 3], a[:, 4], a[:, 5]
     n = len(a)
     return ps.TRACKS.table({"track_id": a[:, 1].astype(np.int64), "frame_id": a[:, 0].astype(np.int64) - 1,

@@ -142,10 +142,9 @@ def detections(twin: Twin, source: str, rebuild: bool = False) -> tuple[pa.Table
 def truth_detections(twin: Twin) -> pa.Table:
     """The labelled truth boxes as detections (score 1): a perfect detector."""
     from schemas import perception as ps
-    from stages.track.mot import read_mot_array
+    from stages.common.mot import read_mot_truth
 
-    gt = read_mot_array(twin.gt_file)
-    gt = gt[gt[:, 6] != 0]
+    gt = read_mot_truth(twin.gt_file)
     order = np.lexsort((gt[:, 1], gt[:, 0]))
     gt = gt[order]
     fid = gt[:, 0].astype(np.int64) - 1
@@ -158,7 +157,7 @@ def truth_detections(twin: Twin) -> pa.Table:
 def run_trackers(twin: Twin, det: pa.Table, variants: dict[str, dict], mot_dir: Path) -> dict[str, dict]:
     """Run each named track-config variant; returns name -> {fps, mot path, report}."""
     from stages.track import TrackConfig, track
-    from stages.track.mot import write_mot
+    from stages.common.mot import write_mot
 
     out = {}
     for name, cfg in variants.items():

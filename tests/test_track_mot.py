@@ -1,81 +1,12 @@
-"""MOTChallenge export/import of tracks, and TrackEval scores of tiny scenarios worked out by hand."""
+"""TrackEval scores (stages.track.evaluate) of tiny MOT scenarios worked out by hand."""
 
 from __future__ import annotations
 
 import numpy as np
-import pyarrow as pa
 import pytest
 
-from schemas import perception as ps
-from schemas.errors import InputDataError, InputNotFoundError
-from stages.track.mot import read_mot, read_mot_array, tracks_to_mot, write_mot
-
-
-def tracks(rows: list[tuple]) -> pa.Table:
-    """TRACKS from ``(track_id, frame_id, x1, y1, x2, y2, visible, score or None)`` tuples."""
-    cols = list(zip(*rows))
-    x1, y1, x2, y2 = (np.array(c, float) for c in cols[2:6])
-    score = list(cols[7])
-    return ps.TRACKS.table({
-        "track_id": cols[0], "frame_id": cols[1], "u_px": (x1 + x2) / 2, "v_px": (y1 + y2) / 2,
-        "x1_px": x1, "y1_px": y1, "x2_px": x2, "y2_px": y2, "visible": cols[6],
-        "source": ["detected" if s is not None else "propagated" for s in score],
-        "score": pa.array(score, type=pa.float32())})
-
-
-def test_export_uses_one_based_frames_and_box_width_height(tmp_path):
-    t = tracks([(3, 0, 10.0, 20.0, 40.0, 60.0, True, 0.75), (3, 1, 12.0, 20.0, 42.0, 60.0, True, None),
-                (3, 2, 14.0, 20.0, 44.0, 60.0, False, None)])
-    n = write_mot(t, tmp_path / "t.txt")
-    lines = (tmp_path / "t.txt").read_text().splitlines()
-    assert n == 2 == len(lines), "the invisible row is not exported"
-    assert lines[0] == "1,3,10.000,20.000,30.000,40.000,0.75,-1,-1,-1"
-    assert lines[1].startswith("2,3,12.000,20.000,30.000,40.000,-1,")
-    assert len(tracks_to_mot(t, visible_only=False)) == 3
-
-
-def test_round_trip_keeps_boxes_ids_frames_and_scores(tmp_path):
-    rng = np.random.default_rng(0)
-    rows = []
-    for tid in (1, 2, 5):
-        for f in range(6):
-            x, y = rng.uniform(0, 500, 2)
-            rows.append((tid, f, x, y, x + 30.5, y + 28.25, True, None if f % 3 == 2 else round(rng.uniform(), 3)))
-    t = tracks(rows)
-    write_mot(t, tmp_path / "t.txt")
-    back = read_mot(tmp_path / "t.txt")
-    order = np.lexsort((t.column("frame_id").to_numpy(), t.column("track_id").to_numpy()))
-    border = np.lexsort((back.column("frame_id").to_numpy(), back.column("track_id").to_numpy()))
-    for c in ("track_id", "frame_id"):
-        assert back.column(c).to_numpy()[border].tolist() == t.column(c).to_numpy()[order].tolist()
-    for c in ("x1_px", "y1_px", "x2_px", "y2_px", "u_px", "v_px"):
-        # three decimals in the text file: at most 5e-4 px per coordinate, 1e-3 for sums of two
-        np.testing.assert_allclose(back.column(c).to_numpy()[border], t.column(c).to_numpy()[order], atol=1.001e-3)
-    src_back, src_in = back.column("source").to_pylist(), t.column("source").to_pylist()
-    assert [src_back[i] for i in border] == [src_in[i] for i in order]
-    s_back = back.column("score").to_pylist()
-    s_in = t.column("score").to_pylist()
-    for i, j in zip(border, order):
-        assert (s_back[i] is None) == (s_in[j] is None)
-        if s_in[j] is not None:
-            assert abs(s_back[i] - s_in[j]) < 1e-3
-
-
-def test_read_errors_name_the_file_and_line(tmp_path):
-    f = tmp_path / "bad.txt"
-    f.write_text("1,1,0,0,10,10,1,-1,-1,-1\n2,1,0,zero,10,10,1,-1,-1,-1\n")
-    with pytest.raises(InputDataError, match=r"bad.txt:2: non-numeric"):
-        read_mot_array(f)
-    f.write_text("1,1,0,0\n")
-    with pytest.raises(InputDataError, match=r"bad.txt:1: MOT line has 4 fields"):
-        read_mot_array(f)
-    f.write_text("0,1,0,0,10,10,1,-1,-1,-1\n")
-    with pytest.raises(InputDataError, match="integers from 1"):
-        read_mot(f)
-    with pytest.raises(InputNotFoundError, match="missing.txt"):
-        read_mot(tmp_path / "missing.txt")
-    (tmp_path / "empty.txt").write_text("")
-    assert read_mot(tmp_path / "empty.txt").num_rows == 0
+from stages.common.mot import write_mot
+from test_common_mot import tracks
 
 
 def test_trackeval_scores_an_identity_switch_as_worked_out_by_hand(tmp_path):

@@ -30,6 +30,7 @@ from typing import Literal
 import numpy as np
 
 from schemas.errors import InputDataError, InputNotFoundError
+from stages.common.mot import read_mot_truth
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +72,7 @@ def load_dataset(path: Path, fmt: Format = "auto", class_id: int = 0, frames: Pa
         return _load_coco(path / "instances.json" if path.is_dir() else path)
     if fmt == "mot":
         gt_file = path / "gt" / "gt.txt" if path.is_dir() else path
-        rows = _read_mot(gt_file, class_id)
+        rows = read_mot_truth(gt_file, mot_class=class_id + 1)
         return _mot_frames(gt_file, rows, Path(frames)) if frames is not None else _mot_images(gt_file, rows)
     return _load_yolo(path, class_id)
 
@@ -148,24 +149,6 @@ def _load_coco(file: Path) -> list[LabelledImage]:
         out.append(LabelledImage(im["file_name"], p, np.asarray(by_image[im["id"]], np.float64).reshape(-1, 4)))
     log.info("%s: %d images, %d boxes (COCO)", file, len(out), sum(len(x.boxes) for x in out))
     return out
-
-
-def _read_mot(gt_file: Path, class_id: int) -> np.ndarray:
-    if not gt_file.is_file():
-        raise InputNotFoundError(f"MOT ground truth {gt_file} not found")
-    try:
-        rows = np.loadtxt(gt_file, delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise InputDataError(f"{gt_file}: not MOTChallenge csv 'frame,id,x,y,w,h,conf,class,vis': {exc}") from None
-    if not rows.size:
-        return np.zeros((0, 6))
-    if rows.shape[1] < 6:
-        raise InputDataError(f"{gt_file}: {rows.shape[1]} columns, MOTChallenge needs at least 6 (frame..h)")
-    if rows.shape[1] >= 7:
-        rows = rows[rows[:, 6] != 0]
-    if rows.shape[1] >= 8:
-        rows = rows[rows[:, 7].astype(int) == class_id + 1]
-    return rows
 
 
 def _mot_boxes(rows: np.ndarray, frame: int) -> np.ndarray:

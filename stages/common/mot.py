@@ -1,4 +1,4 @@
-"""MOTChallenge text export and import of tracks, so TrackEval and other MOT tools read them.
+"""MOTChallenge text files: tracks written for TrackEval and other MOT tools, tracker and truth files read back.
 
 One line per (track, frame): ``frame, id, bb_left, bb_top, bb_width, bb_height,
 conf, -1, -1, -1`` with ``frame = frame_id + 1`` (MOT frames start at 1), ``id =
@@ -6,6 +6,9 @@ track_id``, the box in pixels and ``conf`` the associated detection's score, or
 -1 when the box was propagated by the tracker without a detection. Only visible
 rows are written by default: MOT files have no visibility flag, and a box the
 tracker itself marks invisible is not a claim that the apple is seen.
+
+Ground-truth files have ``frame, id, bb_left, bb_top, bb_width, bb_height, consider, class,
+visibility``: rows with ``consider == 0`` are "ignore" rows (:func:`read_mot_truth` drops them).
 """
 
 from __future__ import annotations
@@ -94,3 +97,17 @@ def read_mot(path: str | Path) -> pa.Table:
         "u_px": x1 + w / 2, "v_px": y1 + h / 2, "x1_px": x1, "y1_px": y1, "x2_px": x1 + w, "y2_px": y1 + h,
         "visible": np.ones(len(a), bool), "source": np.where(detected, "detected", "propagated").tolist(),
         "score": pa.array(conf, mask=~detected, type=pa.float32())}, where=str(path))
+
+
+def read_mot_truth(path: str | Path, mot_class: int | None = None) -> np.ndarray:
+    """The considered rows ``(n, k)`` of a MOTChallenge ground-truth file, as :func:`read_mot_array`.
+
+    Rows whose ``consider`` flag (7th column) is 0 are dropped and, with ``mot_class``, rows of another
+    class (8th column, MOT classes count from 1); a file without those columns keeps all its rows.
+    """
+    a = read_mot_array(path)
+    if a.shape[1] >= 7:
+        a = a[a[:, 6] != 0]
+    if mot_class is not None and a.shape[1] >= 8:
+        a = a[a[:, 7].astype(int) == mot_class]
+    return a
