@@ -223,7 +223,7 @@ def _peak_rss_mb() -> float:
 def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) -> dict:
     from stages.refine.config import RefineConfig
     from stages.refine.graph import assemble, paper_graph, projection_factors, translation_priors
-    from stages.refine.solvers import get_solver
+    from stages.refine.solvers import SOLVERS
     from stages.refine.state import extract
 
     p = load_problem(problem)
@@ -237,7 +237,7 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
         g = paper_graph(p, cfg)
     build_s = time.perf_counter() - t0
     w0, c0 = time.perf_counter(), time.process_time()
-    res = get_solver(solver)(g, cfg)
+    res = SOLVERS.lookup(solver)(g, cfg)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     out = {"solver": solver, "graph": graph_kind, **overrides, "build_s": build_s, "wall_s": wall, "cpu_s": cpu,
            "iterations": res.iterations, "converged": res.converged, "gtsam_initial": res.initial_error,

@@ -49,3 +49,7 @@ class StageError(PipelineError, RuntimeError):
 
 class ArtifactError(PipelineError, OSError):
     """Raised when an artifact or manifest on disk is unreadable or inconsistent."""
+
+
+class UnknownChoiceError(ConfigError):
+    """Raised when a config value names no registered implementation (detector, tracker, solver)."""

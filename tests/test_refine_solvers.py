@@ -10,7 +10,7 @@ from schemas.errors import ConfigError
 from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.graph import landmark_key, paper_graph
-from stages.refine.solvers import SOLVERS, get_solver
+from stages.refine.solvers import SOLVERS
 from stages.refine.state import extract
 from test_refine_world import perturb, true_problem
 from test_triangulate_world import row_world
@@ -28,7 +28,7 @@ def test_solver_recovers_the_truth(world, solver):
     w, p = world
     cfg = RefineConfig(solver=solver)
     g = perturb(paper_graph(p, cfg), p, pos_m=0.03, rot_deg=0.5, point_m=0.03)
-    res = get_solver(solver)(g, cfg)
+    res = SOLVERS.lookup(solver)(g, cfg)
     s = extract(res.values, p.n_frames, p.n_landmarks)
     assert res.converged
     assert res.final_error < 1e-6 * res.initial_error
@@ -50,7 +50,7 @@ def test_solvers_reach_the_same_optimum_on_a_noisy_problem(world):
     for solver in SOLVERS:
         cfg = RefineConfig(solver=solver)
         g = perturb(paper_graph(noisy, cfg), noisy, pos_m=0.02, rot_deg=0.3, point_m=0.02, seed=3)
-        res = get_solver(solver)(g, cfg)
+        res = SOLVERS.lookup(solver)(g, cfg)
         finals[solver] = (res.final_error, extract(res.values, p.n_frames, p.n_landmarks))
     ref_err, ref = finals["lm"]
     for solver, (err, s) in finals.items():
@@ -66,7 +66,7 @@ def test_lm_orderings_and_linear_solvers_agree(world):
                {"linear_solver": "sequential-cholesky"}):
         cfg = RefineConfig(**kw)
         g = perturb(paper_graph(p, cfg), p, pos_m=0.03, rot_deg=0.5, point_m=0.03)
-        s = extract(get_solver("lm")(g, cfg).values, p.n_frames, p.n_landmarks)
+        s = extract(SOLVERS.lookup("lm")(g, cfg).values, p.n_frames, p.n_landmarks)
         base = s if base is None else base
         assert np.abs(s.X - base.X).max() < 1e-6, kw
 
@@ -77,7 +77,7 @@ def test_landmark_covariances_equal_gtsam_marginals(world):
     noisy = type(p)(**{**p.__dict__, "uv": p.uv + rng.normal(0, 1.0, p.uv.shape)})
     cfg = RefineConfig()
     g = paper_graph(noisy, cfg)
-    values = get_solver("lm")(g, cfg).values
+    values = SOLVERS.lookup("lm")(g, cfg).values
     mine = landmark_covariances(g, values)
     m = gtsam.Marginals(g.graph, values)
     ref = np.stack([m.marginalCovariance(landmark_key(j)) for j in range(p.n_landmarks)])
@@ -89,4 +89,4 @@ def test_landmark_covariances_equal_gtsam_marginals(world):
 
 def test_unknown_solver_is_a_config_error():
     with pytest.raises(ConfigError, match="unknown solver 'ceres'"):
-        get_solver("ceres")
+        SOLVERS.lookup("ceres")

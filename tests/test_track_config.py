@@ -10,7 +10,7 @@ from pydantic import BaseModel, ValidationError
 from schemas.errors import ConfigError
 from schemas.types import Intrinsics
 from stages.track.config import TrackConfig, TrackerName
-from stages.track.registry import TRACKERS, make_tracker, tracker_entry
+from stages.track.registry import TRACKERS, make_tracker
 
 
 def test_defaults_are_the_papers_table_a2_values():
@@ -54,4 +54,4 @@ def test_the_registry_has_exactly_the_configurable_trackers():
         assert type(t) is TRACKERS[name].cls and t.needs_images == TRACKERS[name].needs_images
         assert len(t.rows()) == 0
     with pytest.raises(ConfigError, match="track.tracker: unknown tracker 'kalman'"):
-        tracker_entry("kalman")
+        TRACKERS.lookup("kalman")

@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from schemas.errors import ConfigError
+from stages.common.registry import Registry
 from stages.detect.boxes import Detections
 from stages.detect.config import DetectConfig
 
@@ -24,18 +24,14 @@ class Detector(Protocol):
     def detect(self, image: np.ndarray) -> Detections: ...
 
 
-BACKENDS: dict[str, tuple[str, str]] = {
+BACKENDS: Registry[tuple[str, str]] = Registry("detect.backend", "detector", {
     "color": ("stages.detect.color", "ColorDetector"),
     "onnx": ("stages.detect.onnx", "OnnxDetector"),
-}
+})
 """backend name -> (module, class); modules are imported on first use"""
 
 
 def make_detector(config: DetectConfig) -> Detector:
     """The backend named by ``config.backend``, constructed from ``config``."""
-    try:
-        module, cls = BACKENDS[config.backend]
-    except KeyError:
-        known = ", ".join(BACKENDS)
-        raise ConfigError(f"detect.backend: unknown detector {config.backend!r}; known: {known}") from None
+    module, cls = BACKENDS.lookup(config.backend)
     return getattr(importlib.import_module(module), cls)(config)

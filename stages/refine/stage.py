@@ -17,7 +17,7 @@ from stages.refine.diagnostics import reprojection_px, summarise
 from stages.refine.evaluate import evaluate
 from stages.refine.graph import Graph, paper_graph
 from stages.refine.problem import Problem, build_problem
-from stages.refine.solvers import SolveResult, Solver, get_solver
+from stages.refine.solvers import SOLVERS, SolveResult, Solver
 from stages.refine.state import State, extract
 from stages.refine.tables import landmarks_table, observations_table, poses_table
 
@@ -51,7 +51,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
         return {"poses_refined": ls.POSES_REFINED.empty(), "landmarks_refined": ls.LANDMARKS_REFINED.empty(),
                 "observations": observations, "refine_report": report}
     t1 = time.perf_counter()
-    solve = get_solver(config.solver)
+    solve = SOLVERS.lookup(config.solver)
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     for _ in range(config.association.rounds):

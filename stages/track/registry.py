@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from schemas.errors import ConfigError
 from schemas.types import Intrinsics
+from stages.common.registry import Registry
 from stages.track.base import Tracker
 from stages.track.bytetrack import ByteTracker
 from stages.track.config import TrackConfig, pixel_scale
@@ -28,7 +28,7 @@ class TrackerEntry:
         return bool(self.cls.needs_images)
 
 
-TRACKERS: dict[str, TrackerEntry] = {
+TRACKERS: Registry[TrackerEntry] = Registry("track.tracker", "tracker", {
     "points": TrackerEntry(PointTracker, lambda cfg, K: PointTracker(cfg.points, cfg.motion_prior, K,
                                                                      pixel_scale(cfg, K.width))),
     "hungarian": TrackerEntry(HungarianTracker, lambda cfg, K: HungarianTracker(cfg.hungarian)),
@@ -36,17 +36,10 @@ TRACKERS: dict[str, TrackerEntry] = {
     "bytetrack": TrackerEntry(ByteTracker, lambda cfg, K: ByteTracker(cfg.bytetrack)),
     "cotracker3": TrackerEntry(CoTracker3Tracker, lambda cfg, K: CoTracker3Tracker(
         cfg.cotracker3, cfg.points, K, pixel_scale(cfg, K.width))),
-}
-
-
-def tracker_entry(name: str) -> TrackerEntry:
-    """The registry entry of tracker ``name``; ConfigError naming ``track.tracker`` when unknown."""
-    try:
-        return TRACKERS[name]
-    except KeyError:
-        raise ConfigError(f"track.tracker: unknown tracker {name!r}; known: {', '.join(TRACKERS)}") from None
+})
+"""tracker name (``track.tracker``) -> entry; :meth:`~stages.common.registry.Registry.lookup` raises for others"""
 
 
 def make_tracker(config: TrackConfig, K: Intrinsics) -> Tracker:
     """A new tracker of kind ``config.tracker``."""
-    return tracker_entry(config.tracker).build(config, K)
+    return TRACKERS.lookup(config.tracker).build(config, K)

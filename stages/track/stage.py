@@ -24,7 +24,7 @@ from stages.parallel import PartitionMap, serial_map
 from stages.track.config import TrackConfig, pixel_scale
 from stages.track.cotracker3 import check_available
 from stages.track.motion import PoseLookup
-from stages.track.registry import tracker_entry
+from stages.track.registry import TRACKERS
 from stages.track.rows import TrackRows, trim_and_filter
 from stages.track.windows import WindowTask, plan_windows, run_window, stitch
 
@@ -45,7 +45,7 @@ def track(frames: TableRef, detections: pa.Table, frame_poses: pa.Table, camera:
     ``min_track_length`` frames dropped) and ``track_report`` (counts of frames, undecodable
     frames, frames without pose or detections, tracks kept and dropped, stitching, timings).
     """
-    entry = tracker_entry(config.tracker)
+    entry = TRACKERS.lookup(config.tracker)
     if config.tracker == "cotracker3":
         check_available(config.cotracker3)
     frame_ids = np.sort(frames.read(columns=["frame_id"]).column("frame_id").to_numpy())

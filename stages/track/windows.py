@@ -32,7 +32,7 @@ from stages.track.assign import assign, pairwise_distance
 from stages.track.base import FrameInput
 from stages.track.config import TrackConfig
 from stages.track.motion import PoseLookup
-from stages.track.registry import tracker_entry
+from stages.track.registry import TRACKERS
 from stages.track.rows import TrackRows
 
 log = logging.getLogger(__name__)
@@ -94,7 +94,7 @@ class WindowResult:
 
 def run_window(task: WindowTask) -> WindowResult:
     """Track one window (module-level, so a Dask worker can run it)."""
-    entry = tracker_entry(task.config.tracker)
+    entry = TRACKERS.lookup(task.config.tracker)
     tracker = entry.build(task.config, task.K)
     t0 = time.perf_counter()
     images = _read_images(task) if entry.needs_images else {}

@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-from schemas.errors import ConfigError
+from stages.common.registry import Registry
 from stages.refine.solvers.base import SolveResult, Solver
 from stages.refine.solvers.isam2_batch import solve_isam2_batch
 from stages.refine.solvers.isam2_incremental import solve_isam2_incremental
 from stages.refine.solvers.lm import solve_lm
 
-SOLVERS: dict[str, Solver] = {
+SOLVERS: Registry[Solver] = Registry("refine.solver", "solver", {
     "lm": solve_lm,
     "isam2-batch": solve_isam2_batch,
     "isam2-incremental": solve_isam2_incremental,
-}
-"""Solver function per config value."""
+})
+"""Solver function per config value (``refine.solver``); :meth:`~stages.common.registry.Registry.lookup` raises
+for others."""
 
-
-def get_solver(name: str) -> Solver:
-    """The solver registered as ``name``; a :class:`ConfigError` lists the known names otherwise."""
-    try:
-        return SOLVERS[name]
-    except KeyError:
-        raise ConfigError(f"refine.solver: unknown solver {name!r}; known: {', '.join(SOLVERS)}") from None
-
-
-__all__ = ["SOLVERS", "SolveResult", "Solver", "get_solver"]
+__all__ = ["SOLVERS", "SolveResult", "Solver"]
