@@ -16,7 +16,7 @@ help:
 	@echo "make yield-map [RUN=demo]        set up, run every stage, print the deliverables (reports/RUN/)"
 	@echo "make stage STAGE=S [RUN=demo] [DOWNSTREAM=1]   rerun one stage (and what depends on it)"
 	@echo "make status [RUN=demo]           freshness of every stage"
-	@echo "make test                        set up (incl. GDAL/QGIS clients) and run the test suite"
+	@echo "make test                        set up (incl. GDAL/QGIS clients), check the import contracts, run the test suite"
 	@echo "make bench                       run the benchmarks in bench/"
 	@echo "make clean RUN=name              delete a run's artifacts and reports"
 
@@ -47,6 +47,7 @@ status: setup
 	@$(ORCHARD) status $(RUN)
 
 test: setup-test
+	@$(VENV)/bin/lint-imports
 	@$(PY) -m pytest $(PYTEST_ARGS)
 
 bench: setup

@@ -1,0 +1,21 @@
+"""The import contracts of pyproject.toml ([tool.importlinter]) hold: imports point pipeline -> stages -> schemas."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_lint_imports_keeps_every_contract():
+    pytest.importorskip("importlinter", reason="import-linter is in the test extra")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    # the console script beside this interpreter, so the suite checks the same environment it runs in
+    lint = Path(sys.executable).with_name("lint-imports")
+    res = subprocess.run([str(lint), "--no-cache"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, f"lint-imports found broken import contracts:\n{res.stdout[-4000:]}{res.stderr[-2000:]}"
