@@ -1,1 +1,1 @@
-"""Helpers shared by several stages (pose interpolation, projection)."""
+"""Helpers shared by several stages: frames and WGS84/ENU, boxes, nearest matching, MOT I/O, registries, interpolation, images."""
