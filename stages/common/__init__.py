@@ -1,1 +1,1 @@
-"""Helpers shared by several stages: frames and WGS84/ENU, boxes, nearest matching, MOT I/O, registries, interpolation, images."""
+"""Helpers shared by several stages: frames, boxes, matching, MOT I/O, registries, interpolation, images."""
