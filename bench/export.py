@@ -30,11 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="folder for the deliverables (default: a temp folder)")
     args = ap.parse_args(argv)
 
+    from stages.common.frames import RunFrames
     from stages.export import ExportConfig
     from stages.export.base import ExportBundle
     from stages.export.registry import EXPORTERS
     from stages.yieldmap import YieldConfig, yield_map
-    from stages.common.frames import RunFrames
     from test_yield_world import make_world
 
     per_tree = 12.0
