@@ -223,7 +223,7 @@ def _peak_rss_mb() -> float:
 def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) -> dict:
     from stages.refine.config import RefineConfig
     from stages.refine.graph import assemble, paper_graph, projection_factors, translation_priors
-    from stages.refine.solvers import get_solver
+    from stages.refine.solvers import SOLVERS
     from stages.refine.state import extract
 
     p = load_problem(problem)
@@ -237,7 +237,7 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
         g = paper_graph(p, cfg)
     build_s = time.perf_counter() - t0
     w0, c0 = time.perf_counter(), time.process_time()
-    res = get_solver(solver)(g, cfg)
+    res = SOLVERS.lookup(solver)(g, cfg)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     out = {"solver": solver, "graph": graph_kind, **overrides, "build_s": build_s, "wall_s": wall, "cpu_s": cpu,
            "iterations": res.iterations, "converged": res.converged, "gtsam_initial": res.initial_error,
@@ -344,10 +344,12 @@ def child_ceres(problem: Path, mode: str) -> dict:
 
 
 def mot_tracks(gt_txt: Path):
-    """TRACKS rows from a MOTChallenge truth file: frame_id = frame - 1, the box centre, visible."""
+    """TRACKS rows from the considered rows of a MOTChallenge truth file: frame_id = frame - 1, the box centre,
+    visible."""
     from schemas import perception as ps
+    from stages.common.mot import read_mot_truth
 
-    a = np.loadtxt(gt_txt, delimiter=",", ndmin=2)
+    a = read_mot_truth(gt_txt)
     x, y, w, h = a[:, 2], a[:, 3], a[:, 4], a[:, 5]
     n = len(a)
     return ps.TRACKS.table({"track_id": a[:, 1].astype(np.int64), "frame_id": a[:, 0].astype(np.int64) - 1,
@@ -393,10 +395,12 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     r = ref["refine_report"]
     # truth tracks carry their apple: MOT id = apple_id + 1, so landmark errors need no spatial matching
     from schemas.ground_truth import read_truth
+    from stages.common.frames import parse_origin, reframe
     from stages.refine.diagnostics import distribution
 
     apples = read_truth(truth, "apples")
-    A = np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    A = reframe(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1),
+                parse_origin(scene["origin"], "scene.json"), parse_origin(geo["georef"]["origin"], "georef.json"))
     lr = ref["landmarks_refined"]
     ids = lr.column("track_id").to_numpy()
     li = tri["landmarks_init"]

@@ -11,10 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from schemas.ground_truth import read_scene, read_truth
 from schemas.types import matrix_to_quat
+from stages.common.frames import parse_origin, reframe
+from stages.common.matching import greedy_match
 from stages.common.poses import Poses
 from stages.refine.config import RefineConfig
 from stages.refine.diagnostics import distribution
@@ -27,35 +28,7 @@ def truth_to_run_enu(xyz: np.ndarray, scene: dict, georef: dict | None) -> np.nd
     a georef origin (the frames are then assumed equal)."""
     if not georef or "origin" not in georef:
         return xyz
-    import pymap3d
-
-    so, ro = scene["origin"], georef["origin"]
-    lat, lon, h = pymap3d.enu2geodetic(xyz[:, 0], xyz[:, 1], xyz[:, 2], so["latitude_deg"], so["longitude_deg"],
-                                       so["altitude_m"])
-    e, n, u = pymap3d.geodetic2enu(lat, lon, h, ro["latitude_deg"], ro["longitude_deg"], ro["altitude_m"])
-    return np.stack([e, n, u], 1)
-
-
-def match(points: np.ndarray, truth: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-to-one matches (closest pairs first) of ``points`` to ``truth`` within ``radius_m``: index
-    arrays ``(K,)`` into each."""
-    if not len(points) or not len(truth):
-        return np.zeros(0, int), np.zeros(0, int)
-    k = min(8, len(truth))
-    d, j = cKDTree(truth).query(points, k=k, distance_upper_bound=radius_m)
-    d, j = d.reshape(len(points), k), j.reshape(len(points), k)
-    i = np.repeat(np.arange(len(points)), k)
-    d, j = d.ravel(), j.ravel()
-    ok = np.isfinite(d)
-    order = np.argsort(d[ok], kind="stable")
-    pi, tj = i[ok][order], j[ok][order]
-    used_p = np.zeros(len(points), bool)
-    used_t = np.zeros(len(truth), bool)
-    keep = np.zeros(len(pi), bool)
-    for n, (a, b) in enumerate(zip(pi.tolist(), tj.tolist())):
-        if not used_p[a] and not used_t[b]:
-            used_p[a] = used_t[b] = keep[n] = True
-    return pi[keep], tj[keep]
+    return reframe(xyz, parse_origin(scene["origin"], "scene.json"), parse_origin(georef["origin"], "georef.json"))
 
 
 def _landmarks(before: np.ndarray, after: np.ndarray, apples: np.ndarray, radius: float) -> dict:
@@ -64,7 +37,7 @@ def _landmarks(before: np.ndarray, after: np.ndarray, apples: np.ndarray, radius
     out = {}
     pairs = {}
     for name, pts in (("initial", before), ("refined", after)):
-        i, j = match(pts, apples, radius)
+        i, j = greedy_match(pts, apples, radius)
         pairs[name] = dict(zip(i.tolist(), j.tolist()))
         out[name] = {"matched": int(len(i)), "unmatched_landmarks": int(len(pts) - len(i)),
                      "error_m": distribution(np.linalg.norm(pts[i] - apples[j], axis=1))}
