@@ -49,3 +49,7 @@ class StageError(PipelineError, RuntimeError):
 
 class ArtifactError(PipelineError, OSError):
     """Raised when an artifact or manifest on disk is unreadable or inconsistent."""
+
+
+class ReportSchemaError(SchemaError):
+    """Raised when a JSON report does not match its model (on write or on read); names file, field and value."""

@@ -1,0 +1,6 @@
+"""Pydantic models of the pipeline's JSON reports, one module per report; validated on write and read.
+
+Modules: :mod:`.georef` (``georef.json``), :mod:`.yield_summary`, :mod:`.refine`, :mod:`.ingest`,
+:mod:`.detect`, :mod:`.track`, :mod:`.triangulate` (the ``*_report.json`` documents); shared sections
+in :mod:`.common`; the base class and validation in :mod:`.base`.
+"""

@@ -1,0 +1,185 @@
+"""The ``refine_report.json`` report: the factor-graph problem, solver convergence, diagnostics, evaluation."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from schemas.reports.base import Report, Section
+from schemas.reports.common import Distribution, OptFloat
+
+
+class Dropped(Section):
+    """What build_problem left out of the graph."""
+
+    frames_non_finite_pose: int
+    frames_non_finite_pose_ids: list[int]
+    frames_without_prior: int
+    observations_frame_without_pose: int
+    observations_non_finite: int
+    observations_outlier: int
+    observations_unknown_landmark: int
+
+
+class Problem(Section):
+    """Size of the first graph (landmarks before association) and its factors per kind."""
+
+    frames: int
+    landmarks: int
+    observations: int
+    factors: dict[str, int] | None = Field(None, description="factors per kind in the final graph")
+
+
+class LandmarkMerge(Section):
+    kept: int = Field(description="landmark id that survives")
+    merged: list[int] = Field(description="landmark ids folded into it")
+    union_median_px: list[float] = Field(description="median reprojection of the union through each view [px]")
+
+
+class AssociationRound(Section):
+    landmarks: int = Field(description="landmarks entering the round")
+    pairs_tested: int
+    pairs_passed: int
+    groups: int
+    merged: int = Field(description="landmarks folded away")
+    merges: list[LandmarkMerge]
+
+
+class Association(Section):
+    """Landmark association after the solve (one apple, one landmark)."""
+
+    rounds: list[AssociationRound]
+    landmarks_in: int
+    landmarks_out: int
+
+
+class Timing(Section):
+    """Wall time per phase [s]."""
+
+    build: float
+    solve: float
+    covariance: float
+
+
+class BeforeAfter(Section):
+    before: Distribution
+    after: Distribution
+
+
+class LargestCorrection(Section):
+    frame_id: int
+    dt_m: float = Field(description="translation change [m]")
+    dR_deg: float = Field(description="rotation change [deg]")
+
+
+class PoseCorrection(Section):
+    dt_m: Distribution = Field(description="translation change per pose [m]")
+    dR_deg: Distribution = Field(description="rotation change per pose [deg]")
+    largest: list[LargestCorrection]
+
+
+class BetweenResiduals(Section):
+    """Between-factor residuals against the fused relative motions (empty with fewer than two frames)."""
+
+    translation_m: Distribution | None = None
+    rotation_deg: Distribution | None = None
+    translation_normalised: Distribution | None = Field(None, description="translation / its sigma")
+    rotation_normalised: Distribution | None = Field(None, description="rotation / its sigma")
+
+
+class BetweenBeforeAfter(Section):
+    before: BetweenResiduals
+    after: BetweenResiduals
+
+
+class WorstFrame(Section):
+    frame_id: int
+    median_after_px: OptFloat
+    median_before_px: OptFloat
+    observations: int
+
+
+class Diagnostics(Section):
+    reprojection_px: BeforeAfter = Field(description="reprojection error per observation [px]")
+    pose_correction: PoseCorrection
+    between_residuals: BetweenBeforeAfter
+    enu_prior_residual_m: BeforeAfter = Field(description="pose centre to its ENU prior [m]")
+    worst_frames: list[WorstFrame] = Field(description="largest median reprojection error after refinement")
+
+
+class ApeStats(Section):
+    """evo APE statistics (unit of the field holding them)."""
+
+    max: float
+    mean: float
+    median: float
+    min: float
+    rmse: float
+    sse: float
+    std: float
+
+
+class PoseApe(Section):
+    translation_m: ApeStats
+    rotation_deg: ApeStats
+
+
+class PosesEvaluation(Section):
+    fused: PoseApe
+    refined: PoseApe
+
+
+class MatchedError(Section):
+    matched: int
+    unmatched_landmarks: int
+    error_m: Distribution = Field(description="landmark to matched true apple [m]")
+
+
+class PairedError(Section):
+    landmarks: int = Field(description="landmarks matched to the same apple before and after")
+    initial_error_m: Distribution
+    refined_error_m: Distribution
+
+
+class LandmarksEvaluation(Section):
+    initial: MatchedError
+    refined: MatchedError
+    paired: PairedError
+
+
+class CountEvaluation(Section):
+    landmarks: int
+    true_apples_seen: int = Field(description="true apples visible in at least min_frames frames")
+    min_frames: int
+    true_apples: int
+    ratio: OptFloat = Field(description="landmarks / true_apples_seen")
+
+
+class Evaluation(Section):
+    """Against the synthetic twin's truth, or ``skipped`` and why."""
+
+    frame: str = Field(description="in which ENU frame truth was compared")
+    frames_compared: int
+    median_fused_offset_m: OptFloat = Field(description="median fused camera to true camera distance [m]")
+    skipped: str | None = None
+    poses: PosesEvaluation | None = None
+    landmarks: LandmarksEvaluation | None = None
+    count: CountEvaluation | None = None
+
+
+class RefineReport(Report):
+    """``refine_report.json``; everything after ``problem`` is absent when there was nothing to refine."""
+
+    solver: str = Field(description="refine.solver")
+    dropped: Dropped
+    problem: Problem
+    status: str = Field(description="'refined' or why nothing was refined")
+    association: Association | None = None
+    converged: bool | None = None
+    iterations: int | None = None
+    error_initial: float | None = Field(None, description="graph error before the solve")
+    error_final: float | None = None
+    error_history: list[float] | None = Field(None, description="graph error after each iteration")
+    solver_phases: dict[str, float] | None = Field(None, description="solver-specific phase figures")
+    timing_s: Timing | None = None
+    diagnostics: Diagnostics | None = None
+    evaluation: Evaluation | None = None

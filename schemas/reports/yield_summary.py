@@ -1,0 +1,232 @@
+"""The ``yield_summary.json`` report: totals with intervals (paper Table 3), diagnostics, harvest, evaluation."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.reports.base import Report, Section
+from schemas.reports.common import GeodeticOrigin, OptFloat, Spread
+
+Pair = tuple[OptFloat, OptFloat]
+"""a ``[low, high]`` interval (null where undefined)"""
+
+
+class Density(Section):
+    """Fruit density [kg/m^3]: the nominal value from the reference fruit and the sensitivity range."""
+
+    nominal: float = Field(description="rho_ref = reference mass / reference sphere volume [kg/m^3]")
+    min: float = Field(description="lower end of the density range [kg/m^3]")
+    max: float = Field(description="upper end of the density range [kg/m^3]")
+    reference_diameter_m: float = Field(description="diameter of the reference fruit [m]")
+    reference_mass_kg: float = Field(description="mass of the reference fruit [kg]")
+
+
+class Mass(Section):
+    """Total mass [kg] with its intervals."""
+
+    nominal: OptFloat = Field(description="sum of the apples' nominal masses [kg]")
+    interval: Pair = Field(description="combined interval [rho_min V_lo, rho_max V_hi] [kg]")
+    measurement_interval: Pair = Field(description="Monte Carlo interval at rho_ref [kg]")
+    density_range: Pair = Field(description="[rho_min V, rho_max V] at the nominal volume [kg]")
+    level: float = Field(description="central probability of the Monte Carlo interval (0-1)")
+    samples: int = Field(description="Monte Carlo draws")
+    method: str = Field(description="how radius, mass and interval are computed, in words")
+
+
+class Radius(Spread):
+    """Apple radius [mm] over the apples (measured or imputed)."""
+
+    sd_median: OptFloat = Field(description="median per-apple Monte Carlo radius sd [mm]")
+
+
+class Size(Section):
+    """How the apples were sized."""
+
+    top_views: int = Field(description="largest-box views used per apple")
+    views: Literal["inliers", "all"] = Field(description="yield.size.views: which observations size an apple")
+    views_per_apple: Spread = Field(description="size views per apple")
+    box_sigma_px: float = Field(description="box-size noise sigma of the Monte Carlo [px]")
+    box_sigma_source: Literal["config", "estimated"]
+    covariances_not_finite: int = Field(description="landmarks whose covariance was ignored")
+    depth_sd_m: Spread = Field(description="landmark depth sd along the size views [m]")
+
+
+class GridSummary(Section):
+    """The mass grid in the projected CRS."""
+
+    size_m: float = Field(description="cell side [m]")
+    crs_epsg: int = Field(description="EPSG code of the grid's CRS")
+    cells: int = Field(description="surveyed cells")
+    cells_with_apples: int
+    surveyed_area_m2: float = Field(description="cells x cell area [m^2]")
+    survey_radius_m: float = Field(description="cells within this distance of the trajectory are surveyed [m]")
+    max_count_per_cell: int
+
+
+class RowsSummary(Section):
+    """The rows: where they come from and, for inferred rows, the fitted geometry."""
+
+    source: Literal["inferred", "layout"]
+    count: int
+    unassigned_apples: int = Field(description="apples farther than max_row_distance_m from every row")
+    reason: str | None = Field(None, description="why no rows were inferred")
+    azimuth_deg: float | None = Field(None, description="row direction [deg], counter-clockwise from east")
+    azimuth_profile_deg: float | None = Field(None, description="coarse azimuth of the profile search [deg]")
+    spacing_m: float | None = Field(None, description="row spacing [m]")
+    offsets_m: list[float] | None = Field(None, description="row offsets across the rows [m]")
+    apples_per_row: list[int] | None = None
+
+
+class TreesSummary(Section):
+    """The trees: from the layout or placed along the rows."""
+
+    source: Literal["inferred", "layout"]
+    count: int
+    unassigned_apples: int
+    fruitless: int = Field(description="trees with no apple")
+    spacing_m: float | None = Field(None, description="tree spacing along a row (inferred trees) [m]")
+    clustering_R: dict[str, OptFloat] | None = Field(
+        None, description="per row name: mean resultant length of the apples' phase along the row (0-1)")
+
+
+class A1Row(Section):
+    """One harvest unit of paper Table A1."""
+
+    unit: str = Field(description="row or tree name")
+    gt: float = Field(description="harvested value (apples or kg)")
+    predicted: float
+    abs_error: float
+    pct_error: OptFloat = Field(description="abs_error / gt [%]")
+
+
+class A1Total(Section):
+    gt: float
+    predicted: float
+    abs_error: float
+    pct_error: OptFloat
+
+
+class TableA1(Section):
+    rows: list[A1Row]
+    total: A1Total
+
+
+class LeaveOneOut(Section):
+    """Scale fitted without one row, applied to it."""
+
+    row: str
+    scale: float
+    estimate: float
+    gt: float
+    error: float
+    pct_error: OptFloat = Field(description="|error| / gt [%]")
+
+
+class Calibration(Section):
+    """Ratio calibration sum(GT) / sum(predicted) on the harvested units; values in the quantity's unit."""
+
+    scale: OptFloat
+    harvested_rows: list[str]
+    loo: list[LeaveOneOut]
+    loo_mean_abs_pct_error: OptFloat = Field(description="[%]")
+    loo_rmse: OptFloat
+    unharvested_predicted: float | None = None
+    unharvested_calibrated: float | None = None
+    block_calibrated: float | None = Field(None, description="harvest + calibrated rest")
+    block_scaled: float | None = Field(None, description="scale x every row")
+
+
+class HarvestComparison(Section):
+    table_a1: TableA1
+    calibration: Calibration
+
+
+class Harvest(Section):
+    """The map against a harvest file: Table A1 and calibration for the apple count and/or the mass."""
+
+    file: str = Field(description="path of the harvest CSV")
+    unit: Literal["row", "tree"]
+    unmatched: list[str] = Field(description="harvest labels matching no row/tree of the map")
+    count: HarvestComparison | None = None
+    mass_kg: HarvestComparison | None = None
+
+
+class TruthTotals(Section):
+    truth_count: int
+    truth_mass_kg: float
+    count_error_pct: OptFloat = Field(description="(predicted - truth) / truth [%]")
+    mass_error_pct: OptFloat = Field(description="(predicted - truth) / truth [%]")
+    truth_mass_in_interval: bool | None = Field(None, description="true mass inside the combined interval")
+
+
+class Predicted(Section):
+    count: int
+    mass_kg: float
+
+
+class TruthRow(Section):
+    """Predicted apples given to the nearest true row line, against that row's truth."""
+
+    row: int
+    fruit_row: bool
+    predicted: int
+    predicted_kg: float
+    truth_visible: int
+    truth_visible_kg: float
+    truth_all: int
+    truth_all_kg: float
+
+
+class HalfRowCalibration(Calibration):
+    unharvested_truth: float | None = None
+    unharvested_error_pct: OptFloat = None
+
+
+class Matched(Section):
+    """Landmarks matched one-to-one to true apples within ``radius_m``."""
+
+    radius_m: float
+    pairs: int
+    unmatched_predicted: int
+    position_error_median_m: OptFloat
+    position_error_p90_m: OptFloat
+    radius_bias_mm: OptFloat
+    radius_mae_mm: OptFloat
+    mass_bias_g: OptFloat
+    mass_mae_g: OptFloat
+    matched_truth_visible_share: OptFloat
+
+
+class Evaluation(Section):
+    """The yield map against the synthetic twin's truth (synthetic runs only)."""
+
+    min_visible_frames: int = Field(description="a true apple counts as visible from this many frames")
+    visible: TruthTotals
+    all_apples: TruthTotals = Field(description="every apple on the trees (the harvest view)")
+    predicted: Predicted
+    rows: list[TruthRow]
+    calibrated_half_rows: dict[Literal["count", "mass_kg"], HalfRowCalibration] | None = None
+    matched: Matched | None = None
+
+
+class YieldSummary(Report):
+    """``yield_summary.json``: every figure of the run's yield."""
+
+    count: int = Field(description="apples (refined landmarks)")
+    count_measured: int = Field(description="apples sized from their views")
+    count_imputed: int = Field(description="apples given the median radius")
+    count_implausible_size: int = Field(description="measured radius outside yield.size.plausible_radius_mm")
+    density_kg_m3: Density
+    volume_m3: float = Field(description="total nominal volume [m^3]")
+    mass_kg: Mass
+    radius_mm: Radius
+    size: Size
+    grid: GridSummary
+    rows: RowsSummary
+    trees: TreesSummary
+    harvest: Harvest | None = Field(description="null without a harvest file")
+    evaluation: Evaluation | None = Field(description="null without the twin's truth")
+    origin: GeodeticOrigin
+    crs_epsg: int = Field(description="EPSG code of the projected CRS")
