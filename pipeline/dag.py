@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Literal
 
 from pipeline.errors import ConfigError
+from schemas.reports.base import Report
 from schemas.table import TableSchema
 
 if TYPE_CHECKING:
@@ -48,13 +49,22 @@ class Input:
 
 @dataclass(frozen=True)
 class Output:
-    """An output of a stage: a Parquet table (with schema), a JSON document, or a file/folder."""
+    """An output of a stage: a Parquet table (with its schema), a JSON report (with its model), or a file/folder."""
 
     name: str
     kind: Literal["table", "json", "file"]
-    schema: TableSchema | None = None
+    schema: TableSchema | type[Report] | None = None
+    """the :class:`TableSchema` of a table, the :class:`schemas.reports.base.Report` model of a JSON report"""
     publish: bool = False
     """copy the file into ``reports/<RUN>/`` after the stage commits"""
+
+    def __post_init__(self) -> None:
+        want = {"table": TableSchema, "json": Report}.get(self.kind)
+        ok = want is None or (isinstance(self.schema, type) and issubclass(self.schema, Report) if want is Report
+                              else isinstance(self.schema, TableSchema))
+        if not ok:
+            raise ConfigError(f"output {self.name!r} of kind {self.kind!r} needs a "
+                              f"{'Report model' if want is Report else 'TableSchema'}, got {self.schema!r}")
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from pipeline.runs import RunPaths
 from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
+from schemas import reports as rs
 from schemas import sensors as ss
 from schemas import yieldmap as ys
 
@@ -87,7 +88,7 @@ STAGES = [
             Output("camera", "table", ss.CAMERA), Output("gnss", "table", ss.GNSS),
             Output("poses_fused", "table", ss.POSES), Output("raw_vio", "table", ss.POSES),
             Output("imu", "table", ss.IMU), Output("lidar", "table", ss.LIDAR),
-            Output("ingest_report", "json"),
+            Output("ingest_report", "json", rs.IngestReport),
         ),
     ),
     StageSpec(
@@ -95,25 +96,25 @@ STAGES = [
         inputs=(Input("ingest.gnss", "gnss"), Input("ingest.poses_fused", "poses_fused"),
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
-                 Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json")),
+                 Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json", rs.GeorefReport)),
     ),
     StageSpec(
         name="detect", enabled=_has_camera, func="stages.detect:detect", config="detect", parallel=True, external=detect_model,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("ingest.camera", "camera")),
-        outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json")),
+        outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json", rs.DetectReport)),
     ),
     StageSpec(
         name="track", enabled=_has_camera, func="stages.track:track", config="track", parallel=True,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("detect.detections", "detections"),
                 Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera")),
-        outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json")),
+        outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json", rs.TrackReport)),
     ),
     StageSpec(
         name="triangulate", enabled=_has_camera, func="stages.triangulate:triangulate", config="triangulate", parallel=True,
         inputs=(Input("track.tracks", "tracks"), Input("georef.frame_poses", "frame_poses"),
                 Input("ingest.camera", "camera")),
         outputs=(Output("landmarks_init", "table", ls.LANDMARKS_INIT),
-                 Output("observations", "table", ls.OBSERVATIONS), Output("triangulate_report", "json")),
+                 Output("observations", "table", ls.OBSERVATIONS), Output("triangulate_report", "json", rs.TriangulateReport)),
     ),
     StageSpec(
         name="refine", enabled=_has_camera, func="stages.refine:refine", config="refine",
@@ -123,7 +124,7 @@ STAGES = [
                 Input("sim.truth", "truth", optional=True)),
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
-                 Output("observations", "table", ls.OBSERVATIONS), Output("refine_report", "json")),
+                 Output("observations", "table", ls.OBSERVATIONS), Output("refine_report", "json", rs.RefineReport)),
     ),
     StageSpec(
         name="yield", enabled=_has_camera, func="stages.yieldmap:yield_map", config="yield_", external=yield_sources, code=("stages/georef",),
@@ -133,7 +134,7 @@ STAGES = [
                 Input("sim.truth", "truth", optional=True)),
         outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
                  Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
-                 Output("yield_summary", "json")),
+                 Output("yield_summary", "json", rs.YieldSummary)),
     ),
     StageSpec(
         name="export", enabled=_has_camera, func="stages.export:export", config="export", workdir=True,

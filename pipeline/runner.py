@@ -25,7 +25,8 @@ from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, Sc
 from pipeline.hashing import json_sha256, path_sha256, sources_sha256, stat_of
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
-from pipeline.store import ArtifactStore, quick_check, verify_entry
+from pipeline.store import ArtifactStore, plain_json, quick_check, verify_entry
+from schemas.reports.base import report_json, validate_report
 from schemas.table import TableRef, read_table
 
 log = logging.getLogger(__name__)
@@ -217,9 +218,10 @@ class Runner:
                 import json
 
                 try:
-                    kwargs[inp.arg] = json.loads(path.read_text())
+                    doc = json.loads(path.read_text())
                 except (OSError, ValueError) as exc:
                     raise ArtifactError(f"{path}: unreadable JSON artifact {inp.artifact}: {exc}") from None
+                kwargs[inp.arg] = validate_report(out.schema, doc, where=str(path))
             else:
                 kwargs[inp.arg] = path
             record[inp.arg] = {"artifact": inp.artifact, "hash": entry["hash"], "build": man["build"]}
@@ -291,7 +293,9 @@ class Runner:
                 else:
                     staging.write_table(name, value, out.schema)
             elif out.kind == "json":
-                staging.write_json(name, value)
+                where = f"{spec.name}/{name}.json"
+                report = validate_report(out.schema, plain_json(value, where), where=where)
+                staging.write_json(name, report_json(report))
             else:
                 staging.add_file(name, Path(value))
             seen.add(name)

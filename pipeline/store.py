@@ -167,6 +167,19 @@ def _parquet_options(schema: TableSchema) -> dict:
     return {"compression": comp, "use_dictionary": [c.name for c in schema.columns if pa.types.is_string(c.type)]}
 
 
+def plain_json(obj: Any, where: str = "") -> Any:
+    """``obj`` as the plain JSON values :meth:`Staging.write_json` writes (numpy values as Python numbers, NaN
+    and inf as null, paths as strings, tuples as lists); a pydantic model is returned unchanged."""
+    from pydantic import BaseModel
+
+    if isinstance(obj, BaseModel):
+        return obj
+    try:
+        return json.loads(json.dumps(_finite(obj), allow_nan=False, default=_json_default))
+    except (TypeError, ValueError) as exc:
+        raise SchemaError(f"{where}: not JSON-serialisable: {exc}") from None
+
+
 def _finite(o: Any) -> Any:
     """JSON has no NaN/inf: they become null."""
     import math
@@ -213,5 +226,5 @@ def quick_check(stage_dir: Path, entry: dict) -> bool:
     return st["size"] == entry.get("size") and st["mtime_ns"] == entry.get("mtime_ns")
 
 
-__all__ = ["ArtifactStore", "Staging", "file_sha256", "quick_check", "verify_entry"]
+__all__ = ["ArtifactStore", "Staging", "file_sha256", "plain_json", "quick_check", "verify_entry"]
 

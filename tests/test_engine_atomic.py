@@ -11,6 +11,7 @@ from pipeline.graph import STAGES
 from pipeline.runner import RunOptions, Runner
 from pipeline.runs import RunPaths
 from schemas.errors import StageError
+from schemas.reports.base import Report
 from schemas.table import Column, TableSchema
 from stages.config import StageConfig
 from tests.conftest import HUSKY_RUN
@@ -28,6 +29,12 @@ class BoomRunConfig(RunConfig):
     boom: BoomConfig = BoomConfig()
 
 
+class BoomSummary(Report):
+    """The boom stage's JSON output."""
+
+    chunks: int
+
+
 def boom(imu: pa.Table, *, config: BoomConfig):
     """Streams one row group per 1000 IMU rows, raising after ``fail_after`` of them."""
     for i, start in enumerate(range(0, imu.num_rows, 1000)):
@@ -39,7 +46,7 @@ def boom(imu: pa.Table, *, config: BoomConfig):
 
 def make_runner(project, fail_after):
     dag = Dag([*STAGES, StageSpec("boom", "tests.test_engine_atomic:boom", "boom", inputs=(Input("ingest.imu", "imu"),),
-                                  outputs=(Output("counts", "table", COUNTS), Output("summary", "json")))])
+                                  outputs=(Output("counts", "table", COUNTS), Output("summary", "json", BoomSummary)))])
     base = parse_run_config(HUSKY_RUN.format(bag="test1.bag"))
     cfg = BoomRunConfig(**base.model_dump(), boom=BoomConfig(fail_after=fail_after))
     return Runner(RunPaths(project.root, "husky"), cfg, dag)
