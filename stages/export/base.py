@@ -15,6 +15,8 @@ from typing import Protocol
 import numpy as np
 import pyarrow as pa
 
+from schemas.reports.yield_summary import YieldSummary
+
 from stages.export.config import ExportConfig
 from stages.yieldmap.geo import RunFrames
 
@@ -26,7 +28,7 @@ class ExportBundle:
     ``apples``/``grid``/``rows``/``trees``: the yield tables (:mod:`schemas.yieldmap`);
     ``trajectory_fused_enu``/``trajectory_refined_enu``: camera centres ``(M, 3)`` ENU [m]
     in frame order; ``tracks``: the tracker's table (:data:`schemas.perception.TRACKS`);
-    ``summary``: ``yield_summary.json``; ``frames``: origin and projected CRS.
+    ``summary``: ``yield_summary.json`` (typed); ``frames``: origin and projected CRS.
     """
 
     apples: pa.Table
@@ -36,7 +38,7 @@ class ExportBundle:
     trajectory_fused_enu: np.ndarray
     trajectory_refined_enu: np.ndarray
     tracks: pa.Table
-    summary: dict
+    summary: YieldSummary
     frames: RunFrames
     config: ExportConfig
 

@@ -41,7 +41,6 @@ class SummaryCsvExporter:
         unassigned = np.asarray(a.column("row_id").is_null().to_numpy(zero_copy_only=False))
         mass = a.column("mass_g").to_numpy() / 1000.0
         s = bundle.summary
-        total = s.get("mass_kg", {})
         with open(path, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(COLUMNS)
@@ -49,8 +48,8 @@ class SummaryCsvExporter:
                 w.writerow(["row"] + [_fmt(r.get(c)) for c in COLUMNS[1:]])
             w.writerow(["unassigned", "", "", int(unassigned.sum()), _fmt(float(mass[unassigned].sum()))]
                        + [""] * (len(COLUMNS) - 5))
-            iv = total.get("interval") or [None, None]
-            w.writerow(["total", "", "", s.get("count", 0), _fmt(total.get("nominal")), _fmt(iv[0]), _fmt(iv[1])]
+            iv = s.mass_kg.interval
+            w.writerow(["total", "", "", s.count, _fmt(s.mass_kg.nominal), _fmt(iv[0]), _fmt(iv[1])]
                        + [""] * (len(COLUMNS) - 7))
         log.info("export: wrote %s (%d rows)", Path(path).name, len(rows))
         return Path(path)

@@ -34,8 +34,7 @@ class GeoTiffExporter:
             ds.set_band_description(2, "count: apples per cell")
             ds.update_tags(1, unit="kg")
             ds.update_tags(2, unit="1")
-            ds.update_tags(cell_size_m=str(gr.size_m), total_mass_kg=str(bundle.summary.get("mass_kg", {})
-                                                                         .get("nominal")),
-                           total_count=str(bundle.summary.get("count")))
+            ds.update_tags(cell_size_m=str(gr.size_m), total_mass_kg=str(bundle.summary.mass_kg.nominal),
+                           total_count=str(bundle.summary.count))
         log.info("export: wrote %s (%d x %d cells)", Path(path).name, w, h)
         return Path(path)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from schemas.reports.yield_summary import YieldSummary
 from stages.export.base import ExportBundle
 from stages.export.colors import Classes, quantile_classes
 
@@ -78,20 +79,17 @@ def _line_style(doc: ET.Element, sid: str, rgba, width: float) -> None:
     _sub(ls, "width", f"{width:g}")
 
 
-def summary_text(summary: dict) -> str:
+def summary_text(summary: YieldSummary) -> str:
     """Plain-text summary of the yield for descriptions (count, mass with interval, density, grid, CRS)."""
-    m = summary.get("mass_kg", {})
-    d = summary.get("density_kg_m3", {})
-    iv = m.get("interval") or [float("nan"), float("nan")]
-    lines = [f"Apples: {summary.get('count', 0)}",
-             f"Mass: {m.get('nominal', float('nan')):.1f} kg (interval {iv[0]:.1f} - {iv[1]:.1f} kg, "
-             f"{100 * m.get('level', 0):.0f}% measurement x density {d.get('min', 0):.0f}-{d.get('max', 0):.0f} "
-             "kg/m3)",
-             f"Nominal density: {d.get('nominal', float('nan')):.1f} kg/m3 (reference fruit "
-             f"{100 * d.get('reference_diameter_m', 0):.1f} cm, {1000 * d.get('reference_mass_kg', 0):.0f} g)",
-             f"Grid: {summary.get('grid', {}).get('size_m', float('nan'))} m cells in EPSG:{summary.get('crs_epsg')}",
-             f"Rows: {summary.get('rows', {}).get('count', 0)} ({summary.get('rows', {}).get('source', '')}), trees: "
-             f"{summary.get('trees', {}).get('count', 0)}"]
+    m, d = summary.mass_kg, summary.density_kg_m3
+    nominal, lo, hi = (float("nan") if v is None else v for v in (m.nominal, *m.interval))
+    lines = [f"Apples: {summary.count}",
+             f"Mass: {nominal:.1f} kg (interval {lo:.1f} - {hi:.1f} kg, "
+             f"{100 * m.level:.0f}% measurement x density {d.min:.0f}-{d.max:.0f} kg/m3)",
+             f"Nominal density: {d.nominal:.1f} kg/m3 (reference fruit "
+             f"{100 * d.reference_diameter_m:.1f} cm, {1000 * d.reference_mass_kg:.0f} g)",
+             f"Grid: {summary.grid.size_m} m cells in EPSG:{summary.crs_epsg}",
+             f"Rows: {summary.rows.count} ({summary.rows.source}), trees: {summary.trees.count}"]
     return "\n".join(lines)
 
 

@@ -8,6 +8,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from schemas.reports.georef import GeorefReport
+from schemas.reports.yield_summary import YieldSummary
+
 from stages.export.base import ExportBundle
 from stages.export.config import ExportConfig
 from stages.yieldmap.geo import RunFrames
@@ -23,7 +26,7 @@ def _centres(poses: pa.Table) -> np.ndarray:
 
 
 def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
-           frame_poses: pa.Table, tracks: pa.Table, georef: dict, yield_summary: dict, *, config: ExportConfig,
+           frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary, *, config: ExportConfig,
            workdir: Path) -> dict[str, Path]:
     """Write every deliverable into ``workdir``.
 
@@ -39,7 +42,7 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     bundle = ExportBundle(apples, grid, rows, trees, _centres(frame_poses), _centres(poses_refined), tracks,
-                          yield_summary, RunFrames.from_georef(georef), config)
+                          yield_summary, RunFrames.from_origin(georef.origin, georef.crs_epsg), config)
     return {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
 
 

@@ -14,6 +14,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from schemas.ground_truth import read_scene, read_truth
+from schemas.reports.common import GeodeticOrigin
+from schemas.reports.georef import GeorefReport
 from schemas.types import matrix_to_quat, quat_to_matrix
 from stages.refine.config import RefineConfig
 from stages.refine.diagnostics import distribution
@@ -21,17 +23,17 @@ from stages.refine.problem import Problem
 from stages.refine.state import State
 
 
-def truth_to_run_enu(xyz: np.ndarray, scene: dict, georef: dict | None) -> np.ndarray:
-    """Truth ENU points ``(N, 3)`` (scene origin) in the run's ENU frame (georef origin); unchanged without
-    a georef origin (the frames are then assumed equal)."""
-    if not georef or "origin" not in georef:
+def truth_to_run_enu(xyz: np.ndarray, scene: dict, origin: GeodeticOrigin | None) -> np.ndarray:
+    """Truth ENU points ``(N, 3)`` (scene origin) in the run's ENU frame (the georef ``origin``); unchanged
+    without one (the frames are then assumed equal)."""
+    if origin is None:
         return xyz
     import pymap3d
 
-    so, ro = scene["origin"], georef["origin"]
+    so = scene["origin"]
     lat, lon, h = pymap3d.enu2geodetic(xyz[:, 0], xyz[:, 1], xyz[:, 2], so["latitude_deg"], so["longitude_deg"],
                                        so["altitude_m"])
-    e, n, u = pymap3d.geodetic2enu(lat, lon, h, ro["latitude_deg"], ro["longitude_deg"], ro["altitude_m"])
+    e, n, u = pymap3d.geodetic2enu(lat, lon, h, origin.latitude_deg, origin.longitude_deg, origin.altitude_m)
     return np.stack([e, n, u], 1)
 
 
@@ -93,20 +95,21 @@ def _ape(stamps_s: np.ndarray, ref: tuple[np.ndarray, np.ndarray], est: tuple[np
 
 
 def evaluate(truth: Path, p: Problem, before: State, after: State, config: RefineConfig,
-             georef: dict | None = None) -> dict:
+             georef: GeorefReport | None = None) -> dict:
     """The report's ``evaluation`` section: ``poses`` (evo APE before/after), ``landmarks`` (matched error
     of the initial and the refined points, and ``paired``: the landmarks matched to the same apple both
     times), ``count`` (landmarks vs true apples seen in enough frames), or ``skipped`` and why."""
     scene = read_scene(truth)
     apples = read_truth(truth, "apples")
     poses = read_truth(truth, "camera_poses")
-    axyz = truth_to_run_enu(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, georef)
+    origin = georef.origin if georef is not None else None
+    axyz = truth_to_run_enu(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, origin)
     seen = apples.column("n_frames_visible").to_numpy() >= config.truth_min_frames
     fid = poses.column("frame_id").to_numpy()
-    txyz = truth_to_run_enu(np.stack([poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, georef)
+    txyz = truth_to_run_enu(np.stack([poses.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene, origin)
     tq = np.stack([poses.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1)
     common, ip, it = np.intersect1d(p.frame_id, fid, return_indices=True)
-    out: dict = {"frame": "run ENU (georef origin)" if georef and "origin" in georef else "truth ENU assumed equal",
+    out: dict = {"frame": "run ENU (georef origin)" if origin is not None else "truth ENU assumed equal",
                  "frames_compared": int(len(common))}
     offset = float(np.median(np.linalg.norm(before.t[ip] - txyz[it], axis=1))) if len(common) else float("nan")
     out["median_fused_offset_m"] = offset

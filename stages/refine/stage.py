@@ -10,6 +10,7 @@ import pyarrow as pa
 
 from schemas import landmarks as ls
 from schemas.errors import StageError
+from schemas.reports.georef import GeorefReport
 from stages.refine.associate import associate, merge_landmarks
 from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
@@ -25,7 +26,7 @@ log = logging.getLogger(__name__)
 
 
 def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
-           truth: Path | None, *, config: RefineConfig, georef: dict | None = None) -> dict:
+           truth: Path | None, *, config: RefineConfig, georef: GeorefReport | None = None) -> dict:
     """Refine poses and landmarks jointly (paper section 3.9).
 
     Inputs: ``frame_poses`` (schemas.georef.FRAME_POSES: fused camera-to-ENU poses, ENU translation priors;

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from schemas.reports.base import report_json
+from schemas.reports.refine import RefineReport
+from schemas.reports.yield_summary import YieldSummary
 from stages.report.markup import esc, kv, pre_json, table
 
 
@@ -12,34 +15,33 @@ def _f(v, nd: int = 1) -> str:
     return "&mdash;" if v is None else f"{v:,.{nd}f}"
 
 
-def cards(s: dict) -> str:
-    m, d = s["mass_kg"], s["density_kg_m3"]
+def cards(s: YieldSummary) -> str:
+    m, d = s.mass_kg, s.density_kg_m3
     items = [
-        ("Apples", f"{s['count']:,}", f"{s['count_measured']:,} sized from their views, {s['count_imputed']:,} "
-                                      "imputed"),
-        ("Total mass", f"{_f(m['nominal'])} kg", f"at {d['nominal']:.0f} kg/m&sup3;"),
-        ("Interval", f"{_f(m['interval'][0])} &ndash; {_f(m['interval'][1])} kg",
-         f"{100 * m['level']:.0f}% measurement &times; density {d['min']:.0f}&ndash;{d['max']:.0f} kg/m&sup3;"),
-        ("Rows / trees", f"{s['rows']['count']} / {s['trees']['count']}", f"{s['rows']['source']} rows"),
+        ("Apples", f"{s.count:,}", f"{s.count_measured:,} sized from their views, {s.count_imputed:,} imputed"),
+        ("Total mass", f"{_f(m.nominal)} kg", f"at {d.nominal:.0f} kg/m&sup3;"),
+        ("Interval", f"{_f(m.interval[0])} &ndash; {_f(m.interval[1])} kg",
+         f"{100 * m.level:.0f}% measurement &times; density {d.min:.0f}&ndash;{d.max:.0f} kg/m&sup3;"),
+        ("Rows / trees", f"{s.rows.count} / {s.trees.count}", f"{s.rows.source} rows"),
     ]
     return '<div class="cards">' + "".join(f'<div class="card"><div class="s">{k}</div><div class="v">{v}</div>'
                                            f'<div class="s">{n}</div></div>' for k, v, n in items) + "</div>"
 
 
-def table3(s: dict) -> str:
-    m, d = s["mass_kg"], s["density_kg_m3"]
+def table3(s: YieldSummary) -> str:
+    m, d = s.mass_kg, s.density_kg_m3
     rows = [
-        ("Number of apples (N)", f"{s['count']:,}", "refined landmarks"),
-        ("Nominal density (rho_ref)", f"{d['nominal']:.1f} kg/m3",
-         f"reference fruit {100 * d['reference_diameter_m']:.1f} cm, {1000 * d['reference_mass_kg']:.0f} g"),
-        ("Density range", f"{d['min']:.0f}&ndash;{d['max']:.0f} kg/m3", "sensitivity interval"),
-        (f"Total mass M({d['nominal']:.0f})", f"{_f(m['nominal'], 3)} kg", "nominal estimate"),
-        (f"Total mass range M({d['min']:.0f})&ndash;M({d['max']:.0f})",
-         f"{_f(m['density_range'][0], 3)}&ndash;{_f(m['density_range'][1], 3)} kg", "density sensitivity"),
-        (f"Measurement interval at rho_ref ({100 * m['level']:.0f}%)",
-         f"{_f(m['measurement_interval'][0], 3)}&ndash;{_f(m['measurement_interval'][1], 3)} kg",
-         f"Monte Carlo, {m['samples']} draws"),
-        ("Combined interval", f"{_f(m['interval'][0], 3)}&ndash;{_f(m['interval'][1], 3)} kg",
+        ("Number of apples (N)", f"{s.count:,}", "refined landmarks"),
+        ("Nominal density (rho_ref)", f"{d.nominal:.1f} kg/m3",
+         f"reference fruit {100 * d.reference_diameter_m:.1f} cm, {1000 * d.reference_mass_kg:.0f} g"),
+        ("Density range", f"{d.min:.0f}&ndash;{d.max:.0f} kg/m3", "sensitivity interval"),
+        (f"Total mass M({d.nominal:.0f})", f"{_f(m.nominal, 3)} kg", "nominal estimate"),
+        (f"Total mass range M({d.min:.0f})&ndash;M({d.max:.0f})",
+         f"{_f(m.density_range[0], 3)}&ndash;{_f(m.density_range[1], 3)} kg", "density sensitivity"),
+        (f"Measurement interval at rho_ref ({100 * m.level:.0f}%)",
+         f"{_f(m.measurement_interval[0], 3)}&ndash;{_f(m.measurement_interval[1], 3)} kg",
+         f"Monte Carlo, {m.samples} draws"),
+        ("Combined interval", f"{_f(m.interval[0], 3)}&ndash;{_f(m.interval[1], 3)} kg",
          "[rho_min V_lo, rho_max V_hi]"),
     ]
     return table(("quantity", "value", "notes"), rows, left=1, raw=True)
@@ -88,8 +90,8 @@ def _a1(block: dict, unit: str, what: str) -> str:
     return out
 
 
-def harvest_section(s: dict) -> str:
-    h = s.get("harvest")
+def harvest_section(s: YieldSummary) -> str:
+    h = report_json(s.harvest) if s.harvest is not None else None
     if not h:
         return '<p class="note">No harvest file was supplied (yield.harvest.path).</p>'
     out = f'<p class="note">Harvest file: {esc(h["file"])}</p>'
@@ -100,8 +102,8 @@ def harvest_section(s: dict) -> str:
     return out
 
 
-def evaluation_section(s: dict) -> str:
-    e = s.get("evaluation")
+def evaluation_section(s: YieldSummary) -> str:
+    e = report_json(s.evaluation) if s.evaluation is not None else None
     if not e:
         return ""
     v, a = e["visible"], e["all_apples"]
@@ -133,35 +135,33 @@ def evaluation_section(s: dict) -> str:
     return out + "</section>"
 
 
-def diagnostics_section(s: dict, before: dict, after: dict, refine_report: dict | None) -> str:
+def diagnostics_section(s: YieldSummary, before: dict, after: dict, refine_report: RefineReport | None) -> str:
     keys = ("n", "skipped", "mean_px", "median_px", "p90_px", "p95_px", "share_over_5px", "share_over_10px")
     out = "<h3>Reprojection (computed from the observations)</h3>"
     out += table(("", *keys), [("before", *(before.get(k) for k in keys)), ("after", *(after.get(k) for k in keys))])
-    sz = s["size"]
+    sz, r, g, rows, trees = s.size, s.radius_mm, s.grid, s.rows, s.trees
     out += "<h3>Size</h3>" + kv([
-        ("views per apple (median)", sz["views_per_apple"]["median"]), ("size views used", sz["views"]),
-        ("box-size noise sigma [px]", sz["box_sigma_px"]), ("box-size noise source", sz["box_sigma_source"]),
-        ("landmark depth sd, median [m]", sz["depth_sd_m"]["median"]),
-        ("radius median / p05 / p95 [mm]", f"{_f(s['radius_mm']['median'])} / {_f(s['radius_mm']['p05'])} / "
-                                           f"{_f(s['radius_mm']['p95'])}"),
-        ("radius sd per apple, median [mm]", s["radius_mm"]["sd_median"]),
-        ("covariances not finite", sz["covariances_not_finite"])])
-    g = s["grid"]
+        ("views per apple (median)", sz.views_per_apple.median), ("size views used", sz.views),
+        ("box-size noise sigma [px]", sz.box_sigma_px), ("box-size noise source", sz.box_sigma_source),
+        ("landmark depth sd, median [m]", sz.depth_sd_m.median),
+        ("radius median / p05 / p95 [mm]", f"{_f(r.median)} / {_f(r.p05)} / {_f(r.p95)}"),
+        ("radius sd per apple, median [mm]", r.sd_median),
+        ("covariances not finite", sz.covariances_not_finite)])
     out += "<h3>Grid, rows, trees</h3>" + kv([
-        ("cell size [m]", g["size_m"]), ("CRS", f"EPSG:{g['crs_epsg']}"), ("cells (surveyed)", g["cells"]),
-        ("cells with apples", g["cells_with_apples"]), ("surveyed area [m2]", g["surveyed_area_m2"]),
-        ("rows", f"{s['rows']['count']} ({s['rows']['source']})"),
-        ("row azimuth [deg]", s["rows"].get("azimuth_deg")), ("row spacing [m]", s["rows"].get("spacing_m")),
-        ("apples without a row", s["rows"]["unassigned_apples"]), ("trees", s["trees"]["count"]),
-        ("trees without fruit", s["trees"]["fruitless"]), ("apples without a tree", s["trees"]["unassigned_apples"])])
-    assoc = (refine_report or {}).get("association")
+        ("cell size [m]", g.size_m), ("CRS", f"EPSG:{g.crs_epsg}"), ("cells (surveyed)", g.cells),
+        ("cells with apples", g.cells_with_apples), ("surveyed area [m2]", g.surveyed_area_m2),
+        ("rows", f"{rows.count} ({rows.source})"),
+        ("row azimuth [deg]", rows.azimuth_deg), ("row spacing [m]", rows.spacing_m),
+        ("apples without a row", rows.unassigned_apples), ("trees", trees.count),
+        ("trees without fruit", trees.fruitless), ("apples without a tree", trees.unassigned_apples)])
+    assoc = refine_report.association if refine_report is not None else None
     if assoc:
         out += "<h3>Landmark association (one apple, one landmark)</h3>" + kv(
-            [("landmarks before / after", f"{assoc['landmarks_in']} / {assoc['landmarks_out']}")]
+            [("landmarks before / after", f"{assoc.landmarks_in} / {assoc.landmarks_out}")]
             + [(f"round {i + 1}: pairs tested / passed / landmarks merged",
-                f"{r['pairs_tested']} / {r['pairs_passed']} / {r['merged']}") for i, r in enumerate(assoc["rounds"])])
-    if refine_report:
-        out += f"<details><summary>refine report</summary>{pre_json(refine_report)}</details>"
+                f"{a.pairs_tested} / {a.pairs_passed} / {a.merged}") for i, a in enumerate(assoc.rounds)])
+    if refine_report is not None:
+        out += f"<details><summary>refine report</summary>{pre_json(report_json(refine_report))}</details>"
     return out
 
 

@@ -12,6 +12,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from schemas.reports.refine import RefineReport
+from schemas.reports.yield_summary import YieldSummary
 from schemas.types import Intrinsics
 from stages.report import figures, page
 from stages.report.config import ReportConfig
@@ -28,10 +30,10 @@ def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
     return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
 
 
-def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
+def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
            frame_poses: pa.Table, observations: pa.Table, observations_refined: pa.Table, landmarks_init: pa.Table,
            landmarks_refined: pa.Table,
-           camera: pa.Table, refine_report: dict | None = None, *, provenance: dict, config: ReportConfig,
+           camera: pa.Table, refine_report: RefineReport | None = None, *, provenance: dict, config: ReportConfig,
            workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
 
@@ -40,7 +42,7 @@ def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table
     residuals before refinement, ``poses_refined`` with ``landmarks_refined`` for
     after; ``observations`` (triangulation's image measurements) and ``observations_refined``
     (the same, merged landmarks relabelled by refine's association), ``camera`` (intrinsics); the
-    optional ``refine_report`` dict; ``provenance`` from the engine (run,
+    optional ``refine_report``; ``provenance`` from the engine (run,
     version, config, every stage's manifest summary).
     """
     intr = Intrinsics.from_camera_table(camera)
@@ -50,14 +52,14 @@ def report(yield_summary: dict, apples: pa.Table, grid: pa.Table, rows: pa.Table
     s = yield_summary
     run = provenance.get("run", "")
     dpi = config.dpi
-    harvest_given = bool(s.get("harvest"))
+    harvest_given = s.harvest is not None
     values = {
         "title": html.escape(f"{config.title}: {run}" if run else config.title),
-        "subtitle": f"orchard {provenance.get('orchard_version', '')} &middot; EPSG:{s['crs_epsg']} &middot; origin "
-                    f"{s['origin']['latitude_deg']:.6f}, {s['origin']['longitude_deg']:.6f}",
+        "subtitle": f"orchard {provenance.get('orchard_version', '')} &middot; EPSG:{s.crs_epsg} &middot; origin "
+                    f"{s.origin.latitude_deg:.6f}, {s.origin.longitude_deg:.6f}",
         "cards": page.cards(s),
         "table3": page.table3(s),
-        "method": s["mass_kg"]["method"],
+        "method": s.mass_kg.method,
         "rows_table": page.rows_section(rows, config.worst_rows),
         "harvest": page.harvest_section(s),
         "evaluation": page.evaluation_section(s),

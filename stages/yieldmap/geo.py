@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from schemas.errors import InputDataError
+from schemas.reports.common import GeodeticOrigin
 from stages.georef.enu import enu_to_geodetic, geodetic_to_enu
 
 
@@ -23,16 +23,9 @@ class RunFrames:
     crs_epsg: int
 
     @classmethod
-    def from_georef(cls, georef: dict) -> "RunFrames":
-        """From the georef report dict (``origin.latitude_deg/longitude_deg/altitude_m``, ``crs_epsg``)."""
-        try:
-            o = georef["origin"]
-            origin = (float(o["latitude_deg"]), float(o["longitude_deg"]), float(o["altitude_m"]))
-            epsg = int(georef["crs_epsg"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputDataError(f"georef.json: missing or invalid field {exc} (needs origin.latitude_deg, "
-                                 "origin.longitude_deg, origin.altitude_m and crs_epsg)") from None
-        return cls(origin, epsg)
+    def from_origin(cls, origin: GeodeticOrigin, crs_epsg: int) -> "RunFrames":
+        """From the georef report's typed ``origin`` and ``crs_epsg``."""
+        return cls(origin.as_tuple(), crs_epsg)
 
     @cached_property
     def _to_proj(self):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pyarrow as pa
 
@@ -10,37 +12,62 @@ from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import Grid
 from stages.yieldmap.harvest import RowHarvest
 from stages.yieldmap.rows import RowSet, TreeSet
+from stages.yieldmap.sizing import ApplesSizing
 from stages.yieldmap.uncertainty import Interval
-from stages.yieldmap.views import SizeViews
 
 
 def _nullable(values: np.ndarray, valid: np.ndarray, type_: pa.DataType) -> pa.Array:
     return pa.array(np.where(valid, values, 0), type=type_, mask=~np.asarray(valid, bool))
 
 
-def apples_table(ids, xyz, en, wgs, radius_m, radius_sd_m, source, n_views, views: SizeViews, depth_sd_m,
-                 volume_m3, iv: Interval, landmarks: pa.Table, apple_row, apple_tree, rows: RowSet,
-                 trees: TreeSet, grid: Grid) -> pa.Table:
+@dataclass(frozen=True)
+class AppleColumns:
+    """Everything one row of the apples table is built from, for ``N`` landmarks in ``track_id`` order."""
+
+    ids: np.ndarray
+    """``(N,)`` landmark track ids (the apple ids)"""
+    xyz: np.ndarray
+    """``(N, 3)`` ENU [m]"""
+    en: np.ndarray
+    """``(N, 2)`` easting, northing [m] in the projected CRS"""
+    wgs: np.ndarray
+    """``(N, 3)`` latitude [deg], longitude [deg], ellipsoidal height [m]"""
+    sizing: ApplesSizing
+    per_apple: Interval
+    """per-apple mass [kg] with interval"""
+    landmarks: pa.Table
+    """landmarks_refined sorted by track_id (n_obs, reproj_after_px)"""
+    apple_row: np.ndarray
+    """``(N,)`` row index into ``rows`` (-1: none)"""
+    apple_tree: np.ndarray
+    """``(N,)`` tree index into ``trees`` (-1: none)"""
+    rows: RowSet
+    trees: TreeSet
+    grid: Grid
+
+
+def apples_table(a: AppleColumns) -> pa.Table:
     """One row per landmark, in ``track_id`` order."""
     from stages.yieldmap.size import masked_median
 
-    depth = masked_median(views.depth_m, views.valid) if len(ids) else np.zeros(0)
-    row_id = rows.row_id[np.maximum(apple_row, 0)] if rows.n else np.zeros(len(ids), np.int32)
-    tree_id = trees.tree_id[np.maximum(apple_tree, 0)] if trees.n else np.zeros(len(ids), np.int64)
+    sz, views, iv, n = a.sizing, a.sizing.views, a.per_apple, len(a.ids)
+    depth = masked_median(views.depth_m, views.valid) if n else np.zeros(0)
+    row_id = a.rows.row_id[np.maximum(a.apple_row, 0)] if a.rows.n else np.zeros(n, np.int32)
+    tree_id = a.trees.tree_id[np.maximum(a.apple_tree, 0)] if a.trees.n else np.zeros(n, np.int64)
     return ys.APPLES.table({
-        "apple_id": ids, "x_m": xyz[:, 0], "y_m": xyz[:, 1], "z_m": xyz[:, 2],
-        "easting_m": en[:, 0], "northing_m": en[:, 1],
-        "latitude_deg": wgs[:, 0], "longitude_deg": wgs[:, 1], "altitude_m": wgs[:, 2],
-        "radius_mm": radius_m * 1000.0, "radius_sd_mm": radius_sd_m * 1000.0,
-        "radius_source": np.asarray(source).tolist(),
-        "n_size_views": n_views.astype(np.int32), "depth_m": pa.array(depth, mask=~np.isfinite(depth)),
-        "depth_sd_m": pa.array(depth_sd_m, mask=~np.isfinite(depth_sd_m)),
-        "volume_cm3": volume_m3 * 1e6, "mass_g": iv.mass_kg * 1000.0, "mass_lo_g": iv.lo_kg * 1000.0,
+        "apple_id": a.ids, "x_m": a.xyz[:, 0], "y_m": a.xyz[:, 1], "z_m": a.xyz[:, 2],
+        "easting_m": a.en[:, 0], "northing_m": a.en[:, 1],
+        "latitude_deg": a.wgs[:, 0], "longitude_deg": a.wgs[:, 1], "altitude_m": a.wgs[:, 2],
+        "radius_mm": sz.radius_m * 1000.0, "radius_sd_mm": sz.radius_sd_m * 1000.0,
+        "radius_source": np.asarray(sz.source).tolist(),
+        "n_size_views": sz.n_views.astype(np.int32), "depth_m": pa.array(depth, mask=~np.isfinite(depth)),
+        "depth_sd_m": pa.array(sz.depth_sd_m, mask=~np.isfinite(sz.depth_sd_m)),
+        "volume_cm3": sz.volume_m3 * 1e6, "mass_g": iv.mass_kg * 1000.0, "mass_lo_g": iv.lo_kg * 1000.0,
         "mass_hi_g": iv.hi_kg * 1000.0,
-        "n_obs": landmarks.column("n_obs"), "reproj_px": landmarks.column("reproj_after_px"),
-        "row_id": _nullable(row_id, apple_row >= 0, pa.int32()),
-        "tree_id": _nullable(tree_id, apple_tree >= 0, pa.int64()),
-        "cell_id": grid.cell_id[grid.apple_cell] if len(ids) else np.zeros(0, np.int64),
+        "n_obs": a.landmarks.column("n_obs"), "reproj_px": a.landmarks.column("reproj_after_px"),
+        "row_id": _nullable(row_id, a.apple_row >= 0, pa.int32()),
+        "tree_id": _nullable(tree_id, a.apple_tree >= 0, pa.int64()),
+        "cell_id": a.grid.cell_id[a.grid.apple_cell] if n else np.zeros(0, np.int64),
     }, where="yield apples")
 
 
