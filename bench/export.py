@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
     t_yield = time.perf_counter() - t0
     s = y["yield_summary"]
-    print(f"yield:        {t_yield:6.2f} s  ({s['count']} apples, {s['mass_kg']['nominal']:.1f} kg, "
+    print(f"yield:        {t_yield:6.2f} s  ({s.count} apples, {s.mass_kg.nominal:.1f} kg, "
           f"{y['grid'].num_rows} cells, {y['rows'].num_rows} rows, {y['trees'].num_rows} trees)")
 
     out = args.out or Path(tempfile.mkdtemp(prefix="bench_export_"))
@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     bundle = ExportBundle(y["apples"], y["grid"], y["rows"], y["trees"], centres(w.frame_poses),
-                          centres(w.poses_refined), w.tracks, s, RunFrames.from_georef(w.georef), cfg)
+                          centres(w.poses_refined), w.tracks, s,
+                          RunFrames.from_origin(w.georef.origin, w.georef.crs_epsg), cfg)
     t_export = time.perf_counter() - t0
     for name, exporter in EXPORTERS.items():
         t1 = time.perf_counter()

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from schemas.reports.base import report_json
 from stages.export import ExportConfig, export
 from stages.yieldmap import YieldConfig, yield_map
 from test_yield_world import make_world
@@ -72,7 +73,7 @@ def test_ogrinfo_lists_every_geopackage_layer_with_counts_and_crs(deliverables):
     expected = {"apples": y["apples"].num_rows, "grid": y["grid"].num_rows, "rows": y["rows"].num_rows,
                 "trees": y["trees"].num_rows, "trajectory_fused": 1, "trajectory_refined": 1, "layer_styles": 6}
     assert counts == expected
-    epsg = str(w.georef["crs_epsg"])
+    epsg = str(w.georef.crs_epsg)
     assert {k: v for k, v in crs.items() if k != "layer_styles"} == {k: epsg for k in expected if k != "layer_styles"}
     r = subprocess.run(["gdalinfo", f"GPKG:{files['gpkg']}:mass_kg"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and not re.search(r"warning|error", r.stdout + r.stderr, re.I), r.stdout + r.stderr
@@ -108,13 +109,13 @@ def test_rasterio_opens_the_geotiff_with_crs_nodata_and_totals(deliverables):
 
     files, y, w = deliverables
     with rasterio.open(files["geotiff"]) as ds:
-        assert ds.crs.to_epsg() == w.georef["crs_epsg"]
+        assert ds.crs.to_epsg() == w.georef.crs_epsg
         assert ds.nodata == ExportConfig().nodata
         bands = ds.read(masked=True).astype(np.float64)
         size = float(y["grid"].column("size_m")[0].as_py())
         assert ds.res == (size, size)
     # float32 cells: each carries a relative rounding of 2^-24, so the sums agree to ~1e-6
-    total = y["yield_summary"]["mass_kg"]["nominal"]
+    total = report_json(y["yield_summary"])["mass_kg"]["nominal"]
     assert bands[0].sum() == pytest.approx(total, rel=1e-6)
     assert bands[1].sum() == y["apples"].num_rows
     assert int((~bands.mask[0]).sum()) == y["grid"].num_rows
@@ -185,7 +186,7 @@ def test_qgis_loads_the_styled_geopackage_and_renders_a_map(deliverables, tmp_pa
     assert r.returncode == 0, r.stderr[-3000:]
     rep = json.loads(out.read_text())
     L = rep["layers"]
-    epsg = f"EPSG:{w.georef['crs_epsg']}"
+    epsg = f"EPSG:{w.georef.crs_epsg}"
     for name, table in (("apples", y["apples"]), ("grid", y["grid"]), ("rows", y["rows"]), ("trees", y["trees"])):
         assert L[name]["valid"] and L[name]["features"] == table.num_rows and L[name]["crs"] == epsg
         assert L[name]["renderer"] == "graduatedSymbol" and L[name]["styles_in_db"] >= 1

@@ -10,6 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from schemas.reports.base import report_json
 from stages.export import ExportConfig, export
 from stages.export.kml import KML_NS
 from stages.yieldmap import YieldConfig, yield_map
@@ -36,9 +37,9 @@ def test_geopackage_layers_carry_every_apple_and_the_totals(out):
 
     files, y, w = out
     info = pyogrio.read_info(files["gpkg"], layer="apples")
-    assert info["crs"] == f"EPSG:{w.georef['crs_epsg']}" and info["features"] == y["apples"].num_rows
+    assert info["crs"] == f"EPSG:{w.georef.crs_epsg}" and info["features"] == y["apples"].num_rows
     grid = pyogrio.read_dataframe(files["gpkg"], layer="grid")
-    assert grid["mass_kg"].sum() == pytest.approx(y["yield_summary"]["mass_kg"]["nominal"], rel=1e-12)
+    assert grid["mass_kg"].sum() == pytest.approx(report_json(y["yield_summary"])["mass_kg"]["nominal"], rel=1e-12)
     # every polygon is the cell of its row: area = size^2 and the west edge where the table says
     assert np.allclose(grid.geometry.area, grid["size_m"] ** 2)
     assert np.allclose(grid.geometry.bounds["minx"], grid["easting_min_m"])
@@ -70,7 +71,7 @@ def test_kml_is_escaped_wgs84_and_matches_the_tables(out):
     apples = folders["apples"].findall("k:Placemark", ns)
     assert len(apples) == y["apples"].num_rows
     lon, lat, h = map(float, apples[0].find("k:Point/k:coordinates", ns).text.split(","))
-    f = RunFrames.from_georef(w.georef)
+    f = RunFrames.from_origin(w.georef.origin, w.georef.crs_epsg)
     enu = f.wgs84_to_enu([lat], [lon], [h])[0]
     a0 = y["apples"].slice(0, 1).to_pylist()[0]
     # 8 decimals of a degree are ~1 mm
@@ -83,7 +84,7 @@ def test_geotiff_ply_csv_and_mot_read_back(out):
     import rasterio
 
     files, y, w = out
-    total = y["yield_summary"]["mass_kg"]["nominal"]
+    total = report_json(y["yield_summary"])["mass_kg"]["nominal"]
     with rasterio.open(files["geotiff"]) as ds:
         assert ds.read(1, masked=True).astype(float).sum() == pytest.approx(total, rel=1e-6)
     pc = o3d.io.read_point_cloud(str(files["ply"]))

@@ -17,6 +17,7 @@ from stages.refine import RefineConfig, refine
 from stages.triangulate import TriangulateConfig, triangulate
 from test_refine_world import perturbed_world
 from test_triangulate_world import frame_poses_table
+from test_yield_world import georef_report
 
 CFG = RefineConfig()
 
@@ -207,7 +208,9 @@ def test_evaluation_moves_the_truth_into_the_run_frame(world, tmp_path):
     for c, k in (("x_m", 0), ("y_m", 1), ("z_m", 2)):
         lmi = lmi.set_column(lmi.schema.get_field_index(c), lmi.schema.field(c),
                              pa.array(lmi.column(c).to_numpy() - shift[k]))
-    out = refine(fp, world.camera, lmi, world.observations, tmp_path, config=CFG, georef={"origin": run_origin})
+    out = refine(fp, world.camera, lmi, world.observations, tmp_path, config=CFG,
+                 georef=georef_report((run_origin["latitude_deg"], run_origin["longitude_deg"], run_origin["altitude_m"]),
+                                      32722))
     ev = out["refine_report"]["evaluation"]
     assert "skipped" not in ev
     # over 30 m the ENU frames differ by the earth's curvature only: sub-millimetre

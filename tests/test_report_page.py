@@ -9,6 +9,8 @@ import re
 import numpy as np
 import pytest
 
+from schemas.reports.base import report_json
+from schemas.reports.refine import RefineReport
 from schemas.types import Intrinsics
 from stages.report import ReportConfig, report
 from stages.report.residuals import reprojection
@@ -53,7 +55,13 @@ def page(tmp_path_factory):
                   truth=write_truth(w, tmp / "truth", 746.0), config=YieldConfig(harvest=HarvestConfig(path="h")))
     out = report(y["yield_summary"], y["apples"], y["grid"], y["rows"], w.poses_refined, w.frame_poses,
                  w.observations, w.observations, w.landmarks_init, w.landmarks_refined, w.camera,
-                 {"solver": "isam2-batch"},
+                 RefineReport.model_validate({
+                     "solver": "isam2-batch", "status": "refined",
+                     "problem": {"frames": 0, "landmarks": 0, "observations": 0},
+                     "dropped": {k: 0 for k in ("frames_non_finite_pose", "frames_without_prior",
+                                                "observations_frame_without_pose", "observations_non_finite",
+                                                "observations_outlier", "observations_unknown_landmark")}
+                     | {"frames_non_finite_pose_ids": []}}),
                  provenance=PROVENANCE, config=ReportConfig(), workdir=tmp / "work")["report"]
     return out.read_text(), y, w
 
@@ -73,7 +81,7 @@ def test_page_is_self_contained_with_decodable_figures(page):
 
 def test_page_states_the_runs_numbers(page):
     text, y, _ = page
-    s = y["yield_summary"]
+    s = report_json(y["yield_summary"])
     assert f"{s['count']:,}" in text
     assert f"{s['mass_kg']['nominal']:,.1f} kg" in text
     lo, hi = s["mass_kg"]["interval"]

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from schemas.reports.base import report_json
 from schemas.errors import ConfigError
 from schemas.yieldmap import APPLES, GRID, ROWS, TREES
 from stages.yieldmap import YieldConfig, yield_map
@@ -29,7 +30,7 @@ def _run(size_m: float, seed: int = 0):
 def test_total_mass_is_the_sum_over_apples_cells_rows_and_trees_at_any_grid_size(d1, d2):
     a, b = _run(d1), _run(d2)
     for y in (a, b):
-        total = y["yield_summary"]["mass_kg"]["nominal"]
+        total = report_json(y["yield_summary"])["mass_kg"]["nominal"]
         apples_kg = y["apples"].column("mass_g").to_numpy().sum() / 1000
         cells_kg = y["grid"].column("mass_kg").to_numpy().sum()
         rows_kg = y["rows"].column("mass_kg").to_numpy().sum()
@@ -88,7 +89,7 @@ def test_a_grid_too_fine_for_the_area_is_refused():
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-200, 200), st.floats(-200, 200), st.floats(-20, 40))
 def test_wgs84_positions_round_trip_to_enu(e, n, u):
-    f = RunFrames.from_georef(WORLD.georef)
+    f = RunFrames.from_origin(WORLD.georef.origin, WORLD.georef.crs_epsg)
     g = f.enu_to_wgs84(np.array([[e, n, u]]))
     back = f.wgs84_to_enu(g[:, 0], g[:, 1], g[:, 2])
     np.testing.assert_allclose(back[0], [e, n, u], atol=1e-6)
@@ -100,7 +101,7 @@ def test_wgs84_positions_round_trip_to_enu(e, n, u):
 def test_apples_table_positions_round_trip_through_wgs84():
     y = _run(1.0)
     a = y["apples"]
-    f = RunFrames.from_georef(WORLD.georef)
+    f = RunFrames.from_origin(WORLD.georef.origin, WORLD.georef.crs_epsg)
     back = f.wgs84_to_enu(a.column("latitude_deg").to_numpy(), a.column("longitude_deg").to_numpy(),
                           a.column("altitude_m").to_numpy())
     enu = np.stack([a.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from schemas.reports.base import report_json
 from schemas.errors import InputDataError
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
@@ -49,7 +50,7 @@ def test_stage_compares_a_harvest_csv_by_row_label(tmp_path):
     csv.write_text(f"row,apples,kg\nrow 1,{round(1.1 * counts[0])},{1.1 * kg[0]:.4f}\n3,{round(1.3 * counts[2])},\n")
     y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, harvest=[csv],
                   config=YieldConfig(harvest=HarvestConfig(path="harvest.csv")))
-    h = y["yield_summary"]["harvest"]
+    h = report_json(y["yield_summary"])["harvest"]
     gt = np.array([round(1.1 * counts[0]), round(1.3 * counts[2])], float)
     scale = gt.sum() / (counts[0] + counts[2])
     assert h["count"]["calibration"]["scale"] == pytest.approx(scale)
@@ -83,7 +84,7 @@ def test_a_harvested_row_the_map_has_no_line_for_predicts_zero(tmp_path):
     csv.write_text("row,apples\n1,50\n7,4\n")
     y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, harvest=csv,
                   config=YieldConfig(harvest=HarvestConfig(path="h.csv")))
-    h = y["yield_summary"]["harvest"]
+    h = report_json(y["yield_summary"])["harvest"]
     assert h["unmatched"] == ["7"]
     rows = {r["unit"]: r for r in h["count"]["table_a1"]["rows"]}
     assert rows["7"]["predicted"] == 0.0 and rows["7"]["abs_error"] == 4.0

@@ -80,7 +80,7 @@ def _lonlat(frames: RunFrames, xy: np.ndarray) -> np.ndarray:
 
 def test_layout_row_lines_from_geojson_assign_apples(tmp_path):
     w = make_world(rows=3, trees_per_row=6, seed=24)
-    f = RunFrames.from_georef(w.georef)
+    f = RunFrames.from_origin(w.georef.origin, w.georef.crs_epsg)
     feats = []
     for r, (s, e) in enumerate(zip(w.row_starts, w.row_ends)):
         feats.append({"type": "Feature", "properties": {"row": str(2 * r + 2)},
@@ -100,7 +100,7 @@ def test_layout_tree_points_from_a_geopackage_in_utm(tmp_path):
     import shapely
 
     w = make_world(rows=2, trees_per_row=5, seed=25)
-    f = RunFrames.from_georef(w.georef)
+    f = RunFrames.from_origin(w.georef.origin, w.georef.crs_epsg)
     th = math.radians(w.azimuth_deg)
     d = np.array([math.sin(th), math.cos(th)])
     pts, row, tree = [], [], []

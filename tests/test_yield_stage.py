@@ -8,6 +8,9 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from schemas.errors import ReportSchemaError
+from schemas.reports.base import report_json, validate_report
+from schemas.reports.georef import GeorefReport
 from schemas import landmarks as ls
 from schemas.errors import InputDataError, StageError
 from schemas.yieldmap import APPLES, GRID, ROWS, TREES
@@ -29,7 +32,7 @@ def test_outputs_follow_their_schemas_and_the_summary_is_json():
     for name, schema in (("apples", APPLES), ("grid", GRID), ("rows", ROWS), ("trees", TREES)):
         schema.validate(y[name], where=name)
     assert y["apples"].num_rows == w.landmarks_refined.num_rows
-    s = json.loads(json.dumps(y["yield_summary"]))
+    s = json.loads(json.dumps(report_json(y["yield_summary"])))
     assert s["count"] == y["apples"].num_rows and s["count_imputed"] == 0
     lo, hi = s["mass_kg"]["interval"]
     assert lo < s["mass_kg"]["nominal"] < hi
@@ -40,7 +43,7 @@ def test_exact_world_matches_its_truth(tmp_path):
     rho = reference_density(0.080, 0.200)
     truth = write_truth(w, tmp_path / "truth", rho)
     y = yield_map(*_args(w), truth=truth, config=YieldConfig())
-    e = y["yield_summary"]["evaluation"]
+    e = report_json(y["yield_summary"])["evaluation"]
     # the landmarks are exactly the apples seen >= 5 times, with exact boxes: no count error, mass to float32
     assert e["visible"]["count_error_pct"] == 0.0
     assert e["visible"]["mass_error_pct"] == pytest.approx(0.0, abs=1e-4)
@@ -58,7 +61,7 @@ def test_no_landmarks_give_empty_tables_and_zero_totals():
     y = yield_map(*_args(w, landmarks=ls.LANDMARKS_REFINED.empty()), config=YieldConfig())
     assert y["apples"].num_rows == 0 and y["rows"].num_rows == 0
     assert y["grid"].num_rows > 0 and y["grid"].column("count").to_numpy().sum() == 0
-    assert y["yield_summary"]["mass_kg"]["nominal"] == 0.0
+    assert report_json(y["yield_summary"])["mass_kg"]["nominal"] == 0.0
 
 
 def test_landmarks_without_usable_views_are_an_error():
@@ -76,14 +79,13 @@ def test_an_apple_without_views_gets_the_median_radius():
     assert a.column("radius_source").to_pylist().count("imputed") == 1
     r = a.column("radius_mm").to_numpy()
     assert r[0] == pytest.approx(np.median(r[1:]))
-    assert y["yield_summary"]["count"] == w.landmarks_refined.num_rows
+    assert report_json(y["yield_summary"])["count"] == w.landmarks_refined.num_rows
 
 
 def test_bad_inputs_name_the_field():
     w = make_world(rows=1, trees_per_row=3, seed=46)
-    with pytest.raises(InputDataError, match="crs_epsg"):
-        yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, {"origin": w.georef["origin"]},
-                  config=YieldConfig())
+    with pytest.raises(ReportSchemaError, match=r"georef.json: GeorefReport field crs_epsg = missing"):
+        validate_report(GeorefReport, {"origin": report_json(w.georef)["origin"]}, where="georef.json")
     lm = w.landmarks_refined
     bad = lm.set_column(1, "x_m", pa.array(np.where(np.arange(lm.num_rows) == 0, np.nan, lm.column("x_m"))))
     with pytest.raises(InputDataError, match="non-finite"):
@@ -108,5 +110,5 @@ def test_implausible_sizes_keep_their_count_and_take_the_imputed_radius():
     assert a.loc[victim, "radius_source"] == "implausible"
     measured = a[a.radius_source == "measured"]
     assert a.loc[victim, "radius_mm"] == pytest.approx(np.median(measured.radius_mm), rel=1e-9)
-    assert y["yield_summary"]["count"] == w.landmarks_refined.num_rows
-    assert y["yield_summary"]["count_implausible_size"] == 1
+    assert report_json(y["yield_summary"])["count"] == w.landmarks_refined.num_rows
+    assert report_json(y["yield_summary"])["count_implausible_size"] == 1

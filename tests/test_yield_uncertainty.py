@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from schemas.reports.base import report_json
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import SizeConfig, UncertaintyConfig
 from stages.yieldmap.size import apple_radius, reference_density, sphere_volume
@@ -50,8 +51,8 @@ def test_without_measurement_noise_the_interval_is_the_density_range():
     w = make_world(rows=2, trees_per_row=3, seed=3)
     y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef,
                   config=YieldConfig(uncertainty=UncertaintyConfig(box_sigma_px=0.0)))
-    s = y["yield_summary"]["mass_kg"]
-    v = y["yield_summary"]["volume_m3"]
+    s = report_json(y["yield_summary"])["mass_kg"]
+    v = report_json(y["yield_summary"])["volume_m3"]
     assert s["interval"] == pytest.approx([650.0 * v, 850.0 * v], rel=1e-9)
     assert s["measurement_interval"] == pytest.approx([s["nominal"], s["nominal"]], rel=1e-9)
 
@@ -93,7 +94,7 @@ def test_radius_sd_and_intervals_match_the_simulated_errors():
     cover = np.mean((v_true >= v_lo) & (v_true <= v_hi))
     # nominal 95 %: binomial sd for n apples is sqrt(0.95 * 0.05 / n) ~ 1.3 %; allow 5 sd below, and above
     assert 0.95 - 5 * np.sqrt(0.95 * 0.05 / n) <= cover <= 1.0
-    assert y["yield_summary"]["density_kg_m3"]["nominal"] == pytest.approx(rho)
+    assert report_json(y["yield_summary"])["density_kg_m3"]["nominal"] == pytest.approx(rho)
 
 
 def test_monte_carlo_is_deterministic_for_a_seed():

@@ -26,6 +26,7 @@ from schemas import ground_truth as gt
 from schemas import landmarks as ls
 from schemas import perception as ps
 from schemas import sensors as ss
+from schemas.reports.georef import GeorefReport
 from schemas.types import matrix_to_quat
 from stages.georef.enu import utm_epsg
 from stages.yieldmap.size import silhouette_extent
@@ -45,7 +46,7 @@ class World:
     landmarks_init: pa.Table
     tracks: pa.Table
     camera: pa.Table
-    georef: dict
+    georef: GeorefReport
     true_xyz: np.ndarray
     true_radius_m: np.ndarray
     true_row: np.ndarray
@@ -61,6 +62,14 @@ def _camera_table() -> pa.Table:
                             "fy_px": [FY], "cx_px": [CX], "cy_px": [CY], "distortion_model": ["none"],
                             "distortion": [[]]})
 
+
+
+def georef_report(origin: tuple[float, float, float], crs_epsg: int) -> GeorefReport:
+    """A georef report with ``origin`` (lat_deg, lon_deg, h_m) and ``crs_epsg``, the poses taken as ENU."""
+    return GeorefReport.model_validate({
+        "origin": {"latitude_deg": origin[0], "longitude_deg": origin[1], "altitude_m": origin[2]},
+        "crs_epsg": crs_epsg, "fixes": {"total": 0, "used": 0, "rejected": {}}, "align": "none",
+        "rotation": "yaw", "priors": {"source": "aligned", "poses": 0, "with_prior": 0}, "frames_with_pose": 0})
 
 def make_world(*, rows: int = 3, trees_per_row: int = 8, apples_per_tree: float = 12.0, row_spacing: float = 3.5,
                tree_spacing: float = 1.0, azimuth_deg: float = 12.0, step_m: float = 0.1, seed: int = 0,
@@ -196,8 +205,7 @@ def make_world(*, rows: int = 3, trees_per_row: int = 8, apples_per_tree: float 
         "x1_px": uu - w_px / 2, "y1_px": vv - h_px / 2, "x2_px": uu + w_px / 2, "y2_px": vv + h_px / 2,
         "visible": np.ones(len(fi), bool), "source": ["detected"] * len(fi),
         "score": np.full(len(fi), 0.9, np.float32)})
-    georef = {"origin": {"latitude_deg": ORIGIN[0], "longitude_deg": ORIGIN[1], "altitude_m": ORIGIN[2]},
-              "crs_epsg": utm_epsg(ORIGIN[0], ORIGIN[1])}
+    georef = georef_report(ORIGIN, utm_epsg(ORIGIN[0], ORIGIN[1]))
     return World(landmarks, observations, poses, frame_poses, landmarks_init, tracks, _camera_table(), georef,
                  xyz[ids], radius[ids], row_of[ids], tree_of[ids], starts, ends, azimuth_deg,
                  {"all_xyz": xyz, "all_radius": radius, "all_row": row_of, "seen": seen})
