@@ -32,9 +32,7 @@ def validate_report(model: type[R], doc: Any, where: str) -> R:
 
     Raises :class:`ReportSchemaError` with the first failing field path and value, in one line.
     """
-    if isinstance(doc, BaseModel):
-        if not isinstance(doc, model):
-            raise ReportSchemaError(f"{where}: expected a {model.__name__}, got a {type(doc).__name__}")
+    if isinstance(doc, BaseModel):  # checked by its JSON document, like a dict
         doc = report_json(doc)
     try:
         return model.model_validate(doc)
