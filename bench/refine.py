@@ -411,7 +411,7 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
             "reprojection_px": r["diagnostics"]["reprojection_px"],
             "pose_correction": r["diagnostics"]["pose_correction"],
             "between_residuals_after": r["diagnostics"]["between_residuals"]["after"],
-            "georef_alignment_rms_m": geo["georef"].get("alignment", {}).get("residual_rms_m"),
+            "georef_alignment_rms_m": al.residual_rms_m if (al := geo["georef"].alignment) is not None else None,
             "evaluation": r.get("evaluation")}
 
 

@@ -32,10 +32,13 @@ def _round_trip(model, doc):
 
 def test_georef_report_round_trips_with_typed_origin():
     stamps, xyz, R = _drive()
-    out = georef(*_tables(stamps, xyz, R, xyz), config=GeorefConfig())
+    gnss, poses, index = _tables(stamps, xyz, R, xyz)
+    out = georef(gnss, poses, index, config=GeorefConfig())
     rep = _round_trip(GeorefReport, out["georef"])
-    assert rep.origin.latitude_deg == out["georef"]["origin"]["latitude_deg"]
-    assert rep.alignment is not None and rep.alignment.pairs == out["georef"]["alignment"]["pairs"]
+    assert rep == out["georef"]
+    # without a configured origin the first used fix is the origin; every fix has a pose at its stamp
+    assert rep.origin.latitude_deg == gnss["latitude_deg"][0].as_py()
+    assert rep.alignment is not None and rep.alignment.pairs == len(stamps)
 
 
 def test_yield_summary_with_harvest_and_evaluation_round_trips(tmp_path):

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
 
 from schemas import georef as gs
 from schemas.errors import InputDataError
+from schemas.reports.common import GeodeticOrigin
+from schemas.reports.georef import Alignment, FixCounts, GeorefReport, PriorCounts
 from schemas.types import matrix_to_quat, quat_to_matrix
 from stages.common.interp import interp_poses, interp_positions
 from stages.georef.align import Similarity, align
@@ -18,6 +21,21 @@ from stages.georef.enu import geodetic_to_enu, utm_epsg
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class Fixes:
+    """The GNSS fixes ``(M,)`` with their ENU position and whether (or why not) each is used."""
+
+    stamp_ns: np.ndarray
+    status: np.ndarray
+    reason: np.ndarray
+    """object: None for a used fix, else 'nan', 'status' or 'sigma'"""
+    used: np.ndarray
+    origin: tuple[float, float, float]
+    """the ENU origin (latitude [deg], longitude [deg], height [m]): configured or the first used fix"""
+    enu: np.ndarray
+    """``(M, 3)`` ENU [m] (NaN for non-finite fixes)"""
+
+
 def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, config: GeorefConfig) -> dict:
     """Geo-reference a run.
 
@@ -25,13 +43,40 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
     recording's world frame), ``frame_index`` (frame stamps and pose association).
     Outputs: ``gnss_enu`` (every fix in ENU, used or not and why), ``poses_enu``
     (aligned poses + ENU translation prior), ``frame_poses`` (one aligned pose
-    per frame that has one) and ``georef`` (origin, CRS, transform, residuals).
+    per frame that has one) and ``georef`` (a :class:`GeorefReport`: origin, CRS,
+    transform, residuals).
     """
+    fixes = _fixes(config, gnss)
+    p_stamp = poses_fused.column("stamp_ns").to_numpy()
+    p_xyz = np.stack([poses_fused.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1) if len(p_stamp) \
+        else np.zeros((0, 3))
+    p_q = np.stack([poses_fused.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1) if len(p_stamp) \
+        else np.zeros((0, 4))
+    sim, alignment = _align(config, fixes, p_stamp, p_xyz, p_q)
+
+    a_xyz = sim.apply(p_xyz) if len(p_xyz) else p_xyz
+    a_R = np.einsum("ij,njk->nik", sim.R, quat_to_matrix(p_q)) if len(p_q) else np.zeros((0, 3, 3))
+    a_q = matrix_to_quat(a_R) if len(a_R) else p_q
+    used = fixes.used
+    prior, prior_ok = _priors(config, p_stamp, a_xyz, a_R, fixes.stamp_ns[used], fixes.enu[used])
+
+    enu = fixes.enu
+    gnss_enu = gs.GNSS_ENU.table({
+        "stamp_ns": fixes.stamp_ns, "e_m": enu[:, 0], "n_m": enu[:, 1], "u_m": enu[:, 2], "status": fixes.status,
+        "used": used, "reject_reason": fixes.reason.tolist()}, where="georef gnss_enu")
+    poses_enu = gs.POSES_ENU.table(_pose_cols(p_stamp, a_xyz, a_q, prior, prior_ok), where="georef poses_enu")
+    frame_poses = _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, fixes.stamp_ns[used], enu[used])
+    report = _report(config, fixes, alignment, PriorCounts(source=config.prior, poses=int(len(p_stamp)),
+                                                           with_prior=int(prior_ok.sum())), frame_poses.num_rows)
+    return {"gnss_enu": gnss_enu, "poses_enu": poses_enu, "frame_poses": frame_poses, "georef": report}
+
+
+def _fixes(config: GeorefConfig, gnss: pa.Table) -> Fixes:
+    """Every fix, checked (finite, status, horizontal sigma), and in ENU about the run's origin."""
     lat = gnss.column("latitude_deg").to_numpy()
     lon = gnss.column("longitude_deg").to_numpy()
     alt = gnss.column("altitude_m").to_numpy()
     status = gnss.column("status").to_numpy()
-    g_stamp = gnss.column("stamp_ns").to_numpy()
     reason = np.full(len(lat), None, dtype=object)
     finite = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
     reason[~finite] = "nan"
@@ -46,61 +91,54 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
     enu = np.full((len(lat), 3), np.nan)
     if finite.any():
         enu[finite] = geodetic_to_enu(lat[finite], lon[finite], alt[finite], origin)
+    return Fixes(gnss.column("stamp_ns").to_numpy(), status, reason, used, origin, enu)
 
-    p_stamp = poses_fused.column("stamp_ns").to_numpy()
-    p_xyz = np.stack([poses_fused.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1) if len(p_stamp) \
-        else np.zeros((0, 3))
-    p_q = np.stack([poses_fused.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1) if len(p_stamp) \
-        else np.zeros((0, 4))
-    gap = int(config.max_pair_gap_s * 1e9)
 
-    report: dict = {"origin": {"latitude_deg": origin[0], "longitude_deg": origin[1], "altitude_m": origin[2]},
-                    "crs_epsg": config.crs_epsg or utm_epsg(origin[0], origin[1]),
-                    "fixes": {"total": int(len(lat)), "used": int(used.sum()),
-                              "rejected": {r: int((reason == r).sum()) for r in ("nan", "status", "sigma")
-                                           if (reason == r).any()}},
-                    "align": config.align, "rotation": config.rotation}
-    sim = Similarity.identity()
-    if config.align != "none" and len(p_stamp):
-        gi = np.flatnonzero(used)
-        # the GNSS measures the antenna, not the camera: align the antenna's track in the source frame,
-        # C + R_wc @ lever (rotating the source track rotates the lever arm with it)
-        antenna = p_xyz + np.einsum("nij,j->ni", quat_to_matrix(p_q), np.asarray(config.lever_arm_m, float))
-        traj_at_fix, ok = interp_positions(p_stamp, antenna, g_stamp[gi], gap)
-        gi, traj_at_fix = gi[ok], traj_at_fix[ok]
-        sim, inl = align(traj_at_fix, enu[gi], with_scale=config.align == "sim3", yaw_only=config.rotation == "yaw",
-                         min_disp=config.min_displacement_m, mad_k=config.outlier_mad_k)
-        res = np.linalg.norm(sim.apply(traj_at_fix) - enu[gi], axis=1)
-        res_h = np.linalg.norm((sim.apply(traj_at_fix) - enu[gi])[:, :2], axis=1)
-        r_in = res[inl]
-        extent = float(np.linalg.norm(np.ptp(enu[gi], axis=0))) if len(gi) else 0.0
-        report["alignment"] = {
-            "pairs": int(len(gi)), "inliers": int(inl.sum()),
-            "rotation_matrix": sim.R.tolist(), "translation_m": sim.t.tolist(), "scale": sim.scale,
-            "yaw_deg": float(np.degrees(np.arctan2(sim.R[1, 0], sim.R[0, 0]))),
-            "residual_rms_m": float(np.sqrt(np.mean(r_in ** 2))),
-            "residual_horizontal_rms_m": float(np.sqrt(np.mean(res_h[inl] ** 2))),
-            "residual_median_m": float(np.median(r_in)), "residual_p90_m": float(np.percentile(r_in, 90)),
-            "residual_max_m": float(r_in.max()), "residual_rms_all_m": float(np.sqrt(np.mean(res ** 2))),
-            "trajectory_extent_m": extent,
-            "path_length_m": float(np.linalg.norm(np.diff(enu[gi], axis=0), axis=1).sum()) if len(gi) > 1 else 0.0,
-        }
-        log.info("georef: aligned %d pose/GNSS pairs, residual RMS %.3f m over a %.1f m extent",
-                 len(gi), report["alignment"]["residual_rms_m"], extent)
+def _align(config: GeorefConfig, fixes: Fixes, p_stamp: np.ndarray, p_xyz: np.ndarray,
+           p_q: np.ndarray) -> tuple[Similarity, Alignment | None]:
+    """The similarity taking the fused trajectory into ENU and its residuals (identity and None when
+    ``align`` is none or there are no poses)."""
+    if config.align == "none" or not len(p_stamp):
+        return Similarity.identity(), None
+    enu = fixes.enu
+    gi = np.flatnonzero(fixes.used)
+    # the GNSS measures the antenna, not the camera: align the antenna's track in the source frame,
+    # C + R_wc @ lever (rotating the source track rotates the lever arm with it)
+    antenna = p_xyz + np.einsum("nij,j->ni", quat_to_matrix(p_q), np.asarray(config.lever_arm_m, float))
+    traj_at_fix, ok = interp_positions(p_stamp, antenna, fixes.stamp_ns[gi], int(config.max_pair_gap_s * 1e9))
+    gi, traj_at_fix = gi[ok], traj_at_fix[ok]
+    sim, inl = align(traj_at_fix, enu[gi], with_scale=config.align == "sim3", yaw_only=config.rotation == "yaw",
+                     min_disp=config.min_displacement_m, mad_k=config.outlier_mad_k)
+    res = np.linalg.norm(sim.apply(traj_at_fix) - enu[gi], axis=1)
+    res_h = np.linalg.norm((sim.apply(traj_at_fix) - enu[gi])[:, :2], axis=1)
+    r_in = res[inl]
+    extent = float(np.linalg.norm(np.ptp(enu[gi], axis=0))) if len(gi) else 0.0
+    alignment = Alignment(
+        pairs=int(len(gi)), inliers=int(inl.sum()),
+        rotation_matrix=sim.R.tolist(), translation_m=sim.t.tolist(), scale=sim.scale,
+        yaw_deg=float(np.degrees(np.arctan2(sim.R[1, 0], sim.R[0, 0]))),
+        residual_rms_m=float(np.sqrt(np.mean(r_in ** 2))),
+        residual_horizontal_rms_m=float(np.sqrt(np.mean(res_h[inl] ** 2))),
+        residual_median_m=float(np.median(r_in)), residual_p90_m=float(np.percentile(r_in, 90)),
+        residual_max_m=float(r_in.max()), residual_rms_all_m=float(np.sqrt(np.mean(res ** 2))),
+        trajectory_extent_m=extent,
+        path_length_m=float(np.linalg.norm(np.diff(enu[gi], axis=0), axis=1).sum()) if len(gi) > 1 else 0.0)
+    log.info("georef: aligned %d pose/GNSS pairs, residual RMS %.3f m over a %.1f m extent",
+             len(gi), alignment.residual_rms_m, extent)
+    return sim, alignment
 
-    a_xyz = sim.apply(p_xyz) if len(p_xyz) else p_xyz
-    a_R = np.einsum("ij,njk->nik", sim.R, quat_to_matrix(p_q)) if len(p_q) else np.zeros((0, 3, 3))
-    a_q = matrix_to_quat(a_R) if len(a_R) else p_q
-    prior, prior_ok = _priors(config, p_stamp, a_xyz, a_R, g_stamp[used], enu[used])
-    report["priors"] = {"source": config.prior, "poses": int(len(p_stamp)), "with_prior": int(prior_ok.sum())}
 
-    gnss_enu = gs.GNSS_ENU.table({
-        "stamp_ns": g_stamp, "e_m": enu[:, 0], "n_m": enu[:, 1], "u_m": enu[:, 2], "status": status,
-        "used": used, "reject_reason": reason.tolist()}, where="georef gnss_enu")
-    poses_enu = gs.POSES_ENU.table(_pose_cols(p_stamp, a_xyz, a_q, prior, prior_ok), where="georef poses_enu")
-    frame_poses = _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g_stamp[used], enu[used])
-    report["frames_with_pose"] = int(frame_poses.num_rows)
-    return {"gnss_enu": gnss_enu, "poses_enu": poses_enu, "frame_poses": frame_poses, "georef": report}
+def _report(config: GeorefConfig, fixes: Fixes, alignment: Alignment | None, priors: PriorCounts,
+            frames_with_pose: int) -> GeorefReport:
+    """The georef report; ``alignment`` is left out (not null) when there is none."""
+    origin, reason = fixes.origin, fixes.reason
+    counts = FixCounts(total=int(len(reason)), used=int(fixes.used.sum()),
+                       rejected={r: int((reason == r).sum()) for r in ("nan", "status", "sigma") if (reason == r).any()})
+    return GeorefReport(
+        origin=GeodeticOrigin(latitude_deg=origin[0], longitude_deg=origin[1], altitude_m=origin[2]),
+        crs_epsg=config.crs_epsg or utm_epsg(origin[0], origin[1]), fixes=counts, align=config.align,
+        rotation=config.rotation, **({} if alignment is None else {"alignment": alignment}), priors=priors,
+        frames_with_pose=frames_with_pose)
 
 
 def _origin(config: GeorefConfig, lat, lon, alt, used) -> tuple[float, float, float]:
