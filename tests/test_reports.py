@@ -17,7 +17,7 @@ from schemas.reports.yield_summary import YieldSummary
 from stages.georef import GeorefConfig, georef
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
-from test_engine_atomic import BoomConfig, BoomRunConfig, BoomSummary, make_runner
+from test_engine_atomic import BoomConfig, BoomSummary, make_runner
 from test_georef_stage import _drive, _tables
 from test_yield_world import make_world, write_truth
 
