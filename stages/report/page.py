@@ -131,7 +131,7 @@ def evaluation_section(s: YieldSummary) -> str:
                                      else f"{c['unharvested_error_pct']:+.2f}%", c.get("loo_rmse"))
                                     for k, c in cal.items()])
     if "matched" in e:
-        out += "<h3>Landmarks matched to true apples</h3>" + kv(e["matched"].items())
+        out += "<h3>Landmarks matched to true apples</h3>" + kv(sorted(e["matched"].items()))  # the file's order
     return out + "</section>"
 
 
