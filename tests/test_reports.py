@@ -63,8 +63,9 @@ def test_malformed_georef_names_the_field():
     del no_lat["origin"]["latitude_deg"]
     with pytest.raises(ReportSchemaError, match=r"^g.json: GeorefReport field origin.latitude_deg = missing"):
         validate_report(GeorefReport, no_lat, "g.json")
-    with pytest.raises(ReportSchemaError, match=r"field crs_epsg = 'UTM22S'"):
-        validate_report(GeorefReport, {**good, "crs_epsg": "UTM22S"}, "g.json")
+    for text in ("UTM22S", "32722"):  # a number written as a string is not coerced
+        with pytest.raises(ReportSchemaError, match=rf"field crs_epsg = '{text}': Input should be a valid integer"):
+            validate_report(GeorefReport, {**good, "crs_epsg": text}, "g.json")
     with pytest.raises(ReportSchemaError, match=r"field extra = 1: Extra inputs are not permitted"):
         validate_report(GeorefReport, {**good, "extra": 1}, "g.json")
 

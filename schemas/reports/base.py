@@ -8,6 +8,7 @@ the field path and the offending value.
 
 from __future__ import annotations
 
+import json
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -35,9 +36,12 @@ def validate_report(model: type[R], doc: Any, where: str) -> R:
     if isinstance(doc, BaseModel):  # checked by its JSON document, like a dict
         doc = report_json(doc)
     try:
-        return model.model_validate(doc)
-    except ValidationError as exc:
-        raise ReportSchemaError(f"{where}: {_first_error(exc, model)}") from None
+        # strict on the JSON text: a number written as a string ("32722") is an error, not coerced
+        return model.model_validate_json(json.dumps(doc, allow_nan=False), strict=True)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ValidationError):
+            raise ReportSchemaError(f"{where}: {_first_error(exc, model)}") from None
+        raise ReportSchemaError(f"{where}: not a JSON document: {exc}") from None
 
 
 def report_json(report: BaseModel) -> dict:

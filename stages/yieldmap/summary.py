@@ -7,7 +7,6 @@ import numpy as np
 from schemas.reports.common import GeodeticOrigin, Spread
 from schemas.reports.yield_summary import (Density, Evaluation, GridSummary, Harvest, Mass, Radius, RowsSummary, Size,
                                            TreesSummary, YieldSummary)
-
 from stages.yieldmap.config import YieldConfig
 from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import Grid
