@@ -53,3 +53,7 @@ class ArtifactError(PipelineError, OSError):
 
 class UnknownChoiceError(ConfigError):
     """Raised when a config value names no registered implementation (detector, tracker, solver)."""
+
+
+class ReportSchemaError(SchemaError):
+    """Raised when a JSON report does not match its model (on write or on read); names file, field and value."""

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from schemas.errors import InputDataError
+from schemas.reports.common import GeodeticOrigin
 from stages.common.frames import RunFrames, enu_to_geodetic, geodetic_to_enu, parse_origin, reframe
 
 # a point of the demo's latitude band; the tolerances below do not depend on where it is
@@ -58,14 +59,10 @@ def test_parse_origin_names_the_file_and_field():
         parse_origin({"latitude_deg": "north", "longitude_deg": 2.0, "altitude_m": 0.0}, "georef.json")
 
 
-def test_run_frames_from_georef_and_its_errors():
-    f = RunFrames.from_georef({"origin": {"latitude_deg": A[0], "longitude_deg": A[1], "altitude_m": A[2]},
-                               "crs_epsg": 32722})
+def test_run_frames_from_the_typed_georef_origin():
+    origin = GeodeticOrigin(latitude_deg=A[0], longitude_deg=A[1], altitude_m=A[2])
+    f = RunFrames.from_origin(origin, 32722)
     assert f.origin == A and f.crs_epsg == 32722
-    with pytest.raises(InputDataError, match="crs_epsg"):
-        RunFrames.from_georef({"origin": {"latitude_deg": A[0], "longitude_deg": A[1], "altitude_m": A[2]}})
-    with pytest.raises(InputDataError, match="longitude_deg"):
-        RunFrames.from_georef({"origin": {"latitude_deg": A[0], "altitude_m": A[2]}, "crs_epsg": 32722})
 
 
 def test_projected_round_trip_through_the_origin():

@@ -14,6 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from schemas.errors import InputDataError
+from schemas.reports.common import GeodeticOrigin
 
 Origin = tuple[float, float, float]
 """A geodetic origin: latitude [deg], longitude [deg], ellipsoidal height [m] (WGS84)."""
@@ -76,13 +77,9 @@ class RunFrames:
     crs_epsg: int
 
     @classmethod
-    def from_georef(cls, georef: dict) -> "RunFrames":
-        """From the georef report dict (``origin.latitude_deg/longitude_deg/altitude_m``, ``crs_epsg``)."""
-        try:
-            record, epsg = georef["origin"], int(georef["crs_epsg"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputDataError(f"georef.json: missing or invalid field {exc} (needs origin and crs_epsg)") from None
-        return cls(parse_origin(record, "georef.json"), epsg)
+    def from_origin(cls, origin: GeodeticOrigin, crs_epsg: int) -> "RunFrames":
+        """From the georef report's typed ``origin`` and ``crs_epsg``."""
+        return cls(origin.as_tuple(), crs_epsg)
 
     @cached_property
     def _to_proj(self):
