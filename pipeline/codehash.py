@@ -36,6 +36,15 @@ def _unit(dotted: str, root: Path) -> Path | None:
     return p if p.is_dir() else None
 
 
+def _module_file(module: str, root: Path) -> Path:
+    """The file or package folder of a module outside the project packages (a test's own stage)."""
+    p = root.joinpath(*module.split("."))
+    for cand in (p, p.with_suffix(".py")):
+        if cand.exists():
+            return cand
+    raise ValueError(f"stage module {module!r} is not under {root}")
+
+
 def _files(unit: Path) -> list[Path]:
     return sorted(unit.rglob("*.py")) if unit.is_dir() else [unit]
 
@@ -53,9 +62,7 @@ def imported_units(files: list[Path], root: Path) -> set[Path]:
 
 def stage_sources(module: str, root: Path) -> list[Path]:
     """Every source file the stage function in ``module`` (``"stages.refine"``) depends on, sorted."""
-    start = _unit(module, root)
-    if start is None:
-        raise ValueError(f"stage module {module!r} is not under {root}")
+    start = _unit(module, root) or _module_file(module, root)
     seen: set[Path] = {start, *(root / a for a in ALWAYS if (root / a).exists())}
     todo = list(seen)
     while todo:

@@ -75,6 +75,8 @@ class StageSpec:
     """the stage's name: also its package (``stages/<name>``) and its config section"""
     func: str
     """the stage function as ``"stages.<name>:function"``, imported only when the stage runs"""
+    section: str | None = None
+    """the run-config section, when not the stage's name: only for stages outside ``stages/`` (tests)"""
     inputs: tuple[Input, ...] = ()
     outputs: tuple[Output, ...] = ()
     external: Callable[["RunConfig", "RunPaths"], dict[str, list[Path]]] | None = None
@@ -94,7 +96,7 @@ class StageSpec:
     @property
     def config(self) -> str:
         """The section of :class:`pipeline.config.RunConfig` holding the stage's config model."""
-        return self.name
+        return self.section or self.name
 
     def load(self) -> Callable:
         """Import and return the stage function."""
@@ -125,8 +127,9 @@ class Dag:
         if len(self.specs) != len(specs):
             raise ConfigError("two stages share a name")
         for s in specs:
-            if s.module != f"stages.{s.name}":
-                raise ConfigError(f"stage {s.name!r} must live in package stages.{s.name}, not {s.module}")
+            if s.module.startswith("stages.") and (s.module != f"stages.{s.name}" or s.config != s.name):
+                raise ConfigError(f"stage {s.name!r} must live in package stages.{s.name} and be configured by "
+                                  f"section {s.name!r}, not {s.module} / {s.config!r}")
             for i in s.inputs:
                 if i.stage not in self.specs:
                     raise ConfigError(f"stage {s.name!r} reads {i.artifact!r} from an undeclared stage")

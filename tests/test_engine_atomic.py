@@ -45,7 +45,7 @@ def boom(imu: pa.Table, *, config: BoomConfig):
 
 
 def make_runner(project, fail_after):
-    dag = Dag([*STAGES, StageSpec("boom", "tests.test_engine_atomic:boom", "boom", inputs=(Input("ingest.imu", "imu"),),
+    dag = Dag([*STAGES, StageSpec("boom", "tests.test_engine_atomic:boom", inputs=(Input("ingest.imu", "imu"),),
                                   outputs=(Output("counts", "table", COUNTS), Output("summary", "json", BoomSummary)))])
     base = parse_run_config(HUSKY_RUN.format(bag="test1.bag"))
     cfg = BoomRunConfig(**base.model_dump(), boom=BoomConfig(fail_after=fail_after))
