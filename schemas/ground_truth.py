@@ -54,7 +54,7 @@ APPLES = TableSchema(
         APPLE_ID, ROW_ID, TREE_ID,
         Column("cluster_id", pa.int64(), "fruit cluster (apples hanging from one spur) the apple belongs to"),
         *enu_xyz("apple centre"),
-        Column("radius_m", pa.float64(), "sphere radius", unit="m"),
+        Column("radius_mm", pa.float64(), "sphere radius (millimetres, like the map's apples)", unit="mm"),
         Column("mass_kg", pa.float64(), "mass = density * 4/3 pi r^3", unit="kg"),
         Column("density_kg_m3", pa.float64(), "flesh density of this apple", unit="kg/m^3"),
         Column("depth_in_canopy_m", pa.float64(),

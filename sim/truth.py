@@ -107,7 +107,7 @@ def write_static(folder: Path, o: Orchard, n_visible: np.ndarray, n_any: np.ndar
     row_id = rows.row_id
     write_table(folder, "apples", {
         "apple_id": np.arange(a.n), "row_id": row_id[a.row_index], "tree_id": a.tree, "cluster_id": a.cluster,
-        "x_m": a.centre[:, 0], "y_m": a.centre[:, 1], "z_m": a.centre[:, 2], "radius_m": a.radius,
+        "x_m": a.centre[:, 0], "y_m": a.centre[:, 1], "z_m": a.centre[:, 2], "radius_mm": 1000.0 * a.radius,
         "mass_kg": a.mass, "density_kg_m3": a.density, "depth_in_canopy_m": a.depth_m,
         "n_frames_visible": n_visible, "n_frames_any_pixel": n_any, "max_visibility": max_vis,
         "visible_ever": n_visible > 0})

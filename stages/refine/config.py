@@ -9,8 +9,8 @@ from pydantic import Field
 from stages.config import StageConfig
 
 
-class AssociationConfig(StageConfig):
-    """Merging landmarks that are one apple, judged on the refined poses (:mod:`stages.refine.associate`).
+class DuplicatesConfig(StageConfig):
+    """Merging landmarks that are one apple, judged on the refined poses (:mod:`stages.refine.duplicates`).
 
     Not in the paper, whose count keeps every track's landmark: on the demo twin a fifth of the landmarks
     were second landmarks of an apple (a broken track, a detection split in two, the row's other side)."""
@@ -104,7 +104,7 @@ class RefineConfig(StageConfig):
     default) [updates]"""
     worst_frames: int = Field(10, ge=0)
     """frames listed in the report with the largest median reprojection error after refinement [frames]"""
-    association: AssociationConfig = AssociationConfig()
+    association: DuplicatesConfig = DuplicatesConfig()
     """merging landmarks that are one apple after the solve, then solving again"""
     truth_match_radius_m: float = Field(0.25, gt=0)
     """evaluation: a landmark matches a true apple (one-to-one) only within this distance [m]"""

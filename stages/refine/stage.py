@@ -11,7 +11,7 @@ import pyarrow as pa
 from schemas import landmarks as ls
 from schemas.errors import StageError
 from schemas.reports.georef import GeorefReport
-from stages.refine.associate import associate, merge_landmarks
+from stages.refine.duplicates import find_duplicates, merge_landmarks
 from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import observation_errors_px, summarise
@@ -56,7 +56,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     for _ in range(config.association.rounds):
-        assoc = associate(problem, extract(result.values, problem.n_frames, problem.n_landmarks),
+        assoc = find_duplicates(problem, extract(result.values, problem.n_frames, problem.n_landmarks),
                           config.association)
         rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
                        "pairs_passed": assoc.passed, "groups": len(assoc.merges),

@@ -36,7 +36,7 @@ from schemas.types import Intrinsics
 from stages.track.config import MotionPriorConfig
 from stages.common.poses import Poses
 from stages.common.projection import pixel_rays, world_rays
-from stages.track.motion import RayTriangulator
+from stages.track.rays import RayTriangulator
 
 
 def frame_consensus(offset: np.ndarray, depth: np.ndarray, min_tracks: int,

@@ -8,7 +8,7 @@ import numpy as np
 
 from schemas.types import Intrinsics
 from stages.triangulate.config import TriangulateConfig
-from stages.triangulate.dedup import cluster_batch, find_clusters
+from stages.triangulate.duplicates import cluster_batch, find_clusters
 from stages.triangulate.gates import LABELS, Reject
 from stages.triangulate.observations import TrackBatch
 from stages.triangulate.ransac import triangulate_batch

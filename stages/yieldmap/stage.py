@@ -167,11 +167,12 @@ def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: n
     """The map against the twin's truth folder (None without one)."""
     if truth is None:
         return None
-    from stages.yieldmap.truth import evaluate
+    from stages.yieldmap.evaluate import MapApples, evaluate
 
     ec = config.evaluation
-    return evaluate(Path(truth), frames, xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]),
-                    float(total.hi_kg[0]), min_visible_frames=ec.min_visible_frames, match_radius_m=ec.match_radius_m)
+    apples = MapApples(xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]), float(total.hi_kg[0]))
+    return evaluate(Path(truth), frames, apples, min_visible_frames=ec.min_visible_frames,
+                    match_radius_m=ec.match_radius_m)
 
 
 def _rows_and_trees(config: YieldConfig, frames: RunFrames, layout: Path | None,

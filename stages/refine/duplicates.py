@@ -1,9 +1,9 @@
-"""Landmark association on the refined poses: two landmarks that are one apple become one.
+"""Duplicate landmarks on the refined poses: two landmarks that are one apple become one.
 
 One apple can end up as two landmarks: its track broke (hidden behind a leaf for longer than a track
 coasts) and a new one started, the detector split it into two boxes that two tracks followed side by
 side, or the other side of the row saw it again. Each counts the apple twice. Triangulation's
-de-duplication (:mod:`stages.triangulate.dedup`) can only merge landmarks a fraction of a fruit apart,
+duplicate merging (:mod:`stages.triangulate.duplicates`) can only merge landmarks a fraction of a fruit apart,
 because under the fused poses (errors of tens of centimetres, degrees) a landmark is uncertain by about
 the spacing of neighbouring apples. After refinement the poses agree with every landmark's observations
 to about 2 px, so the observations themselves can decide:
@@ -30,14 +30,14 @@ from scipy.spatial import cKDTree
 from stages.common.projection import reprojection_px, to_camera
 from stages.common.segments import segment_median
 from stages.common.triangulation import dlt, normalise
-from stages.refine.config import AssociationConfig
+from stages.refine.config import DuplicatesConfig
 from stages.refine.diagnostics import observation_errors_px
 from stages.refine.problem import Problem
 from stages.refine.state import State
 
 
 @dataclass(frozen=True)
-class Association:
+class Duplicates:
     """``survivor`` ``(L,)``: the landmark row each landmark row joins (itself when it stays alone);
     ``groups``: the rows of each group of two or more, survivor first; ``tested``: candidate pairs within
     the search radius; ``passed``: pairs whose union passed; ``merges``: one record per group (ids, median
@@ -104,15 +104,15 @@ def union_fit(p: Problem, s: State, groups: list[np.ndarray], max_views: int) ->
     return X + origin, med
 
 
-def associate(p: Problem, s: State, config: AssociationConfig) -> Association:
+def find_duplicates(p: Problem, s: State, config: DuplicatesConfig) -> Duplicates:
     """Which landmarks of ``p`` are one apple, judged at the refined state ``s`` (module docstring)."""
     L = p.n_landmarks
     survivor = np.arange(L)
     if L < 2:
-        return Association(survivor, [], 0, 0, [])
+        return Duplicates(survivor, [], 0, 0, [])
     pairs = cKDTree(s.X).query_pairs(config.search_radius_m, output_type="ndarray")
     if not len(pairs):
-        return Association(survivor, [], 0, 0, [])
+        return Duplicates(survivor, [], 0, 0, [])
     own = segment_median(observation_errors_px(p, s), p.obs_landmark, p.n_landmarks)
     _, med = union_fit(p, s, list(pairs), config.max_views)
     worst = med.max(1)
@@ -141,10 +141,10 @@ def associate(p: Problem, s: State, config: AssociationConfig) -> Association:
     _, gmed = union_fit(p, s, groups, config.max_views)
     for e, g in zip(merges, gmed, strict=True):
         e["union_median_px"] = [round(float(x), 3) for x in g[np.isfinite(g)]]
-    return Association(survivor, groups, int(len(pairs)), int(ok.sum()), merges)
+    return Duplicates(survivor, groups, int(len(pairs)), int(ok.sum()), merges)
 
 
-def merge_landmarks(p: Problem, a: Association, max_views: int) -> Problem:
+def merge_landmarks(p: Problem, a: Duplicates, max_views: int) -> Problem:
     """The problem with each group of ``a`` as one landmark (the survivor's id), its observations the union
     and its prior point the union's DLT point through the fused poses of ``p``."""
     keep = np.flatnonzero(a.survivor == np.arange(p.n_landmarks))
@@ -161,4 +161,4 @@ def merge_landmarks(p: Problem, a: Association, max_views: int) -> Problem:
                    obs_landmark=new_row[a.survivor[p.obs_landmark]])
 
 
-__all__ = ["Association", "associate", "merge_landmarks", "union_fit"]
+__all__ = ["Duplicates", "find_duplicates", "merge_landmarks", "union_fit"]
