@@ -50,7 +50,8 @@ test: setup-test
 	@$(PY) -m pytest $(PYTEST_ARGS)
 
 bench: setup
-	@set -e; for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done
+	@# as modules from the repository root, so bench/ imports the shared worlds as tests.worlds
+	@set -e; for b in bench/*.py; do echo "== $$b"; $(PY) -m bench.$$(basename $$b .py); done
 
 clean:
 	@test -n "$(RUN)" || { echo "usage: make clean RUN=<run>"; exit 2; }

@@ -1,12 +1,12 @@
 """Benchmark: yield + export at paper scale (~10,000 apples, generated), target <= 30 s together.
 
-Generates a synthetic orchard with the tests' world builder (rows of trees, a
-camera driving every corridor, exact boxes plus noise, landmark covariances),
-then times the yield stage and every exporter on it. Prints one line per
-phase and the total; the generation is not timed.
+Generates a synthetic orchard with the tests' world builder (tests.worlds.yieldmap: rows of
+trees, a camera driving every corridor, exact boxes plus noise, landmark covariances), then times
+the yield stage and every exporter on it. Prints one line per phase and the total; the generation
+is not timed. Run it from the repository root as a module, so that ``tests`` is importable:
 
-    python bench/export.py                      # ~10,000 apples
-    python bench/export.py --apples 2000 --out /tmp/bench_export
+    python -m bench.export                      # ~10,000 apples
+    python -m bench.export --apples 2000 --out /tmp/bench_export
 """
 
 from __future__ import annotations
@@ -17,9 +17,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))  # the synthetic world lives with the tests that share it
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     from stages.export.registry import EXPORTERS
     from stages.yieldmap import YieldConfig, yield_map
     from stages.yieldmap.geo import RunFrames
-    from test_yield_world import make_world
+    from tests.worlds.yieldmap import make_world
 
     per_tree = 12.0
     # about a tenth of the generated apples are seen in fewer than 5 frames and never become landmarks

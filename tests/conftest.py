@@ -1,4 +1,8 @@
-"""Shared fixtures: a throw-away project root, the CLI, and the real sample data (skipped when absent)."""
+"""Shared fixtures: a throw-away project root, the CLI, the real sample data (skipped when absent), and the
+synthetic worlds of tests/worlds that tests take as fixtures.
+
+This is the rootdir conftest of the ``tests`` package (see tests/__init__.py for the import mode).
+"""
 
 from __future__ import annotations
 
@@ -86,6 +90,31 @@ def husky_project(project, husky_bag) -> Project:
     shutil.copy(husky_bag, raw / "test1.bag")
     project.write_run("husky", HUSKY_RUN.format(bag="test1.bag"))
     return project
+
+
+@pytest.fixture(scope="module")
+def refine_world():
+    """The default refinement world (tests.worlds.refine.perturbed_world): 80 frames, 40 apples, 1 px noise."""
+    from tests.worlds.refine import perturbed_world
+
+    return perturbed_world()
+
+
+@pytest.fixture(scope="module")
+def association_world():
+    """Second landmarks and touching neighbours for refine's association (tests.worlds.association)."""
+    from tests.worlds.association import association_world as build
+
+    return build()
+
+
+@pytest.fixture(scope="module", params=[(1280, 720), (1000, 563)], ids=["1280x720", "1000x563"])
+def onnx_world(request, tmp_path_factory):
+    """``(frame, {"v5": path, "v8": path})``: the fake YOLO models of tests.worlds.onnx exported for a frame
+    of the parameter's size (the world imports torch, so it is imported here, after the tests' skips)."""
+    from tests.worlds.onnx import fake_yolo_models
+
+    return fake_yolo_models(*request.param, tmp_path_factory.mktemp("onnx"))
 
 
 # property tests draw the same examples on every run, so CI is reproducible

@@ -15,7 +15,7 @@ from schemas import sensors as ss
 
 from pipeline.cli import main
 from stages.detect.datasets import load_dataset
-from test_detect_color import canopy
+from tests.worlds.detect import canopy
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_EVAL = ROOT.parent / "shared" / "data" / "apple_images_applebbch81"

@@ -1,10 +1,6 @@
 """The ONNX backend is exact: a tiny exported model's known boxes come back within 1 px after letterbox + NMS.
 
-The test model emits YOLO-shaped output (v5: (1, N, 5 + nc) with objectness; v8/v9: (1, 4 + nc, N)):
-fixed boxes in letterboxed network pixels, computed here by hand from the letterbox arithmetic, and
-class scores read from the network input at each box centre. The frame has a pure red patch at every
-true box centre, so a score survives only if the detector letterboxes, swaps BGR -> RGB and scales to
-[0, 1] exactly as YOLO does; a wrong offset, gain or channel order reads black (0) or grey (0.45).
+The model and its frame are tests/worlds/onnx.py (the ``onnx_world`` fixture, one per frame size).
 """
 
 from __future__ import annotations
@@ -22,84 +18,7 @@ from stages.detect.config import DetectConfig, OnnxConfig
 torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
-NC = 3
-APPLE = 1
-"""the apple class of the test model is 1 of 3, so decoding must pick the configured column"""
-
-# (x1, y1, x2, y2) in frame pixels, class-score scale, best class
-TRUE = [((100, 100, 180, 170), 0.9), ((400, 250, 500, 370), 0.8), ((700, 380, 800, 480), 0.7),
-        ((730, 400, 830, 500), 0.6)]
-"""kept: the fourth overlaps the third by 70*80 / (2*100*100 - 70*80) = 0.389 <= 0.45, so NMS keeps it"""
-DROPPED = [((104, 100, 184, 170), 0.85, APPLE),   # duplicate of box 0: IoU 76*70/(2*80*70 - 76*70) = 0.905
-           ((300, 200, 360, 260), 0.40, APPLE),   # below conf 0.55
-           ((800, 100, 860, 160), 0.95, 2)]       # best class is not the apple class
-
-
-def _centre_px(box, gain, left, top):
-    """Letterboxed network pixel (row, col) holding the box centre: x' = x * gain + left."""
-    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-    return int(cy * gain + top), int(cx * gain + left)
-
-
-class FakeYolo(torch.nn.Module):
-    """Fixed letterboxed boxes; class scores = scale * R channel of the input at the box centre."""
-
-    def __init__(self, xywh, scale, flat_index, layout):
-        super().__init__()
-        self.register_buffer("xywh", torch.tensor(xywh, dtype=torch.float32))
-        self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
-        self.register_buffer("index", torch.tensor(flat_index, dtype=torch.int64))
-        self.layout = layout
-
-    def forward(self, x):
-        red = torch.index_select(x[:, 0].reshape(-1), 0, self.index)
-        cls = self.scale * red[:, None]
-        if self.layout == "v5":
-            obj = torch.ones_like(red)[:, None] * 0.5 + 0.5  # objectness 1.0, times the class probability
-            return torch.cat([self.xywh, obj, cls], 1)[None]
-        return torch.cat([self.xywh, cls], 1).T[None]
-
-
-def _world(width, height, size=640):
-    gain = min(size / width, size / height)
-    iw, ih = round(width * gain), round(height * gain)
-    left, top = round((size - iw) / 2 - 0.1), round((size - ih) / 2 - 0.1)
-    frame = np.zeros((height, width, 3), np.uint8)
-    xywh, scale, index = [], [], []
-    anchors = [(b, s, APPLE) for b, s in TRUE] + DROPPED
-    for box, s, best in anchors:
-        x1, y1, x2, y2 = (np.array(box, float) * gain + [left, top, left, top])
-        xywh.append([(x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1])
-        row = np.zeros(NC)
-        row[best] = s
-        if best != APPLE:
-            row[APPLE] = s * 0.9
-        scale.append(row)
-        r, c = _centre_px(box, gain, left, top)
-        index.append(r * size + c)
-        cx, cy = int((box[0] + box[2]) / 2), int((box[1] + box[3]) / 2)
-        frame[cy - 8:cy + 9, cx - 8:cx + 9] = (0, 0, 255)  # BGR red
-    # padding anchors: zero boxes read from the top-left corner (padding or black): score <= 0.45
-    for k in range(40):
-        xywh.append([5.0 + k, 5.0, 4.0, 4.0])
-        scale.append(np.full(NC, 1.0))
-        index.append(k)
-    return frame, np.array(xywh), np.array(scale), np.array(index)
-
-
-@pytest.fixture(scope="module", params=[(1280, 720), (1000, 563)], ids=["1280x720", "1000x563"])
-def world(request, tmp_path_factory):
-    w, h = request.param
-    frame, xywh, scale, index = _world(w, h)
-    models = {}
-    for layout in ("v5", "v8"):
-        path = tmp_path_factory.mktemp("onnx") / f"fake_{layout}_{w}.onnx"
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
-            torch.onnx.export(FakeYolo(xywh, scale, index, layout), (torch.zeros(1, 3, 640, 640),), str(path),
-                              dynamo=False, input_names=["images"], output_names=["output0"], opset_version=17)
-        models[layout] = path
-    return frame, models
+from tests.worlds.onnx import APPLE, NC, TRUE  # noqa: E402  (after the import skips: the world needs torch)
 
 
 def _config(path, runtime, version, **kw):
@@ -109,10 +28,10 @@ def _config(path, runtime, version, **kw):
 
 @pytest.mark.parametrize("runtime", ["opencv", "onnxruntime"])
 @pytest.mark.parametrize("layout,version", [("v5", "v5"), ("v8", "v8"), ("v8", "v9"), ("v5", "auto"), ("v8", "auto")])
-def test_known_boxes_come_back_within_one_pixel(world, runtime, layout, version):
+def test_known_boxes_come_back_within_one_pixel(onnx_world, runtime, layout, version):
     if runtime == "onnxruntime":
         pytest.importorskip("onnxruntime")
-    frame, models = world
+    frame, models = onnx_world
     d = make_detector(_config(models[layout], runtime, version)).detect(frame)
     want = np.array([b for b, _ in TRUE], float)
     assert len(d) == len(TRUE), f"kept {d.boxes.round(1).tolist()}"
@@ -121,22 +40,22 @@ def test_known_boxes_come_back_within_one_pixel(world, runtime, layout, version)
     np.testing.assert_allclose(d.boxes, want, atol=1.0)
 
 
-def test_detection_cap_keeps_the_best(world):
-    frame, models = world
+def test_detection_cap_keeps_the_best(onnx_world):
+    frame, models = onnx_world
     d = make_detector(_config(models["v8"], "opencv", "v8", max_detections=2)).detect(frame)
     np.testing.assert_allclose(d.boxes, np.array([b for b, _ in TRUE[:2]], float), atol=1.0)
 
 
-def test_nms_threshold_is_the_configured_one(world):
-    frame, models = world
+def test_nms_threshold_is_the_configured_one(onnx_world):
+    frame, models = onnx_world
     # at IoU 0.3 the fourth box (IoU 0.389 with the third, lower score) is suppressed too
     d = make_detector(_config(models["v8"], "opencv", "v8", nms_iou=0.3)).detect(frame)
     assert len(d) == 3
     assert iou_matrix(d.boxes, np.array([TRUE[3][0]], float)).max() < 0.5
 
 
-def test_config_errors_name_the_field(world, tmp_path):
-    _, models = world
+def test_config_errors_name_the_field(onnx_world, tmp_path):
+    _, models = onnx_world
     with pytest.raises(ConfigError, match="model_path"):
         make_detector(DetectConfig(backend="onnx"))
     with pytest.raises(InputNotFoundError, match="missing.onnx"):
@@ -150,7 +69,7 @@ def test_config_errors_name_the_field(world, tmp_path):
         make_detector(wrong_nc).detect(frame)
 
 
-def test_eval_detect_with_an_onnx_model(world, tmp_path, capsys):
+def test_eval_detect_with_an_onnx_model(onnx_world, tmp_path, capsys):
     """``orchard eval-detect --model``: the fake model's boxes score P = R = AP = 1 against YOLO labels."""
     import json
 
@@ -158,7 +77,7 @@ def test_eval_detect_with_an_onnx_model(world, tmp_path, capsys):
 
     from pipeline.cli import main
 
-    frame, models = world
+    frame, models = onnx_world
     h, w = frame.shape[:2]
     (tmp_path / "images").mkdir()
     (tmp_path / "labels").mkdir()

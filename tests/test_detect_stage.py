@@ -18,7 +18,7 @@ from schemas.table import TableRef
 from stages.detect import detect, detect_partition
 from stages.detect.boxes import iou_matrix
 from stages.detect.config import ColorConfig, DetectConfig, OnnxConfig
-from test_detect_color import canopy, truth
+from tests.worlds.detect import canopy, truth
 
 H, W = 240, 320
 D = 40.0

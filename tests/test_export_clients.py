@@ -20,7 +20,7 @@ import pytest
 
 from stages.export import ExportConfig, export
 from stages.yieldmap import YieldConfig, yield_map
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 pytestmark = pytest.mark.clients
 SYSTEM_PYTHON = "/usr/bin/python3"

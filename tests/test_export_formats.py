@@ -14,7 +14,7 @@ from stages.export import ExportConfig, export
 from stages.export.kml import KML_NS
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.geo import RunFrames
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import pytest
 from schemas.errors import InputDataError
 from stages.ingest import ingest
 from stages.ingest.config import BagSource, FolderSource, IngestConfig, TopicMap
-from tests.bagmaker import T0, TOPICS, BagSpec, write_bag
+from tests.worlds.bags import T0, TOPICS, BagSpec, write_bag
 
 
 def collect(chunks) -> tuple[dict[str, pa.Table], dict]:

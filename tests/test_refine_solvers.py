@@ -12,8 +12,8 @@ from stages.refine.covariance import landmark_covariances
 from stages.refine.graph import landmark_key, paper_graph
 from stages.refine.solvers import SOLVERS, get_solver
 from stages.refine.state import extract
-from test_refine_world import perturb, true_problem
-from test_triangulate_world import row_world
+from tests.worlds.refine import perturb, true_problem
+from tests.worlds.triangulate import row_world
 
 
 @pytest.fixture(scope="module")

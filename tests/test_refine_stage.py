@@ -15,36 +15,31 @@ from schemas import landmarks as ls
 from schemas.types import matrix_to_quat
 from stages.refine import RefineConfig, refine
 from stages.triangulate import TriangulateConfig, triangulate
-from test_refine_world import perturbed_world
-from test_triangulate_world import frame_poses_table
+from tests.worlds.triangulate import frame_poses_table
 
 CFG = RefineConfig()
 
 
 @pytest.fixture(scope="module")
-def world():
-    return perturbed_world()
-
-
-@pytest.fixture(scope="module")
-def refined(world):
-    return refine(world.frame_poses, world.camera, world.landmarks_init, world.observations, None, config=CFG)
+def refined(refine_world):
+    w = refine_world
+    return refine(w.frame_poses, w.camera, w.landmarks_init, w.observations, None, config=CFG)
 
 
 def _xyz(t: pa.Table) -> np.ndarray:
     return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
 
 
-def test_outputs_match_their_schemas(world, refined):
+def test_outputs_match_their_schemas(refine_world, refined):
     poses = ls.POSES_REFINED.validate(refined["poses_refined"])
     lms = ls.LANDMARKS_REFINED.validate(refined["landmarks_refined"])
-    assert poses.num_rows == len(world.C)
-    n_acc = world.landmarks_init.column("status").to_pylist().count("accepted")
+    assert poses.num_rows == len(refine_world.C)
+    n_acc = refine_world.landmarks_init.column("status").to_pylist().count("accepted")
     assert lms.num_rows == n_acc
     json.dumps(refined["refine_report"])  # JSON-able
 
 
-def test_refinement_reduces_reprojection_landmark_and_relative_pose_error(world, refined):
+def test_refinement_reduces_reprojection_landmark_and_relative_pose_error(refine_world, refined):
     rep = refined["refine_report"]
     assert rep["converged"]
     rp = rep["diagnostics"]["reprojection_px"]
@@ -52,34 +47,36 @@ def test_refinement_reduces_reprojection_landmark_and_relative_pose_error(world,
     # 1 px observation noise: refined reprojection errors are noise-sized
     assert rp["after"]["median"] < 2.0
     lm = refined["landmarks_refined"]
-    init = world.landmarks_init.filter(pa.compute.equal(world.landmarks_init.column("status"), "accepted"))
+    lmi = refine_world.landmarks_init
+    init = lmi.filter(pa.compute.equal(lmi.column("status"), "accepted"))
     tid = lm.column("track_id").to_numpy()
     assert np.array_equal(tid, init.column("track_id").to_numpy())
-    e0 = np.linalg.norm(_xyz(init) - world.X[tid], axis=1)
-    e1 = np.linalg.norm(_xyz(lm) - world.X[tid], axis=1)
+    e0 = np.linalg.norm(_xyz(init) - refine_world.X[tid], axis=1)
+    e1 = np.linalg.norm(_xyz(lm) - refine_world.X[tid], axis=1)
     assert np.median(e1) < 0.7 * np.median(e0)
     assert np.median(lm.column("reproj_after_px").to_numpy()) < np.median(lm.column("reproj_before_px").to_numpy())
     # the fusion jitter is what the paper's graph removes: frame-to-frame motion errors shrink. (The slow
     # drift stays: landmark priors at DLT points triangulated from the fused poses, 5 cm, hold the map
     # to it against 0.5 m ENU priors; see the next test and bench/refine.py --demo.)
     C = _xyz(refined["poses_refined"])
-    rpe = lambda P: np.sqrt(np.mean(np.sum((np.diff(P, axis=0) - np.diff(world.C, axis=0)) ** 2, 1)))
-    assert rpe(C) < 0.8 * rpe(world.C_fused)
+    rpe = lambda P: np.sqrt(np.mean(np.sum((np.diff(P, axis=0) - np.diff(refine_world.C, axis=0)) ** 2, 1)))
+    assert rpe(C) < 0.8 * rpe(refine_world.C_fused)
 
 
-def test_enu_priors_weighted_by_their_noise_remove_the_drift(world):
+def test_enu_priors_weighted_by_their_noise_remove_the_drift(refine_world):
     # the world's priors are the true centres + 2 cm noise: with that sigma they dominate the fused drift
     cfg = RefineConfig(enu_translation_sigma_m=0.02)
-    out = refine(world.frame_poses, world.camera, world.landmarks_init, world.observations, None, config=cfg)
-    before = np.linalg.norm(world.C_fused - world.C, axis=1)
-    after = np.linalg.norm(_xyz(out["poses_refined"]) - world.C, axis=1)
+    out = refine(refine_world.frame_poses, refine_world.camera, refine_world.landmarks_init, refine_world.observations,
+                 None, config=cfg)
+    before = np.linalg.norm(refine_world.C_fused - refine_world.C, axis=1)
+    after = np.linalg.norm(_xyz(out["poses_refined"]) - refine_world.C, axis=1)
     assert np.sqrt(np.mean(after ** 2)) < 0.4 * np.sqrt(np.mean(before ** 2))
 
 
-def test_pose_corrections_and_between_residuals(world, refined):
+def test_pose_corrections_and_between_residuals(refine_world, refined):
     poses = refined["poses_refined"]
     dt = poses.column("dt_m").to_numpy()
-    np.testing.assert_allclose(dt, np.linalg.norm(_xyz(poses) - world.C_fused, axis=1), atol=1e-9)
+    np.testing.assert_allclose(dt, np.linalg.norm(_xyz(poses) - refine_world.C_fused, axis=1), atol=1e-9)
     d = refined["refine_report"]["diagnostics"]
     assert d["pose_correction"]["dt_m"]["max"] == pytest.approx(dt.max())
     assert d["between_residuals"]["before"]["translation_m"]["max"] < 1e-9  # measured on the fused poses
@@ -96,15 +93,15 @@ def test_marginal_covariances_are_valid(refined):
     assert (ev > 0).all() and (ev.max(1) < CFG.landmark_prior_sigma_m ** 2).all()
 
 
-def test_nan_poses_are_left_out_and_reported(world):
-    C, R = world.C_fused.copy(), world.R_fused.copy()
+def test_nan_poses_are_left_out_and_reported(refine_world):
+    C, R = refine_world.C_fused.copy(), refine_world.R_fused.copy()
     C[10:13] = np.nan
     R[40] = np.nan
-    prior = world.C.copy()
+    prior = refine_world.C.copy()
     prior[50:55] = np.nan  # frames without a GNSS prior keep their pose and between factors
     fp = frame_poses_table(R, C, prior)
-    tri = triangulate(world.tracks, fp, world.camera, config=TriangulateConfig())
-    out = refine(fp, world.camera, tri["landmarks_init"], tri["observations"], None, config=CFG)
+    tri = triangulate(refine_world.tracks, fp, refine_world.camera, config=TriangulateConfig())
+    out = refine(fp, refine_world.camera, tri["landmarks_init"], tri["observations"], None, config=CFG)
     rep = out["refine_report"]
     assert rep["dropped"]["frames_non_finite_pose"] == 4
     assert rep["dropped"]["frames_non_finite_pose_ids"] == [10, 11, 12, 40]
@@ -114,35 +111,38 @@ def test_nan_poses_are_left_out_and_reported(world):
     assert np.isfinite(_xyz(out["poses_refined"])).all()
 
 
-def test_every_track_rejected_still_refines_the_poses(world):
-    tri = triangulate(world.tracks, world.frame_poses, world.camera, config=TriangulateConfig(min_observations=10_000))
-    out = refine(world.frame_poses, world.camera, tri["landmarks_init"], tri["observations"], None, config=CFG)
+def test_every_track_rejected_still_refines_the_poses(refine_world):
+    tri = triangulate(refine_world.tracks, refine_world.frame_poses, refine_world.camera,
+                      config=TriangulateConfig(min_observations=10_000))
+    out = refine(refine_world.frame_poses, refine_world.camera, tri["landmarks_init"], tri["observations"], None,
+                 config=CFG)
     assert out["landmarks_refined"].num_rows == 0
-    assert out["poses_refined"].num_rows == len(world.C)
+    assert out["poses_refined"].num_rows == len(refine_world.C)
     rep = out["refine_report"]
     assert rep["status"] == "refined" and rep["problem"]["landmarks"] == 0
     assert rep["diagnostics"]["reprojection_px"]["after"]["count"] == 0
 
 
-def test_no_finite_pose_ends_with_a_report(world):
-    C = np.full_like(world.C_fused, np.nan)
-    fp = frame_poses_table(world.R_fused, C)
-    out = refine(fp, world.camera, world.landmarks_init, world.observations, None, config=CFG)
+def test_no_finite_pose_ends_with_a_report(refine_world):
+    C = np.full_like(refine_world.C_fused, np.nan)
+    fp = frame_poses_table(refine_world.R_fused, C)
+    out = refine(fp, refine_world.camera, refine_world.landmarks_init, refine_world.observations, None, config=CFG)
     assert out["poses_refined"].num_rows == 0 and out["landmarks_refined"].num_rows == 0
     assert out["refine_report"]["status"].startswith("nothing to refine")
-    assert out["refine_report"]["dropped"]["observations_frame_without_pose"] == world.observations.num_rows
+    assert out["refine_report"]["dropped"]["observations_frame_without_pose"] == refine_world.observations.num_rows
 
 
-def test_frames_without_observations_keep_their_between_factors(world):
-    obs = world.observations
+def test_frames_without_observations_keep_their_between_factors(refine_world):
+    obs = refine_world.observations
     fid = obs.column("frame_id").to_numpy()
     gap = (fid >= 30) & (fid < 45)
-    out = refine(world.frame_poses, world.camera, world.landmarks_init, obs.filter(pa.array(~gap)), None, config=CFG)
+    out = refine(refine_world.frame_poses, refine_world.camera, refine_world.landmarks_init, obs.filter(pa.array(~gap)),
+                 None, config=CFG)
     poses = out["poses_refined"]
-    assert poses.num_rows == len(world.C)
+    assert poses.num_rows == len(refine_world.C)
     # the unobserved stretch moves with its neighbours: consecutive corrections differ by at most a few
     # between-factor sigmas
-    dxyz = np.diff(_xyz(poses) - world.C_fused, axis=0)
+    dxyz = np.diff(_xyz(poses) - refine_world.C_fused, axis=0)
     assert np.linalg.norm(dxyz, axis=1)[29:45].max() < 5 * CFG.between_translation_sigma_m
 
 
@@ -170,51 +170,53 @@ def _write_truth(folder, world):
     return origin
 
 
-def test_evaluation_against_truth(world, tmp_path):
-    _write_truth(tmp_path, world)
+def test_evaluation_against_truth(refine_world, tmp_path):
+    _write_truth(tmp_path, refine_world)
     cfg = RefineConfig(enu_translation_sigma_m=0.02)  # priors weighted by their noise: poses improve (see above)
-    out = refine(world.frame_poses, world.camera, world.landmarks_init, world.observations, tmp_path, config=cfg)
+    out = refine(refine_world.frame_poses, refine_world.camera, refine_world.landmarks_init, refine_world.observations,
+                 tmp_path, config=cfg)
     ev = out["refine_report"]["evaluation"]
-    assert "skipped" not in ev and ev["frames_compared"] == len(world.C)
+    assert "skipped" not in ev and ev["frames_compared"] == len(refine_world.C)
     ape = ev["poses"]
     assert ape["refined"]["translation_m"]["rmse"] < ape["fused"]["translation_m"]["rmse"]
     # evo's APE is the plain centre distance and rotation angle here (same frame, no alignment)
-    fused = np.linalg.norm(world.C_fused - world.C, axis=1)
+    fused = np.linalg.norm(refine_world.C_fused - refine_world.C, axis=1)
     assert ape["fused"]["translation_m"]["rmse"] == pytest.approx(np.sqrt(np.mean(fused ** 2)), rel=1e-9)
-    ang = np.degrees(np.arccos(np.clip((np.einsum("nji,nji->n", world.R_fused, world.R) - 1) / 2, -1, 1)))
+    ang = np.degrees(np.arccos(np.clip((np.einsum("nji,nji->n", refine_world.R_fused, refine_world.R) - 1) / 2, -1, 1)))
     assert ape["fused"]["rotation_deg"]["rmse"] == pytest.approx(np.sqrt(np.mean(ang ** 2)), rel=1e-6)
     lm = ev["landmarks"]
     # the DLT points, triangulated through the drifting fused poses, are partly beyond the 25 cm match radius
     assert lm["initial"]["matched"] <= lm["refined"]["matched"] == out["landmarks_refined"].num_rows
-    e = np.linalg.norm(_xyz(out["landmarks_refined"]) - world.X[out["landmarks_refined"].column("track_id").to_numpy()],
-                       axis=1)
+    lmr = out["landmarks_refined"]
+    e = np.linalg.norm(_xyz(lmr) - refine_world.X[lmr.column("track_id").to_numpy()], axis=1)
     assert lm["refined"]["error_m"]["median"] == pytest.approx(np.median(e))
-    n_seen = int((np.bincount(world.tracks.column("track_id").to_numpy()) >= CFG.truth_min_frames).sum())
+    n_seen = int((np.bincount(refine_world.tracks.column("track_id").to_numpy()) >= CFG.truth_min_frames).sum())
     assert ev["count"]["true_apples_seen"] == n_seen and ev["count"]["landmarks"] == out["landmarks_refined"].num_rows
 
 
-def test_evaluation_moves_the_truth_into_the_run_frame(world, tmp_path):
+def test_evaluation_moves_the_truth_into_the_run_frame(refine_world, tmp_path):
     import pymap3d
 
-    origin = _write_truth(tmp_path, world)
+    origin = _write_truth(tmp_path, refine_world)
     # a run whose ENU origin lies 30 m east and 12 m north of the scene origin: its coordinates are shifted
     lat, lon, h = pymap3d.enu2geodetic(30.0, 12.0, 0.0, origin["latitude_deg"], origin["longitude_deg"],
                                        origin["altitude_m"])
     run_origin = {"latitude_deg": float(lat), "longitude_deg": float(lon), "altitude_m": float(h)}
     shift = np.array([30.0, 12.0, 0.0])
-    fp = frame_poses_table(world.R_fused, world.C_fused - shift, frame_poses_prior(world) - shift)
-    lmi = world.landmarks_init
+    fp = frame_poses_table(refine_world.R_fused, refine_world.C_fused - shift, frame_poses_prior(refine_world) - shift)
+    lmi = refine_world.landmarks_init
     for c, k in (("x_m", 0), ("y_m", 1), ("z_m", 2)):
         lmi = lmi.set_column(lmi.schema.get_field_index(c), lmi.schema.field(c),
                              pa.array(lmi.column(c).to_numpy() - shift[k]))
-    out = refine(fp, world.camera, lmi, world.observations, tmp_path, config=CFG, georef={"origin": run_origin})
+    out = refine(fp, refine_world.camera, lmi, refine_world.observations, tmp_path, config=CFG,
+                 georef={"origin": run_origin})
     ev = out["refine_report"]["evaluation"]
     assert "skipped" not in ev
     # over 30 m the ENU frames differ by the earth's curvature only: sub-millimetre
     assert ev["poses"]["fused"]["translation_m"]["rmse"] == pytest.approx(
-        np.sqrt(np.mean(np.sum((world.C_fused - world.C) ** 2, 1))), abs=1e-3)
+        np.sqrt(np.mean(np.sum((refine_world.C_fused - refine_world.C) ** 2, 1))), abs=1e-3)
     # without the georef origin the 32 m offset is detected and the evaluation skipped, not garbage
-    out2 = refine(fp, world.camera, lmi, world.observations, tmp_path, config=CFG)
+    out2 = refine(fp, refine_world.camera, lmi, refine_world.observations, tmp_path, config=CFG)
     assert "skipped" in out2["refine_report"]["evaluation"]
 
 

@@ -14,7 +14,7 @@ from stages.report import ReportConfig, report
 from stages.report.residuals import reprojection
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
-from test_yield_world import make_world, write_truth
+from tests.worlds.yieldmap import make_world, write_truth
 
 
 class _Collect(html.parser.HTMLParser):

@@ -12,7 +12,7 @@ import types
 import numpy as np
 import pytest
 import torch
-from test_track_world import camera_table, detections_table, frame_poses_table, frames_ref, make_world
+from tests.worlds.track import camera_table, detections_table, frame_poses_table, frames_ref, make_world
 
 from schemas.errors import ConfigError
 from stages.track import TrackConfig, track

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_track_world import (camera_table, detections_table, frame_poses_table, frames_ref, identity_report,
+from tests.worlds.track import (camera_table, detections_table, frame_poses_table, frames_ref, identity_report,
                               make_world)
 
 from stages.track import TrackConfig, track

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from test_track_world import (camera_table, detections_table, frame_poses_table, frames_ref, identity_report,
+from tests.worlds.track import (camera_table, detections_table, frame_poses_table, frames_ref, identity_report,
                               make_world)
 
 from schemas import georef as gs

@@ -7,7 +7,7 @@ import pyarrow as pa
 
 from stages.triangulate import TriangulateConfig, triangulate
 from stages.triangulate.dedup import find_clusters
-from test_triangulate_world import camera_table, frame_poses_table, project, straight_poses, tracks_table
+from tests.worlds.triangulate import camera_table, frame_poses_table, project, straight_poses, tracks_table
 
 CFG = TriangulateConfig()
 RADIUS = CFG.dedup_fraction * CFG.fruit_diameter_m

@@ -12,7 +12,7 @@ from stages.triangulate import TriangulateConfig, triangulate
 from stages.triangulate.dlt import dlt, normalise
 from stages.triangulate.sampling import view_pairs
 from stages.triangulate.views import spread_views
-from test_triangulate_world import K, frame_poses_table, project, row_world
+from tests.worlds.triangulate import K, frame_poses_table, project, row_world
 
 
 def _positions(lm) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 from schemas import landmarks as ls
 from stages.triangulate import TriangulateConfig, triangulate
 from stages.triangulate.gates import Reject
-from test_triangulate_world import (K, R_NORTH, camera_table, frame_poses_table, project, row_world,
+from tests.worlds.triangulate import (K, R_NORTH, camera_table, frame_poses_table, project, row_world,
                                     straight_poses, tracks_table)
 
 CFG = TriangulateConfig()

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 
 from stages.triangulate import TriangulateConfig, triangulate
-from test_triangulate_world import K, row_world, tracks_table
+from tests.worlds.triangulate import K, row_world, tracks_table
 
 NOISE_PX = 1.0
 OUTLIER_SHARE = 0.2

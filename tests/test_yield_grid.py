@@ -13,7 +13,7 @@ from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import GridConfig, UncertaintyConfig
 from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.grid import build_grid, cell_ids
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 WORLD = make_world(rows=2, trees_per_row=4, seed=11, box_sigma_px=1.0, position_sigma_m=0.01)
 

@@ -9,7 +9,7 @@ from schemas.errors import InputDataError
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
 from stages.yieldmap.harvest import calibrate, table_a1
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 
 def test_table_a1_reproduces_the_papers_arithmetic():

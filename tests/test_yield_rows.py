@@ -13,7 +13,7 @@ from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import RowsConfig
 from stages.yieldmap.geo import RunFrames
 from stages.yieldmap.rows import infer_rows
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 
 def _xy(w):

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from schemas.types import Intrinsics
 from stages.yieldmap.size import apple_radius, box_sigma, masked_median, reference_density, sphere_volume
 from stages.yieldmap.views import size_views
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 
 def _views(w, **kw):

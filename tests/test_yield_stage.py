@@ -14,7 +14,7 @@ from schemas.yieldmap import APPLES, GRID, ROWS, TREES
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import SizeConfig
 from stages.yieldmap.size import reference_density
-from test_yield_world import make_world, write_truth
+from tests.worlds.yieldmap import make_world, write_truth
 
 
 def _args(w, landmarks=None, observations=None):

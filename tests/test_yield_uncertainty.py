@@ -10,7 +10,7 @@ from stages.yieldmap.config import SizeConfig, UncertaintyConfig
 from stages.yieldmap.size import apple_radius, reference_density, sphere_volume
 from stages.yieldmap.uncertainty import covariance_factors, draw_volumes, group_intervals
 from stages.yieldmap.views import SizeViews
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 FX = FY = 800.0
 

@@ -1,4 +1,4 @@
-"""Writes small ROS 1 / ROS 2 bags with known content for ingest tests (rosbags writers)."""
+"""Small ROS 1 / ROS 2 bags with known content for the ingest tests (written with the rosbags writers)."""
 
 from __future__ import annotations
 
