@@ -1,12 +1,18 @@
-"""Bad input gets one clear line and exit code 1, and nothing already written is damaged."""
+"""Bad input gets one clear line and exit code 1, and nothing already written is damaged.
+
+One table of cases: what is broken (a function that breaks it in the project and returns the CLI
+arguments to run) -> the fragments the one error line must contain.
+"""
 
 from __future__ import annotations
 
-import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
-from tests.conftest import HUSKY_RUN
+from tests.conftest import HUSKY_RUN, Project
 
 
 def one_line_error(rc: int, err: str) -> str:
@@ -18,110 +24,38 @@ def one_line_error(rc: int, err: str) -> str:
     return lines[0]
 
 
-@pytest.fixture
-def good_run(husky_project):
-    """A completed run whose artifacts every bad-input case must leave byte-identical."""
-    assert husky_project.cli("run", "husky")[0] == 0
-    return husky_project, husky_project.snapshot("husky")
+def _husky(p: Project, bag: str = "test1.bag", old: str = "", new: str = "", extra: str = "") -> list[str]:
+    """Rewrite run ``husky`` reading ``bag`` with ``old`` replaced by ``new`` and ``extra`` appended."""
+    p.write_run("husky", HUSKY_RUN.format(bag=bag).replace(old, new) + extra)
+    return ["run", "husky"]
 
 
-def test_missing_bag_path(good_run):
-    p, snap = good_run
-    p.write_run("husky", HUSKY_RUN.format(bag="nowhere/test1.bag"))
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "data/raw/husky/nowhere/test1.bag" in line and "bag not found" in line
-    assert p.snapshot("husky") == snap
-
-
-def test_truncated_bag(good_run):
-    p, snap = good_run
+def _cut_bag(p: Project) -> list[str]:
     src = p.root / "data" / "raw" / "husky" / "test1.bag"
-    cut = src.with_name("cut.bag")
-    cut.write_bytes(src.read_bytes()[:700_000])
-    p.write_run("husky", HUSKY_RUN.format(bag="cut.bag"))
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "cut.bag" in line and ("damaged" in line or "truncated" in line or "corrupt" in line)
-    assert p.snapshot("husky") == snap
+    src.with_name("cut.bag").write_bytes(src.read_bytes()[:700_000])
+    return _husky(p, bag="cut.bag")
 
 
-def test_truncated_bag_cut_inside_a_chunk(good_run):
-    """A bag cut mid-way through its data but with its end (index) intact still fails cleanly."""
-    p, snap = good_run
+def _holed_bag(p: Project) -> list[str]:
+    """A bag cut mid-way through its data but with its end (index) intact."""
     src = p.root / "data" / "raw" / "husky" / "test1.bag"
     data = bytearray(src.read_bytes())
     # zero a stretch of chunk data in the middle: the index is fine, the records are not
     mid = len(data) // 2
     data[mid:mid + 200_000] = bytes(200_000)
-    bad = src.with_name("holed.bag")
-    bad.write_bytes(bytes(data))
-    p.write_run("husky", HUSKY_RUN.format(bag="holed.bag"))
-    rc, _, err = p.cli("run", "husky")
-    line = one_line_error(rc, err)
-    assert "holed.bag" in line
-    assert p.snapshot("husky") == snap
+    src.with_name("holed.bag").write_bytes(bytes(data))
+    return _husky(p, bag="holed.bag")
 
 
-def test_topic_absent_from_bag(good_run):
-    p, snap = good_run
-    p.write_run("husky", HUSKY_RUN.format(bag="test1.bag").replace("imu: /imu/data", "imu: /imu/missing"))
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "'/imu/missing'" in line and "ingest.source.topics.imu" in line and "/imu/data" in line
-    assert p.snapshot("husky") == snap
-
-
-def test_topic_of_wrong_type(good_run):
-    p, snap = good_run
-    p.write_run("husky", HUSKY_RUN.format(bag="test1.bag").replace("gnss: /fix", "gnss: /imu/data"))
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "sensor_msgs/msg/Imu" in line and "NavSatFix" in line
-    assert p.snapshot("husky") == snap
-
-
-@pytest.mark.parametrize("name", ["../x", "a/b", "", "x y", "..", "run;rm"])
-def test_invalid_run_name(project, name):
-    line = one_line_error(*project.cli("run", name)[::2])
-    assert "invalid run name" in line
-    assert not (project.root / "data").exists()
-
-
-def test_unknown_config_key(good_run):
-    p, snap = good_run
-    p.write_run("husky", HUSKY_RUN.format(bag="test1.bag") + "  min_displacment_m: 2.0\n")
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "data/runs/husky.yaml" in line and "georef.min_displacment_m" in line and "unknown key" in line
-    assert p.snapshot("husky") == snap
-
-
-def test_bad_config_value_names_key_and_value(good_run):
-    p, snap = good_run
-    p.write_run("husky", HUSKY_RUN.format(bag="test1.bag").replace("rotation: yaw", "rotation: sideways"))
-    line = one_line_error(*p.cli("run", "husky")[::2])
-    assert "georef.rotation" in line and "'sideways'" in line
-    assert p.snapshot("husky") == snap
-
-
-def test_missing_run_config(project):
-    line = one_line_error(*project.cli("run", "nosuchrun")[::2])
-    assert "data/runs/nosuchrun.yaml" in line
-
-
-def test_upstream_missing_names_the_command(husky_project):
-    p = husky_project
-    line = one_line_error(*p.cli("run", "husky", "--only", "georef")[::2])
-    assert "ingest.gnss" in line and "orchard run husky --until ingest" in line
-
-
-def test_bag_without_gnss_fix_is_a_clear_error(husky_project, tmp_path):
-    """A bag whose fixes all have status -1 (no fix) stops georef with a message, keeping ingest."""
+def _nofix_bag(p: Project) -> list[str]:
+    """A bag whose 20 fixes all have status -1 (no fix), as run ``nofix``."""
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
     NavSatFix, NavSatStatus = ts.types["sensor_msgs/msg/NavSatFix"], ts.types["sensor_msgs/msg/NavSatStatus"]
     Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
-    import numpy as np
-
-    bag = husky_project.root / "data" / "raw" / "nofix" / "nofix.bag"
+    bag = p.root / "data" / "raw" / "nofix" / "nofix.bag"
     bag.parent.mkdir(parents=True)
     with Writer(bag) as w:
         c = w.add_connection("/fix", NavSatFix.__msgtype__, typestore=ts)
@@ -130,9 +64,69 @@ def test_bag_without_gnss_fix_is_a_clear_error(husky_project, tmp_path):
             msg = NavSatFix(Header(i, Time(t // 10**9, t % 10**9), "gps"),
                             NavSatStatus(-1, 1), 10.0, 20.0, 5.0, np.zeros(9), 0)
             w.write(c, t, ts.serialize_ros1(msg, NavSatFix.__msgtype__))
-    husky_project.write_run("nofix", "ingest:\n  source:\n    kind: bag\n    paths: [nofix.bag]\n"
-                                     "    topics: {gnss: /fix}\n")
-    line = one_line_error(*husky_project.cli("run", "nofix")[::2])
-    assert "stage georef" in line and "no valid GNSS fix among 20 fixes" in line
-    assert (husky_project.stage_dir("nofix", "ingest") / "manifest.json").is_file()
-    shutil.rmtree(bag.parent)
+    p.write_run("nofix", "ingest:\n  source:\n    kind: bag\n    paths: [nofix.bag]\n    topics: {gnss: /fix}\n")
+    return ["run", "nofix"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """``breaks`` breaks the project and returns the CLI arguments; every entry of ``fragments`` must be in the
+    error line (an inner tuple: one of its entries). ``after_good_run``: the husky run completes first and
+    its artifacts must stay byte-identical; ``needs_bag``: the project holds the real Husky bag (skipped
+    when absent); ``then``: what else must hold afterwards."""
+
+    id: str
+    breaks: Callable[[Project], list[str]]
+    fragments: tuple
+    after_good_run: bool = True
+    needs_bag: bool = True
+    then: Callable[[Project], bool] | None = None
+
+
+def _no_data_written(p: Project) -> bool:
+    return not (p.root / "data").exists()
+
+
+def _ingest_kept(p: Project) -> bool:
+    return (p.stage_dir("nofix", "ingest") / "manifest.json").is_file()
+
+
+CASES = [
+    Case("missing-bag-path", lambda p: _husky(p, bag="nowhere/test1.bag"),
+         ("data/raw/husky/nowhere/test1.bag", "bag not found")),
+    Case("truncated-bag", _cut_bag, ("cut.bag", ("damaged", "truncated", "corrupt"))),
+    Case("bag-cut-inside-a-chunk", _holed_bag, ("holed.bag",)),
+    Case("topic-absent-from-bag", lambda p: _husky(p, old="imu: /imu/data", new="imu: /imu/missing"),
+         ("'/imu/missing'", "ingest.source.topics.imu", "/imu/data")),
+    Case("topic-of-wrong-type", lambda p: _husky(p, old="gnss: /fix", new="gnss: /imu/data"),
+         ("sensor_msgs/msg/Imu", "NavSatFix")),
+    Case("unknown-config-key", lambda p: _husky(p, extra="  min_displacment_m: 2.0\n"),
+         ("data/runs/husky.yaml", "georef.min_displacment_m", "unknown key")),
+    Case("bad-config-value", lambda p: _husky(p, old="rotation: yaw", new="rotation: sideways"),
+         ("georef.rotation", "'sideways'")),
+    *(Case(f"invalid-run-name-{i}", lambda p, name=name: ["run", name], ("invalid run name",),
+           after_good_run=False, needs_bag=False, then=_no_data_written)
+      for i, name in enumerate(["../x", "a/b", "", "x y", "..", "run;rm"])),
+    Case("missing-run-config", lambda p: ["run", "nosuchrun"], ("data/runs/nosuchrun.yaml",),
+         after_good_run=False, needs_bag=False),
+    Case("upstream-missing-names-the-command", lambda p: ["run", "husky", "--only", "georef"],
+         ("ingest.gnss", "orchard run husky --until ingest"), after_good_run=False),
+    Case("bag-without-gnss-fix", _nofix_bag, ("stage georef", "no valid GNSS fix among 20 fixes"),
+         after_good_run=False, then=_ingest_kept),
+]
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.id) for c in CASES])
+def test_bad_input_is_one_clear_line(case: Case, request):
+    p = request.getfixturevalue("husky_project" if case.needs_bag else "project")
+    if case.after_good_run:
+        assert p.cli("run", "husky")[0] == 0
+        snap = p.snapshot("husky")
+    line = one_line_error(*p.cli(*case.breaks(p))[::2])
+    for fragment in case.fragments:
+        alternatives = (fragment,) if isinstance(fragment, str) else fragment
+        assert any(a in line for a in alternatives), (fragment, line)
+    if case.after_good_run:
+        assert p.snapshot("husky") == snap
+    if case.then is not None:
+        assert case.then(p)
