@@ -82,14 +82,32 @@ georef:
 """
 
 
+def _with_husky_run(root: Path, bag: Path) -> None:
+    """Copy the Husky bag into ``root``'s raw data (so tests may corrupt it) and write run ``husky`` reading it."""
+    raw = root / "data" / "raw" / "husky"
+    raw.mkdir(parents=True)
+    shutil.copy(bag, raw / "test1.bag")
+    (root / "data" / "runs").mkdir(parents=True, exist_ok=True)
+    (root / "data" / "runs" / "husky.yaml").write_text(HUSKY_RUN.format(bag="test1.bag"))
+
+
 @pytest.fixture
 def husky_project(project, husky_bag) -> Project:
     """A project whose run ``husky`` reads the real Husky bag (copied so tests may corrupt it)."""
-    raw = project.root / "data" / "raw" / "husky"
-    raw.mkdir(parents=True)
-    shutil.copy(husky_bag, raw / "test1.bag")
-    project.write_run("husky", HUSKY_RUN.format(bag="test1.bag"))
+    _with_husky_run(project.root, husky_bag)
     return project
+
+
+@pytest.fixture(scope="module")
+def husky_run(tmp_path_factory) -> Path:
+    """The root of a project where ``orchard run husky`` has completed on the real Husky bag, once per module
+    (for tests that only read its artifacts)."""
+    from pipeline.cli import main
+
+    root = tmp_path_factory.mktemp("husky-run")
+    _with_husky_run(root, shared_file(HUSKY_BAG))
+    assert main(["run", "husky", "--root", str(root)]) == 0
+    return root
 
 
 @pytest.fixture(scope="module")
