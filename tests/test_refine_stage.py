@@ -15,9 +15,12 @@ from schemas import landmarks as ls
 from schemas.types import matrix_to_quat
 from stages.refine import RefineConfig, refine
 from stages.triangulate import TriangulateConfig, triangulate
+from tests.worlds.refine import perturbed_world
 from tests.worlds.triangulate import frame_poses_table
 
 CFG = RefineConfig()
+PIXEL_NOISE_PX = 1.0
+"""the pixel noise of the refine_world fixture (perturbed_world's default noise_px)"""
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +47,14 @@ def test_refinement_reduces_reprojection_landmark_and_relative_pose_error(refine
     assert rep["converged"]
     rp = rep["diagnostics"]["reprojection_px"]
     assert rp["after"]["median"] < rp["before"]["median"] and rp["after"]["p95"] < rp["before"]["p95"]
-    # 1 px observation noise: refined reprojection errors are noise-sized
-    assert rp["after"]["median"] < 2.0
+    # noise-sized: the 2-D norm of isotropic Gaussian pixel noise (sigma per axis) is Rayleigh, median
+    # sigma sqrt(2 ln 2) = 1.18 px (1.19 px measured at the truth), 95th percentile sigma sqrt(-2 ln 0.05) =
+    # 2.45 px. Fitting the 600 pose and point parameters to the 4764 coordinates would lower the median by
+    # sqrt(1 - 600/4764) to 1.10 px, but the graph is not least squares on the pixels alone: at the 10 px
+    # reprojection sigma the between factors (measured on the fused motion) and the priors keep it above
+    # (1.99 px measured). The bar: the typical refined residual lies within the noise's own 95 % range
+    # (before: 33 px).
+    assert rp["after"]["median"] < PIXEL_NOISE_PX * np.sqrt(-2 * np.log(0.05))
     lm = refined["landmarks_refined"]
     lmi = refine_world.landmarks_init
     init = lmi.filter(pa.compute.equal(lmi.column("status"), "accepted"))
@@ -53,13 +62,24 @@ def test_refinement_reduces_reprojection_landmark_and_relative_pose_error(refine
     assert np.array_equal(tid, init.column("track_id").to_numpy())
     e0 = np.linalg.norm(_xyz(init) - refine_world.X[tid], axis=1)
     e1 = np.linalg.norm(_xyz(lm) - refine_world.X[tid], axis=1)
-    assert np.median(e1) < 0.7 * np.median(e0)
+    # the bar is what removing the fused jitter is worth: DLT points through the same fused poses without
+    # their jitter (the same drift, seed and pixel noise; 12.7 cm against 23.6 cm with it, 10.7 cm refined)
+    drift_only = perturbed_world(jitter_m=0.0, jitter_deg=0.0).landmarks_init
+    drift_only = drift_only.filter(pa.compute.equal(drift_only.column("status"), "accepted"))
+    assert np.array_equal(drift_only.column("track_id").to_numpy(), tid)
+    e_drift = np.linalg.norm(_xyz(drift_only) - refine_world.X[tid], axis=1)
+    assert np.median(e1) < np.median(e0) and np.median(e1) < np.median(e_drift)
     assert np.median(lm.column("reproj_after_px").to_numpy()) < np.median(lm.column("reproj_before_px").to_numpy())
     # the fusion jitter is what the paper's graph removes: frame-to-frame motion errors shrink. (The slow
     # drift stays: landmark priors at DLT points triangulated from the fused poses, 5 cm, hold the map
     # to it against 0.5 m ENU priors; see the next test and bench/refine.py --demo.)
     C = _xyz(refined["poses_refined"])
     rpe = lambda P: np.sqrt(np.mean(np.sum((np.diff(P, axis=0) - np.diff(refine_world.C, axis=0)) ** 2, 1)))
+    # No closed form for the refined value: the between factors (1 cm) are measured on the fused motion, so
+    # they carry the jitter's frame-to-frame error (2 cm smoothed over 4 frames, lag-1 correlation 3/4:
+    # 2 cm sqrt(2 (1 - 3/4)) = 1.4 cm per axis, 2.4 cm in 3-D; 2.6 cm measured with the drift), and only the
+    # projections know the true motion. A solve that ignored them would keep the fused motion (ratio 1);
+    # the bar asks the images to remove a fifth of it (0.68 measured).
     assert rpe(C) < 0.8 * rpe(refine_world.C_fused)
 
 
@@ -68,9 +88,11 @@ def test_enu_priors_weighted_by_their_noise_remove_the_drift(refine_world):
     cfg = RefineConfig(enu_translation_sigma_m=0.02)
     out = refine(refine_world.frame_poses, refine_world.camera, refine_world.landmarks_init, refine_world.observations,
                  None, config=cfg)
-    before = np.linalg.norm(refine_world.C_fused - refine_world.C, axis=1)
-    after = np.linalg.norm(_xyz(out["poses_refined"]) - refine_world.C, axis=1)
-    assert np.sqrt(np.mean(after ** 2)) < 0.4 * np.sqrt(np.mean(before ** 2))
+    rms = lambda P: np.sqrt(np.mean(np.sum((P - refine_world.C) ** 2, 1)))
+    # weighed by their true noise, the priors are the drift-free information: combined with the rest the
+    # poses end no farther from the truth than the priors themselves (2 cm sqrt(3) = 3.5 cm expected, 3.7 cm
+    # this seed; 2.1 cm measured refined, 10.7 cm fused)
+    assert rms(_xyz(out["poses_refined"])) < rms(frame_poses_prior(refine_world)) < rms(refine_world.C_fused)
 
 
 def test_pose_corrections_and_between_residuals(refine_world, refined):
