@@ -145,6 +145,7 @@ def test_real_evaluation_images(capsys, tmp_path):
     assert m["tp"] > 0  # the ripening apples of the real tiles are found, not only synthetic ones
 
 
+@pytest.mark.slow  # a twin generated, ingested and evaluated through the CLI
 def test_eval_detect_on_a_twin_folder(tmp_path, capsys):
     """A folder written by ``orchard sim``: frames from its bag (through ingest), truth from its MOT file."""
     pytest.importorskip("sim.recording")

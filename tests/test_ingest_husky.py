@@ -9,6 +9,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+pytestmark = pytest.mark.slow  # the real Husky bag through ingest and georef (the CLI)
+
 # Counts of the bag as listed in ../shared/data/README.md (and by `rosbag info`).
 N_FIX, N_ODOM, N_IMU = 989, 3952, 11865
 

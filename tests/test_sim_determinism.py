@@ -11,6 +11,8 @@ import pytest
 from schemas.ground_truth import read_truth
 from sim import generate, preset, with_overrides
 
+pytestmark = pytest.mark.slow  # full bags generated three times (two seeds, one and two workers)
+
 SHORT = with_overrides(preset("tiny"), max_duration_s=3.0)
 
 

@@ -18,6 +18,8 @@ from sim import generate, preset
 from sim.mesh import icosphere
 from stages.ingest import IngestConfig, ingest
 
+pytestmark = pytest.mark.slow  # the tiny twin generated and ingested
+
 
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory):
