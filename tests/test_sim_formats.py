@@ -11,6 +11,8 @@ from schemas.ground_truth import read_scene, read_truth
 from sim import generate, preset, with_overrides
 from sim.bag import MSGTYPES, TOPICS
 
+pytestmark = pytest.mark.slow  # full bags generated in three formats and read back
+
 SHORT = with_overrides(preset("tiny"), max_duration_s=2.5)
 
 
