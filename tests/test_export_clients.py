@@ -173,6 +173,7 @@ app.exitQgis()
 '''
 
 
+@pytest.mark.slow  # headless QGIS started in its own process renders the deliverables (~10 s)
 def test_qgis_loads_the_styled_geopackage_and_renders_a_map(deliverables, tmp_path):
     _require(_has_qgis(), f"QGIS Python bindings for {SYSTEM_PYTHON} (Debian qgis + python3-qgis)")
     files, y, w = deliverables
