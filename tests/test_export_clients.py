@@ -2,7 +2,7 @@
 
 Each test skips with the reason when its client is absent, unless
 ``ORCHARD_REQUIRE_CLIENTS=1`` (CI), where absence fails. The world is the
-small synthetic orchard of ``test_yield_world``; expected counts come from the
+small synthetic orchard of ``tests.worlds.yieldmap``; expected counts come from the
 tables the exporters were given.
 """
 
