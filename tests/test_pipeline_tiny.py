@@ -9,11 +9,11 @@ import pytest
 
 from tests.conftest import ROOT, Project
 
-pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
-
 STAGES = ["sim", "ingest", "georef", "detect", "track", "triangulate", "refine", "yield", "export", "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "tracks_mot.txt",
                 "report.html"]
+
+pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
 
 
 @pytest.fixture(scope="module")
