@@ -160,7 +160,7 @@ def build_problem_file(path: Path, scale: float, seed: int) -> dict:
     t1 = time.perf_counter()
     tri = triangulate(w["tracks"], w["frame_poses"], w["camera"], config=TriangulateConfig())
     t2 = time.perf_counter()
-    p, _ = build_problem(w["frame_poses"], w["camera"], tri["landmarks_init"], tri["observations"], inliers_only=False)
+    p, _ = build_problem(w["frame_poses"], w["camera"], tri["landmarks_init"], tri["observations_init"], inliers_only=False)
     arrays = {k: getattr(p, k) for k in ("frame_id", "stamp_ns", "R", "t", "prior", "landmark_id", "point",
                                          "obs_frame", "obs_landmark", "uv")}
     i = p.intrinsics
@@ -389,7 +389,7 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     tracks = mot_tracks(truth_path(truth, "mot_gt"))
     tri = triangulate(tracks, geo["frame_poses"], tables["camera"], config=TriangulateConfig())
     t2 = time.perf_counter()
-    ref = refine(geo["frame_poses"], tables["camera"], tri["landmarks_init"], tri["observations"], truth,
+    ref = refine(geo["frame_poses"], tables["camera"], tri["landmarks_init"], tri["observations_init"], truth,
                  config=RefineConfig(solver=solver, **(refine_overrides or {})), georef=geo["georef"])
     t3 = time.perf_counter()
     r = ref["refine_report"]

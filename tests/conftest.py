@@ -1,4 +1,8 @@
-"""Shared fixtures: a throw-away project root, the CLI, and the real sample data (skipped when absent)."""
+"""Shared fixtures: a throw-away project root, the CLI, the real sample data (skipped when absent), and the
+synthetic worlds of tests/worlds that tests take as fixtures.
+
+This is the rootdir conftest of the ``tests`` package (see tests/__init__.py for the import mode).
+"""
 
 from __future__ import annotations
 
@@ -78,14 +82,57 @@ georef:
 """
 
 
+def _with_husky_run(root: Path, bag: Path) -> None:
+    """Copy the Husky bag into ``root``'s raw data (so tests may corrupt it) and write run ``husky`` reading it."""
+    raw = root / "data" / "raw" / "husky"
+    raw.mkdir(parents=True)
+    shutil.copy(bag, raw / "test1.bag")
+    (root / "data" / "runs").mkdir(parents=True, exist_ok=True)
+    (root / "data" / "runs" / "husky.yaml").write_text(HUSKY_RUN.format(bag="test1.bag"))
+
+
 @pytest.fixture
 def husky_project(project, husky_bag) -> Project:
     """A project whose run ``husky`` reads the real Husky bag (copied so tests may corrupt it)."""
-    raw = project.root / "data" / "raw" / "husky"
-    raw.mkdir(parents=True)
-    shutil.copy(husky_bag, raw / "test1.bag")
-    project.write_run("husky", HUSKY_RUN.format(bag="test1.bag"))
+    _with_husky_run(project.root, husky_bag)
     return project
+
+
+@pytest.fixture(scope="module")
+def husky_run(tmp_path_factory) -> Path:
+    """The root of a project where ``orchard run husky`` has completed on the real Husky bag, once per module
+    (for tests that only read its artifacts)."""
+    from pipeline.cli import main
+
+    root = tmp_path_factory.mktemp("husky-run")
+    _with_husky_run(root, shared_file(HUSKY_BAG))
+    assert main(["run", "husky", "--root", str(root)]) == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def refine_world():
+    """The default refinement world (tests.worlds.refine.perturbed_world): 80 frames, 40 apples, 1 px noise."""
+    from tests.worlds.refine import perturbed_world
+
+    return perturbed_world()
+
+
+@pytest.fixture(scope="module")
+def duplicates_world():
+    """Second landmarks and touching neighbours for refine's association (tests.worlds.duplicates)."""
+    from tests.worlds.duplicates import duplicates_world as build
+
+    return build()
+
+
+@pytest.fixture(scope="module", params=[(1280, 720), (1000, 563)], ids=["1280x720", "1000x563"])
+def onnx_world(request, tmp_path_factory):
+    """``(frame, {"v5": path, "v8": path})``: the fake YOLO models of tests.worlds.onnx exported for a frame
+    of the parameter's size (the world imports torch, so it is imported here, after the tests' skips)."""
+    from tests.worlds.onnx import fake_yolo_models
+
+    return fake_yolo_models(*request.param, tmp_path_factory.mktemp("onnx"))
 
 
 # property tests draw the same examples on every run, so CI is reproducible

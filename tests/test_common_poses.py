@@ -8,7 +8,7 @@ import pytest
 
 from schemas.types import matrix_to_quat
 from stages.common.poses import Poses
-from test_common_projection import EPS, K, R_NORTH, rot_z
+from tests.worlds.projection import EPS, R_NORTH, K, rot_z
 
 
 def table(frame_id, stamp, R, c, keys=("frame_id", "stamp_ns")) -> pa.Table:

@@ -2,7 +2,7 @@
 
 Each test skips with the reason when its client is absent, unless
 ``ORCHARD_REQUIRE_CLIENTS=1`` (CI), where absence fails. The world is the
-small synthetic orchard of ``test_yield_world``; expected counts come from the
+small synthetic orchard of ``tests.worlds.yieldmap``; expected counts come from the
 tables the exporters were given.
 """
 
@@ -21,7 +21,7 @@ import pytest
 from schemas.reports.base import report_json
 from stages.export import ExportConfig, export
 from stages.yieldmap import YieldConfig, yield_map
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 pytestmark = pytest.mark.clients
 SYSTEM_PYTHON = "/usr/bin/python3"
@@ -174,6 +174,7 @@ app.exitQgis()
 '''
 
 
+@pytest.mark.slow  # headless QGIS started in its own process renders the deliverables (~10 s)
 def test_qgis_loads_the_styled_geopackage_and_renders_a_map(deliverables, tmp_path):
     _require(_has_qgis(), f"QGIS Python bindings for {SYSTEM_PYTHON} (Debian qgis + python3-qgis)")
     files, y, w = deliverables

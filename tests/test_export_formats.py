@@ -15,7 +15,7 @@ from stages.common.frames import RunFrames
 from stages.export import ExportConfig, export
 from stages.export.kml import KML_NS
 from stages.yieldmap import YieldConfig, yield_map
-from test_yield_world import make_world
+from tests.worlds.yieldmap import make_world
 
 
 @pytest.fixture(scope="module")

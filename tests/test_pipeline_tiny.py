@@ -13,6 +13,8 @@ STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "ref
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "tracks_mot.txt",
                 "report.html"]
 
+pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
+
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:

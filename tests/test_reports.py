@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.dag import Dag, Input, Output, StageSpec
-from pipeline.runner import RunOptions, Runner
+from pipeline.runner import Runner, RunOptions
 from pipeline.runs import RunPaths
 from schemas.errors import ReportSchemaError, SchemaError
 from schemas.reports.base import Report, report_json, validate_report
@@ -17,9 +17,9 @@ from schemas.reports.yield_summary import YieldSummary
 from stages.georef import GeorefConfig, georef
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
-from test_engine_atomic import BoomConfig, BoomSummary, make_runner
-from test_georef_stage import _drive, _tables
-from test_yield_world import make_world, write_truth
+from tests.worlds.boom import BoomConfig, BoomSummary, make_runner
+from tests.worlds.georef import drive, georef_tables
+from tests.worlds.yieldmap import make_world, write_truth
 
 
 def _round_trip(model, doc):
@@ -31,8 +31,8 @@ def _round_trip(model, doc):
 
 
 def test_georef_report_round_trips_with_typed_origin():
-    stamps, xyz, R = _drive()
-    gnss, poses, index = _tables(stamps, xyz, R, xyz)
+    stamps, xyz, R = drive()
+    gnss, poses, index = georef_tables(stamps, xyz, R, xyz)
     out = georef(gnss, poses, index, config=GeorefConfig())
     rep = _round_trip(GeorefReport, out["georef"])
     assert rep == out["georef"]

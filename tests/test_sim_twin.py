@@ -18,6 +18,8 @@ from sim import generate, preset
 from sim.mesh import icosphere
 from stages.ingest import IngestConfig, ingest
 
+pytestmark = pytest.mark.slow  # the tiny twin generated and ingested
+
 
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory):
@@ -109,7 +111,7 @@ def test_true_apple_centres_land_on_apple_pixels(twin):
     cam = Intrinsics.from_camera_table(got["camera"])
     apples = read_truth(res.truth, "apples").to_pydict()
     C = np.stack([apples["x_m"], apples["y_m"], apples["z_m"]], 1)
-    rad = np.asarray(apples["radius_m"])
+    rad = np.asarray(apples["radius_mm"]) / 1000.0
     cams = read_truth(res.truth, "camera_poses").to_pydict()
     boxes = read_truth(res.truth, "boxes")
     fid = boxes.column("frame_id").to_numpy()
@@ -192,7 +194,7 @@ def test_lidar_points_lie_on_their_objects(twin):
     fruit = cls == SceneClass.FRUIT
     assert fruit.sum() >= 50
     C = np.stack([apples["x_m"], apples["y_m"], apples["z_m"]], 1)[obj[fruit]]
-    r = np.asarray(apples["radius_m"])[obj[fruit]]
+    r = np.asarray(apples["radius_mm"])[obj[fruit]] / 1000.0
     d = np.linalg.norm(world[fruit] - C, axis=1)
     assert (d <= r + tol).all()
     assert (d >= r * inr.min() - tol).all()

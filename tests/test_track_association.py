@@ -12,7 +12,7 @@ from stages.track.base import FrameInput
 from stages.track.config import MotionPriorConfig, PointsConfig, TrackConfig, pixel_scale
 from stages.track.duplicates import DuplicateWatch, fold_merged, resolve
 from stages.common.poses import Poses
-from stages.track.motion import RayTriangulator
+from stages.track.rays import RayTriangulator
 from stages.track.points import PointTracker
 from stages.track.prior import frame_consensus
 from stages.track.rows import TrackRows

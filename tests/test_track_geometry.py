@@ -14,7 +14,7 @@ from stages.track.boxes import from_centre
 from stages.track.config import MotionPriorConfig
 from stages.common.poses import Poses
 from stages.common.projection import pixel_rays, world_rays
-from stages.track.motion import RayTriangulator
+from stages.track.rays import RayTriangulator
 from stages.track.prior import MotionPrior
 
 K = Intrinsics(500.0, 500.0, 319.5, 239.5, 640, 480)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stages.common.mot import write_mot
-from test_common_mot import tracks
+from tests.worlds.mot import tracks
 
 
 def test_trackeval_scores_an_identity_switch_as_worked_out_by_hand(tmp_path):

@@ -12,7 +12,7 @@ from stages.triangulate import TriangulateConfig, triangulate
 from stages.common.triangulation import dlt, normalise
 from stages.triangulate.sampling import view_pairs
 from stages.triangulate.views import spread_views
-from test_triangulate_world import K, frame_poses_table, project, row_world
+from tests.worlds.triangulate import K, frame_poses_table, project, row_world
 
 
 def _positions(lm) -> np.ndarray:
@@ -31,7 +31,7 @@ def test_exact_observations_recover_every_landmark_below_a_millimetre(offset):
     assert err.max() < 1e-3
     # float32 pixels (resolution ~6e-5 px at 1000 px) are the only error left: medians far below the gate
     assert np.nanmax(lm.column("median_reproj_px").to_numpy()) < 1e-2
-    assert out["observations"].column("inlier").to_numpy().all()
+    assert out["observations_init"].column("inlier").to_numpy().all()
 
 
 def test_batched_dlt_equals_one_track_at_a_time():

@@ -9,7 +9,7 @@ import pytest
 from schemas import landmarks as ls
 from stages.triangulate import TriangulateConfig, triangulate
 from stages.triangulate.gates import Reject
-from test_triangulate_world import (K, R_NORTH, camera_table, frame_poses_table, project, row_world,
+from tests.worlds.triangulate import (K, R_NORTH, camera_table, frame_poses_table, project, row_world,
                                     straight_poses, tracks_table)
 
 CFG = TriangulateConfig()
@@ -58,7 +58,7 @@ def test_each_gate_rejects_its_track_and_records_the_reason():
     rng = dict(zip(lm.column("track_id").to_pylist(), lm.column("range_m").to_pylist()))
     assert rng[4] > CFG.max_range_m
     # only the accepted landmark's observations are written
-    assert set(out["observations"].column("track_id").to_pylist()) == {0}
+    assert set(out["observations_init"].column("track_id").to_pylist()) == {0}
     rep = out["triangulate_report"]
     assert rep["accepted"] == 1
     assert {k: v for k, v in rep["rejected"].items() if v} == {"too_few_observations": 1, "behind_camera": 1,
@@ -74,7 +74,7 @@ def test_a_track_seen_from_one_place_is_rejected_not_crashed():
     reasons, out = _run(tracks, R, C)
     assert reasons == {0: Reject.SINGLE_VIEWPOINT.label, 1: Reject.SINGLE_VIEWPOINT.label}
     assert out["triangulate_report"]["all_rejected"]
-    assert out["observations"].num_rows == 0
+    assert out["observations_init"].num_rows == 0
 
 
 def test_parallel_rays_are_degenerate():
@@ -109,14 +109,14 @@ def test_every_track_rejected_gives_empty_observations_and_a_report():
     lm = ls.LANDMARKS_INIT.validate(out["landmarks_init"])
     assert lm.num_rows == len(np.unique(short.column("track_id").to_numpy()))
     assert set(lm.column("reject_reason").to_pylist()) == {"too_few_observations"}
-    assert ls.OBSERVATIONS.validate(out["observations"]).num_rows == 0
+    assert ls.OBSERVATIONS.validate(out["observations_init"]).num_rows == 0
     assert out["triangulate_report"]["all_rejected"] and out["triangulate_report"]["accepted"] == 0
 
 
 def test_no_tracks_at_all():
     w = row_world(n_frames=10, n_apples=3)
     out = triangulate(w.tracks.slice(0, 0), w.frame_poses, w.camera, config=CFG)
-    assert out["landmarks_init"].num_rows == 0 and out["observations"].num_rows == 0
+    assert out["landmarks_init"].num_rows == 0 and out["observations_init"].num_rows == 0
     assert out["triangulate_report"]["tracks"] == 0
 
 
@@ -130,7 +130,7 @@ def test_nan_poses_drop_their_observations_and_are_counted():
     fid = w.tracks.column("frame_id").to_numpy()
     bad = ((fid >= 5) & (fid < 9)) | ((fid >= 20) & (fid < 22))
     assert out["triangulate_report"]["observations_dropped"]["non_finite_pose"] == int(bad.sum())
-    assert not np.isin(out["observations"].column("frame_id").to_numpy(), np.r_[5:9, 20:22]).any()
+    assert not np.isin(out["observations_init"].column("frame_id").to_numpy(), np.r_[5:9, 20:22]).any()
     lm = out["landmarks_init"]
     X = np.stack([lm.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     assert np.linalg.norm(X - w.X[lm.column("track_id").to_numpy()], axis=1).max() < 1e-3

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 
 from stages.triangulate import TriangulateConfig, triangulate
-from test_triangulate_world import K, row_world, tracks_table
+from tests.worlds.triangulate import K, row_world, tracks_table
 
 NOISE_PX = 1.0
 OUTLIER_SHARE = 0.2
@@ -33,7 +33,7 @@ def _with_outliers(seed: int = 1, n_apples: int = 40):
 def test_ransac_keeps_exactly_the_true_inliers():
     w, tracks, bad = _with_outliers()
     out = triangulate(tracks, w.frame_poses, w.camera, config=TriangulateConfig())
-    lm, obs = out["landmarks_init"], out["observations"]
+    lm, obs = out["landmarks_init"], out["observations_init"]
     assert set(lm.column("status").to_pylist()) == {"accepted"}
     # observations come back sorted by (track, frame), like the input world
     tid, fid = tracks.column("track_id").to_numpy(), tracks.column("frame_id").to_numpy()
@@ -76,7 +76,7 @@ def test_partitioning_does_not_change_the_result():
     b = triangulate(tracks, w.frame_poses, w.camera, config=TriangulateConfig(tracks_per_partition=4),
                     pmap=pickling_map)
     assert a["landmarks_init"].equals(b["landmarks_init"])
-    assert a["observations"].equals(b["observations"])
+    assert a["observations_init"].equals(b["observations_init"])
     assert b["triangulate_report"]["partitions"] == 7
 
 
@@ -89,5 +89,5 @@ def test_propagated_invisible_rows_are_not_observations():
     wild = wild.set_column(wild.schema.get_field_index("visible"), "visible", pa.array(~hidden))
     out = triangulate(wild, w.frame_poses, w.camera, config=TriangulateConfig())
     assert out["triangulate_report"]["observations_dropped"]["not_visible"] == int(hidden.sum())
-    assert out["observations"].num_rows == int((~hidden).sum())
-    assert out["observations"].column("inlier").to_numpy().all()
+    assert out["observations_init"].num_rows == int((~hidden).sum())
+    assert out["observations_init"].column("inlier").to_numpy().all()

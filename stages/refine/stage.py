@@ -50,7 +50,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
         report["status"] = "nothing to refine: no frame has a finite pose"
         log.warning("refine: %s", report["status"])
         return {"poses_refined": ls.POSES_REFINED.empty(), "landmarks_refined": ls.LANDMARKS_REFINED.empty(),
-                "observations": observations, "refine_report": report}
+                "observations_refined": observations, "refine_report": report}
     t1 = time.perf_counter()
     solve = SOLVERS.lookup(config.solver)
     rounds: list[dict] = []
@@ -91,7 +91,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
              "" if result.converged else " (not converged)")
     return {"poses_refined": poses_table(problem, before, after),
             "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
-            "observations": observations_table(observations, problem0, problem), "refine_report": report}
+            "observations_refined": observations_table(observations, problem0, problem), "refine_report": report}
 
 
 def _solve(problem: Problem, config: RefineConfig, solve: Solver) -> tuple[Graph, SolveResult]:

@@ -47,7 +47,7 @@ def triangulate(tracks: pa.Table, frame_poses: pa.Table, camera: pa.Table, *, co
     log.info("triangulate: %d tracks, %d accepted, %d merged, %d rejected (%s)", report["tracks"],
              report["accepted"], report["merged"], sum(report["rejected"].values()),
              ", ".join(f"{k} {v}" for k, v in report["rejected"].items()) or "none")
-    return {"landmarks_init": landmarks, "observations": observations, "triangulate_report": report}
+    return {"landmarks_init": landmarks, "observations_init": observations, "triangulate_report": report}
 
 
 def _concat(results: list[BatchResult]) -> BatchResult:

@@ -6,8 +6,8 @@ import numpy as np
 import pyarrow as pa
 
 from stages.triangulate import TriangulateConfig, triangulate
-from stages.triangulate.dedup import find_clusters
-from test_triangulate_world import camera_table, frame_poses_table, project, straight_poses, tracks_table
+from stages.triangulate.duplicates import find_clusters
+from tests.worlds.triangulate import camera_table, frame_poses_table, project, straight_poses, tracks_table
 
 CFG = TriangulateConfig()
 RADIUS = CFG.dedup_fraction * CFG.fruit_diameter_m
@@ -46,7 +46,7 @@ def test_same_apple_in_two_passes_is_merged_and_recorded():
     assert rep["merged"] == 1 and [(m["kept"], m["merged"]) for m in rep["merges"]] == [(0, [100])]
     assert rep["merges"][0]["spread_m"] < RADIUS
     # the survivor carries both passes' observations and is re-triangulated from them
-    obs = out["observations"]
+    obs = out["observations_init"]
     frames0 = obs.filter(pa.compute.equal(obs.column("track_id"), 0)).column("frame_id").to_pylist()
     assert frames0 == p1 + p2 and 100 not in obs.column("track_id").to_pylist()
     n_obs = dict(zip(lm.column("track_id").to_pylist(), lm.column("n_obs").to_pylist()))
