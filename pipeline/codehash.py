@@ -10,6 +10,7 @@ freshness checks import none of the stage's code.
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from pathlib import Path
 
 from pipeline.hashing import sources_sha256
@@ -49,12 +50,19 @@ def _files(unit: Path) -> list[Path]:
     return sorted(unit.rglob("*.py")) if unit.is_dir() else [unit]
 
 
+@lru_cache(maxsize=4096)
+def _imports(path: Path, mtime_ns: int, size: int) -> tuple[str, ...]:
+    """The dotted names a source file imports (cached per file version: every stage reads the shared layer)."""
+    return tuple(m.group(1) or m.group(2) for m in _IMPORT.finditer(path.read_text(encoding="utf-8")))
+
+
 def imported_units(files: list[Path], root: Path) -> set[Path]:
     """The project units (see :func:`_unit`) that ``files`` import."""
     out: set[Path] = set()
     for f in files:
-        for m in _IMPORT.finditer(f.read_text(encoding="utf-8")):
-            u = _unit(m.group(1) or m.group(2), root)
+        st = f.stat()
+        for name in _imports(f, st.st_mtime_ns, st.st_size):
+            u = _unit(name, root)
             if u is not None:
                 out.add(u)
     return out

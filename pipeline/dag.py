@@ -53,18 +53,33 @@ class Output:
 
     name: str
     kind: Literal["table", "json", "file"]
-    schema: TableSchema | type[Report] | None = None
-    """the :class:`TableSchema` of a table, the :class:`schemas.reports.base.Report` model of a JSON report"""
+    schema: TableSchema | type[Report] | str | None = None
+    """the :class:`TableSchema` of a table; the :class:`schemas.reports.base.Report` model of a JSON report, or
+    its import path ``"package.module:Model"`` (imported when the report is first written or read, so that
+    loading the DAG to check freshness builds no report model)"""
     publish: bool = False
     """copy the file into ``reports/<RUN>/`` after the stage commits"""
 
     def __post_init__(self) -> None:
-        want = {"table": TableSchema, "json": Report}.get(self.kind)
-        ok = want is None or (isinstance(self.schema, type) and issubclass(self.schema, Report) if want is Report
-                              else isinstance(self.schema, TableSchema))
-        if not ok:
-            raise ConfigError(f"output {self.name!r} of kind {self.kind!r} needs a "
-                              f"{'Report model' if want is Report else 'TableSchema'}, got {self.schema!r}")
+        if self.kind == "table" and not isinstance(self.schema, TableSchema):
+            raise ConfigError(f"output {self.name!r} of kind 'table' needs a TableSchema, got {self.schema!r}")
+        lazy = isinstance(self.schema, str) and ":" in self.schema
+        if self.kind == "json" and not (lazy or isinstance(self.schema, type) and issubclass(self.schema, Report)):
+            raise ConfigError(f"output {self.name!r} of kind 'json' needs a Report model or its import path "
+                              f"'module:Model', got {self.schema!r}")
+
+    @property
+    def model(self) -> type[Report]:
+        """The report model of a JSON output, imported on first use."""
+        if not isinstance(self.schema, str):
+            return self.schema  # type: ignore[return-value]
+        import importlib
+
+        module, _, attr = self.schema.partition(":")
+        model = getattr(importlib.import_module(module), attr)
+        if not (isinstance(model, type) and issubclass(model, Report)):
+            raise ConfigError(f"output {self.name!r}: {self.schema} is not a Report model")
+        return model
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,6 @@ from pipeline.runs import RunPaths
 from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
-from schemas import reports as rs
 from schemas import sensors as ss
 from schemas import yieldmap as ys
 
@@ -88,7 +87,7 @@ STAGES = [
             Output("camera", "table", ss.CAMERA), Output("gnss", "table", ss.GNSS),
             Output("poses_fused", "table", ss.POSES), Output("raw_vio", "table", ss.POSES),
             Output("imu", "table", ss.IMU), Output("lidar", "table", ss.LIDAR),
-            Output("ingest_report", "json", rs.IngestReport),
+            Output("ingest_report", "json", "schemas.reports.ingest:IngestReport"),
         ),
     ),
     StageSpec(
@@ -96,25 +95,25 @@ STAGES = [
         inputs=(Input("ingest.gnss", "gnss"), Input("ingest.poses_fused", "poses_fused"),
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
-                 Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json", rs.GeorefReport)),
+                 Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json", "schemas.reports.georef:GeorefReport")),
     ),
     StageSpec(
         name="detect", enabled=_has_camera, func="stages.detect:detect", parallel=True, external=detect_model,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("ingest.camera", "camera")),
-        outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json", rs.DetectReport)),
+        outputs=(Output("detections", "table", ps.DETECTIONS), Output("detect_report", "json", "schemas.reports.detect:DetectReport")),
     ),
     StageSpec(
         name="track", enabled=_has_camera, func="stages.track:track", parallel=True,
         inputs=(Input("ingest.frames", "frames", lazy=True), Input("detect.detections", "detections"),
                 Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera")),
-        outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json", rs.TrackReport)),
+        outputs=(Output("tracks", "table", ps.TRACKS), Output("track_report", "json", "schemas.reports.track:TrackReport")),
     ),
     StageSpec(
         name="triangulate", enabled=_has_camera, func="stages.triangulate:triangulate", parallel=True,
         inputs=(Input("track.tracks", "tracks"), Input("georef.frame_poses", "frame_poses"),
                 Input("ingest.camera", "camera")),
         outputs=(Output("landmarks_init", "table", ls.LANDMARKS_INIT),
-                 Output("observations_init", "table", ls.OBSERVATIONS), Output("triangulate_report", "json", rs.TriangulateReport)),
+                 Output("observations_init", "table", ls.OBSERVATIONS), Output("triangulate_report", "json", "schemas.reports.triangulate:TriangulateReport")),
     ),
     StageSpec(
         name="refine", enabled=_has_camera, func="stages.refine:refine",
@@ -124,7 +123,7 @@ STAGES = [
                 Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
-                 Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", rs.RefineReport)),
+                 Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", "schemas.reports.refine:RefineReport")),
     ),
     StageSpec(
         name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,
@@ -134,7 +133,7 @@ STAGES = [
                 Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
                  Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
-                 Output("yield_summary", "json", rs.YieldSummary)),
+                 Output("yield_summary", "json", "schemas.reports.yield_summary:YieldSummary")),
     ),
     StageSpec(
         name="export", enabled=_has_camera, func="stages.export:export", workdir=True,

@@ -209,7 +209,7 @@ class Runner:
                     doc = json.loads(path.read_text())
                 except (OSError, ValueError) as exc:
                     raise ArtifactError(f"{path}: unreadable JSON artifact {inp.artifact}: {exc}") from None
-                kwargs[inp.arg] = validate_report(out.schema, doc, where=str(path))
+                kwargs[inp.arg] = validate_report(out.model, doc, where=str(path))
             else:
                 kwargs[inp.arg] = path
             record[inp.arg] = {"artifact": inp.artifact, "hash": entry["hash"], "build": man["build"]}
@@ -282,7 +282,7 @@ class Runner:
                     staging.write_table(name, value, out.schema)
             elif out.kind == "json":
                 where = f"{spec.name}/{name}.json"
-                report = validate_report(out.schema, plain_json(value, where), where=where)
+                report = validate_report(out.model, plain_json(value, where), where=where)
                 staging.write_json(name, report_json(report))
             else:
                 staging.add_file(name, Path(value))

@@ -41,3 +41,14 @@ def test_stage_function_returns_its_outputs(tmp_path):
         SimConfig(preset="tiny", sed=1)
     with pytest.raises(ValidationError):
         SimConfig(preset="huge")
+
+
+def test_the_cli_offers_exactly_the_twin_presets():
+    """The parser takes its preset names from the simulate stage's config (so it need not import the twin):
+    they are the presets sim.presets defines."""
+    from typing import get_args
+
+    from sim.presets import PRESETS
+    from stages.simulate.config import SimConfig
+
+    assert set(get_args(SimConfig.model_fields["preset"].annotation)) == set(PRESETS)

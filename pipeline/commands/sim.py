@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import get_args
 
 EPILOG = """examples:
   orchard sim tiny --out /tmp/sim-tiny --preview
@@ -14,13 +15,16 @@ EPILOG = """examples:
 
 
 def register(subparsers) -> None:
-    from sim.presets import PRESETS
+    # the preset names as the simulate stage's config declares them (a test holds them equal to
+    # sim.presets.PRESETS): building the parser must not import the twin, which costs ~0.4 s per command
+    from stages.simulate.config import SimConfig
 
+    presets = get_args(SimConfig.model_fields["preset"].annotation)
     p = subparsers.add_parser("sim", help="generate a synthetic orchard recording: ROS bag + ground truth",
                               description="Generate the synthetic orchard twin: a ROS bag (camera, CameraInfo, GNSS, "
                                           "fused and raw VIO poses, IMU, LiDAR) and its ground-truth folder.",
                               epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("preset", choices=sorted(PRESETS), metavar="PRESET", help=f"one of {', '.join(PRESETS)}")
+    p.add_argument("preset", choices=sorted(presets), metavar="PRESET", help=f"one of {', '.join(presets)}")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (bag + truth/)")
     p.add_argument("--seed", type=int, default=0, help="random seed: same preset and seed, same bytes (default 0)")
     p.add_argument("--format", dest="fmt", choices=("ros1", "mcap", "sqlite3"), default="ros1",

@@ -2,16 +2,6 @@
 
 Modules: :mod:`.georef` (``georef.json``), :mod:`.yield_summary`, :mod:`.refine`, :mod:`.ingest`,
 :mod:`.detect`, :mod:`.track`, :mod:`.triangulate` (the ``*_report.json`` documents); shared sections
-in :mod:`.common`; the base class and validation in :mod:`.base`.
+in :mod:`.common`; the base class and validation in :mod:`.base`. Import a report from its module
+(the package imports none, so loading the DAG builds no model until a report is written or read).
 """
-
-from schemas.reports.detect import DetectReport
-from schemas.reports.georef import GeorefReport
-from schemas.reports.ingest import IngestReport
-from schemas.reports.refine import RefineReport
-from schemas.reports.track import TrackReport
-from schemas.reports.triangulate import TriangulateReport
-from schemas.reports.yield_summary import YieldSummary
-
-__all__ = ["DetectReport", "GeorefReport", "IngestReport", "RefineReport", "TrackReport", "TriangulateReport",
-           "YieldSummary"]
