@@ -113,6 +113,9 @@ def _status(src: Path, root: Path) -> dict[str, str]:
 def test_an_edit_to_a_shared_module_makes_every_dependent_stage_stale(tiny, tmp_path):
     """The code hash follows imports: edit stages/common in a copy of the source, and `orchard status`
     (run with that copy) calls every stage stale; edit one stage's own module and only that stage is."""
+    from pipeline.cli import main
+
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date with the config (other tests edit it)
     src = tmp_path / "src"
     for p in ("pipeline", "stages", "schemas", "sim"):
         shutil.copytree(ROOT / p, src / p, ignore=shutil.ignore_patterns("__pycache__"))
