@@ -162,10 +162,24 @@ def cmd_clean(args) -> int:
     # stage names go through the DAG (former names resolve; anything else is an error, never a path)
     targets = [paths.artifacts / DAG.resolve(s) for s in args.stage] if args.stage else [paths.artifacts, paths.reports]
     for t in targets:
+        _check_inside_run(t, paths)
+    for t in targets:
         if t.exists():
             shutil.rmtree(t)
             print(f"removed {paths.rel(t)}")
     return 0
+
+
+def _check_inside_run(target: Path, paths) -> None:
+    """Refuse to delete anything that is not the run's artifacts or reports folder or a folder inside them."""
+    from pipeline.errors import ConfigError
+
+    t = target.resolve()
+    for base in (paths.artifacts.resolve(), paths.reports.resolve()):
+        if t == base or base in t.parents:
+            return
+    raise ConfigError(f"refusing to delete {target}: it is not inside {paths.rel(paths.artifacts)} or "
+                      f"{paths.rel(paths.reports)}")
 
 
 def setup_logging(verbose: int, quiet: bool) -> None:
