@@ -99,6 +99,7 @@ def _load(args):
 
 
 def cmd_run(args) -> int:
+    from pipeline.lock import run_lock
     from pipeline.runner import RunOptions
     from pipeline.scheduler import SchedulerSpec
 
@@ -107,12 +108,20 @@ def cmd_run(args) -> int:
     opts = RunOptions(only=only, from_=args.from_, until=args.until, force=args.force, downstream=args.downstream,
                       verify=args.verify, scheduler=SchedulerSpec(args.scheduler, args.workers),
                       progress=not args.no_progress and sys.stderr.isatty())
-    outcomes = runner.run(opts)
+    with run_lock(runner.paths, "run"):
+        outcomes = runner.run(opts)
     ran = [o for o in outcomes if o.action == "ran"]
     print(f"run {runner.paths.run}: {len(ran)} stage(s) ran, {len(outcomes) - len(ran)} up to date")
     for o in outcomes:
         print(f"  {o.stage:<12} {o.action:<11} {o.wall_s:8.2f} s  {o.reason}")
-    if runner.paths.reports.is_dir() and any(runner.paths.reports.iterdir()):
+    partial = bool(opts.only or opts.from_ or opts.until)  # a whole run leaves nothing stale
+    stale = [(n, f) for n, f in runner.status() if f.state in ("stale", "missing")] if partial else []
+    if stale:
+        # a partial run (--only, --until) leaves stages after it stale: the deliverables are then older
+        print(f"not up to date: {', '.join(f'{n} ({f.reason})' for n, f in stale)}")
+        print(f"the deliverables in {runner.paths.rel(runner.paths.reports)}/ are from an older build; "
+              f"`orchard run {runner.paths.run}` brings them up to date")
+    elif runner.paths.reports.is_dir() and any(runner.paths.reports.iterdir()):
         print(f"deliverables: {runner.paths.rel(runner.paths.reports)}/")
         for f in sorted(runner.paths.reports.iterdir()):
             if not f.name.startswith("."):
@@ -163,10 +172,13 @@ def cmd_clean(args) -> int:
     targets = [paths.artifacts / DAG.resolve(s) for s in args.stage] if args.stage else [paths.artifacts, paths.reports]
     for t in targets:
         _check_inside_run(t, paths)
-    for t in targets:
-        if t.exists():
-            shutil.rmtree(t)
-            print(f"removed {paths.rel(t)}")
+    from pipeline.lock import run_lock
+
+    with run_lock(paths, "clean"):
+        for t in targets:
+            if t.exists():
+                shutil.rmtree(t)
+                print(f"removed {paths.rel(t)}")
     return 0
 
 

@@ -7,6 +7,7 @@ from schemas.errors import (  # noqa: F401 - re-exported for callers of the engi
     InputDataError,
     InputNotFoundError,
     PipelineError,
+    RunLockedError,
     RunNameError,
     SchemaError,
     StageError,

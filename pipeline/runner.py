@@ -148,7 +148,17 @@ class Runner:
         return Freshness("up to date", "", wall)
 
     def status(self, verify: bool = False) -> list[tuple[str, Freshness]]:
-        return [(n, self.check(n, verify)) for n in self.dag.specs]
+        """Every stage's freshness; a stage whose own check passes is still stale when a stage it depends on
+        is stale or missing (it was built from what is now out of date)."""
+        out: dict[str, Freshness] = {n: self.check(n, verify) for n in self.dag.specs}
+        for name in self.dag.order(self.cfg):
+            f = out[name]
+            if f.state != "up to date":
+                continue
+            behind = [p for p in self.dag.parents(name, self.cfg) if out[p].state in ("stale", "missing")]
+            if behind:
+                out[name] = Freshness("stale", f"upstream {behind[0]} is stale", f.wall_s)
+        return [(n, out[n]) for n in self.dag.specs]
 
     # ------------------------------------------------------------------ run
     def run(self, opts: RunOptions = RunOptions()) -> list[StageOutcome]:

@@ -57,3 +57,7 @@ class UnknownChoiceError(ConfigError):
 
 class ReportSchemaError(SchemaError):
     """Raised when a JSON report does not match its model (on write or on read); names file, field and value."""
+
+
+class RunLockedError(PipelineError, BlockingIOError):
+    """Raised when another process is running or cleaning the same run (it holds the run's lock)."""

@@ -28,7 +28,9 @@ def _project(root: Path) -> None:
 
 
 def _files(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): p.read_text() for p in sorted(root.rglob("*")) if p.is_file()}
+    """Every file but the run locks (clean takes the run's lock, which leaves its lock file)."""
+    return {str(p.relative_to(root)): p.read_text() for p in sorted(root.rglob("*"))
+            if p.is_file() and ".locks" not in p.parts}
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)

@@ -128,4 +128,26 @@ def test_an_edit_to_a_shared_module_makes_every_dependent_stage_stale(tiny, tmp_
     own = src / "stages" / "triangulate" / "config.py"
     own.write_text(own.read_text() + "\n# edited\n")
     status = _status(src, tiny)
-    assert {s for s, v in status.items() if v != "up to date"} == {"triangulate"}
+    # only triangulate's code changed; what was built from it is stale through it, not through its own code
+    assert status.pop("triangulate") == "stale (code changed)"
+    assert {v for v in status.values()} <= {"up to date", "stale (upstream triangulate is stale)",
+                                            "stale (upstream refine is stale)", "stale (upstream yieldmap is stale)"}
+    assert status["detect"] == "up to date" and status["refine"] == "stale (upstream triangulate is stale)"
+
+
+def test_a_one_stage_rerun_leaves_everything_built_from_it_stale(tiny, capsys):
+    """`--only triangulate --force`: refine's input was rebuilt, and yieldmap, export and report were built
+    from that refine, so status calls them stale too, and the command says the deliverables are older."""
+    from pipeline.cli import main
+
+    proj = Project(tiny, capsys)
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0
+    rc, out, _ = proj.cli("run", "tiny", "--only", "triangulate", "--force")
+    assert rc == 0 and "are from an older build" in out
+    rc, out, _ = proj.cli("status", "tiny")
+    state = {line.split()[0]: line for line in out.splitlines()[1:]}
+    assert "stale (input triangulate.landmarks_init was rebuilt)" in state["refine"]
+    assert "stale (upstream refine is stale)" in state["yieldmap"]
+    assert "stale (upstream yieldmap is stale)" in state["export"]
+    assert "stale" in state["report"] and "up to date" in state["detect"]
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0
