@@ -99,7 +99,6 @@ def _load(args):
 
 
 def cmd_run(args) -> int:
-    from pipeline.lock import run_lock
     from pipeline.runner import RunOptions
     from pipeline.scheduler import SchedulerSpec
 
@@ -108,8 +107,7 @@ def cmd_run(args) -> int:
     opts = RunOptions(only=only, from_=args.from_, until=args.until, force=args.force, downstream=args.downstream,
                       verify=args.verify, scheduler=SchedulerSpec(args.scheduler, args.workers),
                       progress=not args.no_progress and sys.stderr.isatty())
-    with run_lock(runner.paths, "run"):
-        outcomes = runner.run(opts)
+    outcomes = runner.run(opts)
     ran = [o for o in outcomes if o.action == "ran"]
     print(f"run {runner.paths.run}: {len(ran)} stage(s) ran, {len(outcomes) - len(ran)} up to date")
     for o in outcomes:

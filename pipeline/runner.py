@@ -24,6 +24,7 @@ from pipeline.dag import Dag, StageSpec
 from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, SchemaError
 from pipeline.codehash import code_version
 from pipeline.hashing import json_sha256, path_sha256, stat_of
+from pipeline.lock import run_lock
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
 from pipeline.store import ArtifactStore, plain_json, quick_check, verify_entry
@@ -168,6 +169,10 @@ class Runner:
             spec = self.dag[name]
             if spec.external is not None:
                 spec.external(self.cfg, self.paths)
+        with run_lock(self.paths, "run"):  # one writer per run; taken once the raw inputs are known to exist
+            return self._run_selected(selected, opts)
+
+    def _run_selected(self, selected: list[str], opts: RunOptions) -> list[StageOutcome]:
         pmap = DaskMap(opts.scheduler, progress=opts.progress)
         outcomes: list[StageOutcome] = []
         try:
