@@ -129,7 +129,9 @@ class Staging:
         self._record(name, "file", path)
 
     def _record(self, name: str, kind: str, path: Path, rows: int | None = None) -> None:
-        entry = {"kind": kind, "file": str(path.relative_to(self.dir)), "hash": path_sha256(path), **stat_of(path)}
+        # both sides resolved: the run's folder may be a link to another disk (add_file resolves its path)
+        rel = Path(path).resolve().relative_to(self.dir.resolve())
+        entry = {"kind": kind, "file": str(rel), "hash": path_sha256(path), **stat_of(path)}
         if rows is not None:
             entry["rows"] = rows
         self.outputs[name] = entry
