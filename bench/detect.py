@@ -17,12 +17,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 TILES = ROOT.parent / "shared" / "data" / "apple_images_applebbch81_train" / "images"
 W, H = 1280, 720
 

@@ -24,11 +24,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from track import detections, ensure_twin, load_twin  # noqa: E402  (bench/track.py)
-
 import pyarrow.parquet as pq  # noqa: E402
+
+from bench.track import detections, ensure_twin, load_twin  # run as `python -m bench.detect_track` (make bench)
 
 log = logging.getLogger("bench.detect_track")
 

@@ -41,7 +41,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 FX, CX, CY, W, H = 1100.0, 960.0, 600.0, 1920, 1200
 PIXEL_SIGMA = 2.0

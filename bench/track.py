@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import pyarrow as pa  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
@@ -156,8 +155,8 @@ def truth_detections(twin: Twin) -> pa.Table:
 
 def run_trackers(twin: Twin, det: pa.Table, variants: dict[str, dict], mot_dir: Path) -> dict[str, dict]:
     """Run each named track-config variant; returns name -> {fps, mot path, report}."""
-    from stages.track import TrackConfig, track
     from stages.common.mot import write_mot
+    from stages.track import TrackConfig, track
 
     out = {}
     for name, cfg in variants.items():

@@ -14,8 +14,7 @@ import numpy as np
 import pyarrow as pa
 from scipy.spatial.transform import Rotation
 
-from stages.refine.config import RefineConfig
-from stages.refine.graph import Graph, landmark_key, paper_graph, pose_key
+from stages.refine.graph import Graph, landmark_key, pose_key
 from stages.refine.problem import Problem
 from stages.triangulate import TriangulateConfig, triangulate
 from tests.worlds.triangulate import K, frame_poses_table, project, row_world
