@@ -212,6 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("orchard: interrupted", file=sys.stderr)
         return 130
+    except Exception:  # a bug: the whole traceback, and a status that says so (the module docstring)
+        import traceback
+
+        traceback.print_exc()
+        print("orchard: internal error (a bug; please report it with the traceback above)", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -130,3 +130,16 @@ def test_bad_input_is_one_clear_line(case: Case, request):
         assert p.snapshot("husky") == snap
     if case.then is not None:
         assert case.then(p)
+
+
+def test_a_bug_shows_its_traceback_and_exits_2(project, monkeypatch, capsys):
+    """Known errors exit 1 with one line; anything else is a bug: its traceback and status 2."""
+    import pipeline.cli as cli
+
+    def broken(args):
+        raise ZeroDivisionError("deliberate")
+
+    monkeypatch.setattr(cli, "cmd_status", broken)
+    rc = cli.main(["status", "demo", "--root", str(project.root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" in err and "ZeroDivisionError: deliberate" in err and "internal error" in err
