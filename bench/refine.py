@@ -394,12 +394,12 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     r = ref["refine_report"]
     # truth tracks carry their apple: MOT id = apple_id + 1, so landmark errors need no spatial matching
     from schemas.ground_truth import read_truth
-    from stages.common.frames import parse_origin, reframe
     from stages.refine.diagnostics import distribution
+    from stages.refine.evaluate import truth_to_run_enu
 
     apples = read_truth(truth, "apples")
-    A = reframe(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1),
-                parse_origin(scene["origin"], "scene.json"), parse_origin(geo["georef"]["origin"], "georef.json"))
+    A = truth_to_run_enu(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), scene,
+                         geo["georef"].origin)
     lr = ref["landmarks_refined"]
     ids = lr.column("track_id").to_numpy()
     li = tri["landmarks_init"]

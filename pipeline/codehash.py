@@ -30,7 +30,9 @@ def _unit(dotted: str, root: Path) -> Path | None:
     parts = dotted.split(".")
     if parts[0] not in PROJECT_PACKAGES:
         return None
-    if parts[0] == "stages" and len(parts) > 1:
+    if parts[0] == "stages":
+        if len(parts) == 1:  # the bare namespace: its __init__, not every stage
+            return root / "stages" / "__init__.py"
         p = root / "stages" / parts[1]
         return p if p.is_dir() else p.with_suffix(".py") if p.with_suffix(".py").is_file() else None
     p = root / parts[0]

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from pydantic import ValidationError
 
 from schemas.errors import InputDataError
 from schemas.reports.common import GeodeticOrigin
@@ -47,15 +48,18 @@ def reframe(xyz: np.ndarray, src: Origin, dst: Origin) -> np.ndarray:
 
 
 def parse_origin(record: Mapping, where: str) -> Origin:
-    """The origin of a report's ``origin`` record (``latitude_deg``, ``longitude_deg``, ``altitude_m``).
+    """The origin of an ``origin`` record (``latitude_deg``, ``longitude_deg``, ``altitude_m``) that is not in
+    a typed report (the twin's ``scene.json``), read by the same model as the reports' origins.
 
     ``where`` names the file in the InputDataError raised for a missing or non-numeric field.
     """
     try:
-        return float(record["latitude_deg"]), float(record["longitude_deg"]), float(record["altitude_m"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputDataError(f"{where}: missing or invalid origin field {exc} (needs origin.latitude_deg, "
-                             "origin.longitude_deg, origin.altitude_m)") from None
+        return GeodeticOrigin.model_validate(record).as_tuple()
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(p) for p in err["loc"]) or "origin"
+        raise InputDataError(f"{where}: missing or invalid origin field '{field}' ({err['msg']}; needs "
+                             "origin.latitude_deg, origin.longitude_deg, origin.altitude_m)") from None
 
 
 def utm_epsg(lat_deg: float, lon_deg: float) -> int:
