@@ -140,3 +140,39 @@ from hypothesis import settings as _hyp_settings  # noqa: E402
 
 _hyp_settings.register_profile("orchard", derandomize=True, deadline=None)
 _hyp_settings.load_profile("orchard")
+
+
+# --- the fault matrix (tests/faults): every test marked ``fault(item=N, case=...)``, printed as case -> outcome
+
+_FAULT_OUTCOMES: dict[str, tuple[int, str, str]] = {}
+
+
+def _fault_marker(item: pytest.Item):
+    return item.get_closest_marker("fault")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    marker = _fault_marker(item)
+    if marker is None:
+        return
+    number = int(marker.kwargs.get("item", 0))
+    case = str(marker.kwargs.get("case", item.name))
+    previous = _FAULT_OUTCOMES.get(item.nodeid)
+    if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
+        _FAULT_OUTCOMES[item.nodeid] = (number, case, "skipped" if report.skipped else report.outcome)
+    elif report.when == "teardown" and report.failed and previous is not None:
+        _FAULT_OUTCOMES[item.nodeid] = (number, case, "failed")
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _FAULT_OUTCOMES:
+        return
+    rows = sorted(_FAULT_OUTCOMES.values(), key=lambda r: (r[0], r[1]))
+    terminalreporter.section("fault matrix (issue 17): case -> outcome")
+    for number, case, result in rows:
+        terminalreporter.write_line(f"item {number:>2}  {case} -> {'held' if result == 'passed' else result.upper()}")
+    held = sum(r[2] == "passed" for r in rows)
+    terminalreporter.write_line(f"{len(rows)} cases: {held} held, {len(rows) - held} did not")
