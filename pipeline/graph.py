@@ -133,6 +133,7 @@ STAGES = [
                 Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
                  Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
+                 Output("size_grades", "table", ys.SIZE_GRADES),
                  Output("yield_summary", "json", "schemas.reports.yield_summary:YieldSummary")),
     ),
     StageSpec(

@@ -54,9 +54,16 @@ APPLES = TableSchema(
         Column("altitude_m", pa.float64(), "height above the WGS84 ellipsoid", unit="m", frame="wgs84"),
         Column("radius_mm", pa.float64(), "radius: median of D/2 over the largest-box views", unit="mm"),
         Column("radius_sd_mm", pa.float64(), "standard deviation of the radius (Monte Carlo)", unit="mm"),
-        Column("radius_source", pa.string(), "'measured' (from its views), 'imputed' (no usable view) or "
-               "'implausible' (measured outside yield.size.plausible_radius_mm); imputed radii are the median of "
+        Column("diameter_mm", pa.float64(), "fruit diameter, twice the radius (the packing house's size)", unit="mm"),
+        Column("grade", pa.string(), "size grade of the diameter, labelled by its bin in mm ('<65', '65-70', ...,"
+               " '>80'; bins yieldmap.grades.edges_mm)"),
+        Column("radius_source", pa.string(), "'measured' (from its views), 'imputed' (no usable view), "
+               "'implausible' (measured outside yield.size.plausible_radius_mm) or 'outlier' (measured, but its "
+               "log-volume lies beyond yieldmap.plausibility.max_robust_z robust standard deviations of the run's "
+               "measured apples); imputed radii, and those of implausible and outlier apples, are the median of "
                "the measured ones"),
+        Column("size_z", pa.float64(), "robust z-score of the measured log-volume: (ln V - median) / (1.4826 MAD)"
+               " over the measured apples (null: no measured size)", nullable=True),
         Column("n_size_views", pa.int32(), "views used for the radius (largest boxes with positive depth)"),
         Column("depth_m", pa.float64(), "median depth of the landmark in the size views' cameras (null: no size "
                "view, radius imputed)", unit="m", frame="camera", nullable=True),
@@ -91,6 +98,8 @@ GRID = TableSchema(
         *_totals("cell"),
         Column("apples_per_m2", pa.float64(), "count / cell area", unit="1/m^2"),
         Column("kg_per_m2", pa.float64(), "nominal mass / cell area", unit="kg/m^2"),
+        Column("zone", pa.string(), "yield zone of the cell: 'low', 'medium' or 'high' (classes of kg_per_m2 over"
+               " the cells holding fruit, by yieldmap.zones.method); null for cells without fruit", nullable=True),
     ),
 )
 
@@ -133,5 +142,30 @@ TREES = TableSchema(
         *_PROJ,
         *_LATLON,
         *_totals("tree"),
+        Column("diameter_mean_mm", pa.float64(), "mean fruit diameter of the tree's apples (null: no apple)",
+               unit="mm", nullable=True),
+        Column("trunk_diameter_mm", pa.float64(), "trunk diameter (layout file column; null: unknown)", unit="mm",
+               nullable=True),
+        Column("tcsa_cm2", pa.float64(), "trunk cross-sectional area pi d^2 / 4 (null: trunk diameter unknown)",
+               unit="cm^2", nullable=True),
+        Column("fruit_per_tcsa_cm2", pa.float64(), "crop load: apples per cm^2 of trunk cross-sectional area (null:"
+               " TCSA unknown)", unit="1/cm^2", nullable=True),
+    ),
+)
+
+SIZE_GRADES = TableSchema(
+    "size_grades",
+    "Size-grade distribution of the apples like a packing house's: counts and mass per diameter bin, for the"
+    " block and for each row (every grade of every row, empty ones included).",
+    (
+        Column("scope", pa.string(), "'block' (every apple of the run) or 'row' (the apples of row_id)"),
+        Column("row_id", pa.int32(), "rows.row_id (null for the block)", nullable=True),
+        Column("grade", pa.string(), "grade label: '<lo', 'lo-hi' or '>hi' in mm (apples.grade)"),
+        Column("lo_mm", pa.float64(), "lower diameter bound, inclusive (null: open below)", unit="mm",
+               nullable=True),
+        Column("hi_mm", pa.float64(), "upper diameter bound, exclusive (null: open above)", unit="mm",
+               nullable=True),
+        Column("count", pa.int64(), "apples in the grade"),
+        Column("mass_kg", pa.float64(), "nominal mass of those apples (reference density)", unit="kg"),
     ),
 )

@@ -53,6 +53,25 @@ class Size(Section):
     depth_sd_m: Spread = Field(description="landmark depth sd along the size views [m]")
 
 
+class GradeTotal(Section):
+    """Apples of one size grade."""
+
+    grade: str = Field(description="grade label ('<65', '65-70', ... mm)")
+    lo_mm: OptFloat = Field(description="lower diameter bound, inclusive (null: open) [mm]")
+    hi_mm: OptFloat = Field(description="upper diameter bound, exclusive (null: open) [mm]")
+    count: int
+    mass_kg: float = Field(description="nominal mass [kg]")
+
+
+class ZonesSummary(Section):
+    """Grid cells with fruit classed low / medium / high by kg per m^2."""
+
+    method: Literal["quantiles", "jenks"]
+    breaks_kg_m2: list[float] = Field(description="the two class breaks [kg/m^2]; a cell on a break is in the class above")
+    cells: dict[str, int] = Field(description="cells per zone")
+    mass_kg: dict[str, float] = Field(description="nominal mass per zone [kg]")
+
+
 class GridSummary(Section):
     """The mass grid in the projected CRS."""
 
@@ -87,6 +106,9 @@ class TreesSummary(Section):
     unassigned_apples: int
     fruitless: int = Field(description="trees with no apple")
     spacing_m: float | None = Field(None, description="tree spacing along a row (inferred trees) [m]")
+    with_tcsa: int = Field(0, description="trees with a trunk diameter (and so a crop load)")
+    crop_load_per_cm2: Spread | None = Field(None, description="apples per cm^2 of TCSA over the trees with one")
+    diameter_mean_mm: Spread | None = Field(None, description="per-tree mean fruit diameter over the trees with fruit")
     clustering_R: dict[str, OptFloat] | None = Field(
         None, description="per row name: mean resultant length of the apples' phase along the row (0-1)")
 
@@ -218,6 +240,11 @@ class YieldSummary(Report):
     count_measured: int = Field(description="apples sized from their views")
     count_imputed: int = Field(description="apples given the median radius")
     count_implausible_size: int = Field(description="measured radius outside yield.size.plausible_radius_mm")
+    count_size_outliers: int = Field(0, description="measured radius inside the range but beyond "
+                                     "yieldmap.plausibility.max_robust_z robust sd of the log-volume (imputed)")
+    diameter_mm: Spread | None = Field(None, description="fruit diameter [mm] over the apples")
+    grades: list[GradeTotal] = Field(default_factory=list, description="the block's size-grade distribution")
+    zones: ZonesSummary | None = Field(None, description="yield zones of the grid")
     density_kg_m3: Density
     volume_m3: float = Field(description="total nominal volume [m^3]")
     mass_kg: Mass

@@ -54,12 +54,32 @@ class GridConfig(StageConfig):
     """refuse grids larger than this many cells over the bounding box [-] (a too small size_m for the area)"""
 
 
+Corner = Literal["south-west", "south-east", "north-west", "north-east"]
+
+
 class RowsConfig(StageConfig):
     """Rows and trees: read from a layout file when given, otherwise inferred from the landmarks."""
 
     layout: str | None = None
-    """GeoPackage / GeoJSON of row lines or tree points, relative to the run's raw folder unless absolute;
-    unset: infer rows and trees from the landmarks"""
+    """the block's planting plan: a GeoPackage / GeoJSON of row lines or tree points, or a CSV of trees (row, tree,
+    x, y) or of rows (row, the first and last tree's x, y, and the tree spacing or count); relative to the run's
+    raw folder unless absolute (``${PROJECT}/...`` for the project root); unset: infer rows and trees from the
+    landmarks (see :mod:`stages.yieldmap.layout`)"""
+    layout_crs: str = "EPSG:4326"
+    """CRS of a CSV layout's x/y columns (EPSG:4326: x longitude, y latitude [deg]; a projected CRS: metres)"""
+    x_field: str = "x"
+    """CSV layout column of a tree's x (longitude or easting); a row CSV has ``<x_field>_first`` and
+    ``<x_field>_last``"""
+    y_field: str = "y"
+    """CSV layout column of a tree's y (latitude or northing); a row CSV has ``<y_field>_first``/``_last``"""
+    spacing_field: str = "spacing_m"
+    """row CSV column of the tree spacing [m] (or give a ``trees`` column: the number of trees)"""
+    trunk_field: str = "trunk_diameter_mm"
+    """layout column of the trunk diameter [mm] for the crop load (absent: crop load unknown)"""
+    origin_corner: Corner = "south-west"
+    """field numbering of inferred rows and trees: rows are numbered across the block starting at the row nearest
+    this corner, trees along each row starting at this corner's end (south-west: rows west to east for rows
+    running north-south, south to north for rows running east-west; trees from the south or west end)"""
     layout_layer: str | None = None
     """layer of the layout file to read (unset: its first layer)"""
     row_field: str = "row"
@@ -78,14 +98,18 @@ class RowsConfig(StageConfig):
     min_row_apples: int = Field(10, ge=1)
     """an inferred row needs at least this many apples; fewer are merged into the nearest row [-]"""
     first_row_id: int = 1
-    """inferred rows: id of the first row (rows are numbered across the block from there)"""
+    """inferred rows: id of the first row (rows are numbered across the block from there; rows without fruit in
+    between keep their number)"""
     reverse_numbering: bool = False
-    """inferred rows are numbered from west to east when they run within 45 deg of north-south, from south to
-    north otherwise; true numbers them the other way"""
+    """inferred rows: number the rows from the opposite side of the one origin_corner names"""
     max_row_distance_m: float | None = Field(None, gt=0)
     """apples farther than this from every row line get no row [m]; unset: every apple goes to its nearest row"""
     tree_spacing_m: float = Field(1.0, gt=0)
     """distance between trees along a row [m] (the site's planting: ~1 m; not given in the paper)"""
+    end_tree_share: float = Field(0.25, ge=0, le=1)
+    """inferred trees: a planting slot at a row's end is a tree only when it holds at least this share of the
+    row's median apples per slot [-] (apples of the last canopy spill half a spacing beyond its trunk; slots
+    between the first and last tree are kept, fruitless or not)"""
     max_tree_distance_m: float | None = Field(None, gt=0)
     """layout trees: apples farther than this from every tree of their row get no tree [m]; unset: no limit"""
 
@@ -129,6 +153,39 @@ class SizeConfig(StageConfig):
     the fruit [px]; unset: every view counts"""
 
 
+class PlausibilityConfig(StageConfig):
+    """Size outliers by the run's own size distribution (see :mod:`stages.yieldmap.plausibility`)."""
+
+    max_robust_z: float | None = Field(5.0, gt=0)
+    """measured apples whose log-volume lies more than this many robust standard deviations (1.4826 MAD) from
+    the median take the imputed size [-]; unset: off. 5, not Iglewicz and Hoaglin's 3.5 for normal data: fruit
+    radii are close to normal with a CV of ~9 %, which makes the log-volume's lower tail long (a 29 mm apple of
+    a 40 +- 3.5 mm block has z = ln(29/40) / 0.0875 = -3.7, a real fruit); at 5 a normal block's false flags are
+    below 1 in 10^4 (r < 26 mm, 4 sd), while a box merged over two fruit (1.5-2x the radius: ln-shift 0.4-0.7 in
+    ln r) lies 5-8 sd out"""
+
+
+class GradesConfig(StageConfig):
+    """Size grades by fruit diameter, like a packing house's sizer (see :mod:`stages.yieldmap.grades`)."""
+
+    edges_mm: tuple[float, ...] = (65.0, 70.0, 75.0, 80.0)
+    """ascending bin edges of the diameter [mm]: grades < 65, 65-70, 70-75, 75-80 and > 80 mm by default"""
+
+    @model_validator(mode="after")
+    def _ascending(self) -> "GradesConfig":
+        e = self.edges_mm
+        if not e or any(b <= a for a, b in zip(e[:-1], e[1:])):
+            raise ValueError(f"grade edges must be one or more strictly ascending diameters [mm], got {list(e)}")
+        return self
+
+
+class ZonesConfig(StageConfig):
+    """Yield zones: grid cells with fruit classed low / medium / high by kg per m^2 (:mod:`stages.yieldmap.zones`)."""
+
+    method: Literal["quantiles", "jenks"] = "quantiles"
+    """class breaks: equal-count 'quantiles' or Fisher-Jenks natural breaks 'jenks'"""
+
+
 class EvaluationConfig(StageConfig):
     """Synthetic runs: comparison with the twin's ground truth."""
 
@@ -154,5 +211,11 @@ class YieldConfig(StageConfig):
     """rows and trees: layout file or inference from the landmarks"""
     harvest: HarvestConfig = HarvestConfig()
     """comparison with harvest counts and calibrated estimate"""
+    plausibility: PlausibilityConfig = PlausibilityConfig()
+    """size outliers by the size distribution"""
+    grades: GradesConfig = GradesConfig()
+    """size grades by diameter"""
+    zones: ZonesConfig = ZonesConfig()
+    """yield zones of the grid"""
     evaluation: EvaluationConfig = EvaluationConfig()
     """evaluation against the synthetic twin's ground truth"""

@@ -72,6 +72,8 @@ class TreeSet:
     xy: np.ndarray
     source: str
     info: dict = field(default_factory=dict)
+    trunk_diameter_mm: np.ndarray | None = None
+    """``(T,)`` trunk diameter [mm] from the layout (NaN: unknown); None: no source gives one"""
 
     @property
     def n(self) -> int:

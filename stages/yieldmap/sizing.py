@@ -10,6 +10,7 @@ import numpy as np
 from schemas.errors import StageError
 from schemas.types import Intrinsics
 from stages.yieldmap.config import YieldConfig
+from stages.yieldmap.plausibility import outliers
 from stages.yieldmap.size import apple_radius, box_sigma, sphere_volume
 from stages.yieldmap.uncertainty import VolumeDraws, covariance_factors, depth_sigma, draw_volumes
 from stages.yieldmap.views import SizeViews, size_views
@@ -25,6 +26,10 @@ class ApplesSizing:
     """bool: radius measured from the views"""
     implausible: np.ndarray
     """bool: measured radius outside the plausible range (imputed instead)"""
+    outlier: np.ndarray
+    """bool: measured radius inside the range but an outlier of the size distribution (imputed instead)"""
+    size_z: np.ndarray
+    """robust z of the measured log-volume (NaN: not measured inside the plausible range)"""
     radius_m: np.ndarray
     """nominal radius [m] (measured or imputed)"""
     radius_sd_m: np.ndarray
@@ -49,8 +54,9 @@ class ApplesSizing:
 
     @property
     def source(self) -> np.ndarray:
-        """``(N,)`` radius source: 'measured', 'implausible' (imputed) or 'imputed'."""
-        return np.where(self.measured, "measured", np.where(self.implausible, "implausible", "imputed"))
+        """``(N,)`` radius source: 'measured', 'implausible' or 'outlier' (both imputed), or 'imputed'."""
+        return np.where(self.measured, "measured", np.where(self.implausible, "implausible",
+                                                            np.where(self.outlier, "outlier", "imputed")))
 
 
 def size_apples(config: YieldConfig, ids: np.ndarray, xyz: np.ndarray, cov: np.ndarray, observations,
@@ -71,6 +77,11 @@ def size_apples(config: YieldConfig, ids: np.ndarray, xyz: np.ndarray, cov: np.n
         log.info("yield: %d landmark(s) measure outside %.0f-%.0f mm radius; their radius is imputed",
                  int(implausible.sum()), lo_mm, hi_mm)
     radius = np.where(implausible, np.nan, raw_radius)
+    size_z, outlier = outliers(radius, config.plausibility.max_robust_z)
+    if outlier.any():
+        log.info("yield: %d landmark(s) are size outliers (|robust z of log-volume| > %s); their radius is imputed",
+                 int(outlier.sum()), config.plausibility.max_robust_z)
+    radius = np.where(outlier, np.nan, radius)
     measured = np.isfinite(radius)
     if n and not measured.any():
         raise StageError(f"yield: none of the {n} landmarks has a usable size view (an observation with a box, a "
@@ -87,7 +98,7 @@ def size_apples(config: YieldConfig, ids: np.ndarray, xyz: np.ndarray, cov: np.n
     draws: VolumeDraws | None = draw_volumes(views, factors, radius, intr.fx, intr.fy, sigma, uc.samples, uc.seed,
                                              sc.model) if n else None
     return ApplesSizing(
-        measured=measured, implausible=implausible, radius_m=radius_nom,
+        measured=measured, implausible=implausible, outlier=outlier, size_z=size_z, radius_m=radius_nom,
         radius_sd_m=np.std(draws.radius_m, axis=1) if draws is not None else np.zeros(0), n_views=views.n_views,
         depth_sd_m=d_sd, volume_m3=sphere_volume(radius_nom) if n else np.zeros(0), box_sigma_px=sigma,
         box_sigma_source=sigma_src, n_bad_cov=n_bad_cov, views=views,

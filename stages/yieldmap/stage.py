@@ -17,16 +17,19 @@ from schemas.types import Intrinsics
 from stages.common.frames import RunFrames
 from stages.yieldmap import harvest as hv
 from stages.yieldmap.config import YieldConfig
+from stages.yieldmap.grades import Grades, size_grades_table
 from stages.yieldmap.grid import build_grid
 from stages.yieldmap.layout import read_layout
 from stages.yieldmap.polyline import project
 from stages.yieldmap.rows import RowSet, TreeSet, infer_rows
 from stages.yieldmap.size import reference_density
 from stages.yieldmap.sizing import ApplesSizing, size_apples
-from stages.yieldmap.summary import build_summary, grid_summary, rows_summary, trees_summary
+from stages.yieldmap.summary import (build_summary, grades_summary, grid_summary, rows_summary, trees_summary,
+                                      zones_summary)
 from stages.yieldmap.tables import AppleColumns, apples_table, grid_table, rows_table, trees_table
 from stages.yieldmap.trees import assign_trees, place_trees
 from stages.yieldmap.uncertainty import Interval, group_intervals
+from stages.yieldmap.zones import classify
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +61,7 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     frame, for the depths), ``camera`` (intrinsics), ``georef`` (the georef report:
     origin and projected CRS), an optional row/tree ``layout`` file, an optional
     ``harvest`` CSV, and for synthetic runs the twin's ``truth`` folder.
-    Outputs: ``apples``, ``grid``, ``rows``, ``trees`` (schemas in
+    Outputs: ``apples``, ``grid``, ``rows``, ``trees``, ``size_grades`` (schemas in
     :mod:`schemas.yieldmap`) and ``yield_summary`` (a
     :class:`schemas.reports.yield_summary.YieldSummary`: totals with intervals,
     Table 3 and Table A1 figures, diagnostics, evaluation).
@@ -89,16 +92,34 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
                            tree_iv)
     evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total)
 
-    apples = apples_table(AppleColumns(ids, xyz, en, wgs, sizing, per_apple, lm, place.apple_row, place.apple_tree,
-                                       place.rows, place.trees, grid))
+    grades = Grades(config.grades.edges_mm)
+    cols = AppleColumns(ids, xyz, en, wgs, sizing, per_apple, lm, place.apple_row, place.apple_tree, place.rows,
+                        place.trees, grid, grades)
+    cell_iv = intervals(grid.apple_cell, grid.n)
+    kg_m2 = cell_iv.mass_kg / grid.size_m ** 2
+    zone = classify(kg_m2, cell_count > 0, config.zones.method)
+    trees = trees_table(place.trees, place.rows, frames, tree_count, tree_iv,
+                        _group_mean(cols.diameter_mm, place.apple_tree, place.trees.n))
+    size_grades = size_grades_table(grades, cols.diameter_mm, per_apple.mass_kg, place.apple_row, place.rows.row_id)
     summary = build_summary(config, frames, sizing, rho, total, grid_summary(config, frames, grid, cell_count),
-                            rows_summary(place.rows, place.apple_row), trees_summary(place.trees, place.apple_tree),
-                            row_harvest.report if row_harvest is not None else None, evaluation)
+                            rows_summary(place.rows, place.apple_row),
+                            trees_summary(place.trees, place.apple_tree, trees),
+                            row_harvest.report if row_harvest is not None else None, evaluation,
+                            grades_summary(size_grades), zones_summary(config.zones.method, zone, kg_m2,
+                                                                       cell_iv.mass_kg))
     log.info("yield: %d apples, %.1f kg [%.1f, %.1f] in %d cells, %d rows, %d trees", n, summary.mass_kg.nominal,
              *summary.mass_kg.interval, grid.n, place.rows.n, place.trees.n)
-    return {"apples": apples, "grid": grid_table(grid, frames, cell_count, intervals(grid.apple_cell, grid.n)),
-            "rows": rows_table(place.rows, frames, row_count, row_iv, row_harvest),
-            "trees": trees_table(place.trees, place.rows, frames, tree_count, tree_iv), "yield_summary": summary}
+    return {"apples": apples_table(cols), "grid": grid_table(grid, frames, cell_count, cell_iv, zone),
+            "rows": rows_table(place.rows, frames, row_count, row_iv, row_harvest), "trees": trees,
+            "size_grades": size_grades, "yield_summary": summary}
+
+
+def _group_mean(values: np.ndarray, groups: np.ndarray, k: int) -> np.ndarray:
+    """Mean of ``values`` over each group ``0..k-1`` (NaN for an empty group; ``groups < 0``: in none)."""
+    inside = groups >= 0
+    n = np.bincount(groups[inside], minlength=k)
+    total = np.bincount(groups[inside], weights=values[inside], minlength=k)
+    return np.where(n > 0, total / np.maximum(n, 1), np.nan)
 
 
 def _landmarks(landmarks_refined: pa.Table) -> tuple[pa.Table, np.ndarray, np.ndarray, np.ndarray]:

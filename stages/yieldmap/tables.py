@@ -9,6 +9,7 @@ import pyarrow as pa
 
 from schemas import yieldmap as ys
 from stages.common.frames import RunFrames
+from stages.yieldmap.grades import Grades
 from stages.yieldmap.grid import Grid
 from stages.yieldmap.harvest import RowHarvest
 from stages.yieldmap.rows import RowSet, TreeSet
@@ -44,6 +45,11 @@ class AppleColumns:
     rows: RowSet
     trees: TreeSet
     grid: Grid
+    grades: Grades
+
+    @property
+    def diameter_mm(self) -> np.ndarray:
+        return 2000.0 * self.sizing.radius_m
 
 
 def apples_table(a: AppleColumns) -> pa.Table:
@@ -59,7 +65,9 @@ def apples_table(a: AppleColumns) -> pa.Table:
         "easting_m": a.en[:, 0], "northing_m": a.en[:, 1],
         "latitude_deg": a.wgs[:, 0], "longitude_deg": a.wgs[:, 1], "altitude_m": a.wgs[:, 2],
         "radius_mm": sz.radius_m * 1000.0, "radius_sd_mm": sz.radius_sd_m * 1000.0,
+        "diameter_mm": a.diameter_mm, "grade": a.grades.label(a.diameter_mm),
         "radius_source": np.asarray(sz.source).tolist(),
+        "size_z": pa.array(sz.size_z, mask=~np.isfinite(sz.size_z)),
         "n_size_views": sz.n_views.astype(np.int32), "depth_m": pa.array(depth, mask=~np.isfinite(depth)),
         "depth_sd_m": pa.array(sz.depth_sd_m, mask=~np.isfinite(sz.depth_sd_m)),
         "volume_cm3": sz.volume_m3 * 1e6, "mass_g": iv.mass_kg * 1000.0, "mass_lo_g": iv.lo_kg * 1000.0,
@@ -71,8 +79,8 @@ def apples_table(a: AppleColumns) -> pa.Table:
     }, where="yield apples")
 
 
-def grid_table(grid: Grid, frames: RunFrames, count: np.ndarray, iv: Interval) -> pa.Table:
-    """Every grid cell with its totals."""
+def grid_table(grid: Grid, frames: RunFrames, count: np.ndarray, iv: Interval, zone: list[str | None]) -> pa.Table:
+    """Every grid cell with its totals and yield zone."""
     d = grid.size_m
     e0, n0 = grid.ix * d, grid.iy * d
     ll = frames.projected_to_wgs84(e0 + 0.5 * d, n0 + 0.5 * d)
@@ -82,7 +90,7 @@ def grid_table(grid: Grid, frames: RunFrames, count: np.ndarray, iv: Interval) -
         "northing_min_m": n0.astype(float), "size_m": np.full(grid.n, d),
         "latitude_deg": ll[:, 0], "longitude_deg": ll[:, 1],
         "count": count, "mass_kg": iv.mass_kg, "mass_lo_kg": iv.lo_kg, "mass_hi_kg": iv.hi_kg,
-        "apples_per_m2": count / area, "kg_per_m2": iv.mass_kg / area,
+        "apples_per_m2": count / area, "kg_per_m2": iv.mass_kg / area, "zone": pa.array(zone, pa.string()),
     }, where="yield grid")
 
 
@@ -116,8 +124,18 @@ def rows_table(rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval,
     }, where="yield rows")
 
 
-def trees_table(trees: TreeSet, rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval) -> pa.Table:
-    """Every tree with its position in the three frames and totals."""
+def _maybe(values: np.ndarray) -> pa.Array:
+    values = np.asarray(values, float)
+    return pa.array(np.nan_to_num(values), pa.float64(), mask=~np.isfinite(values))
+
+
+def trees_table(trees: TreeSet, rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval,
+                diameter_mean_mm: np.ndarray) -> pa.Table:
+    """Every tree with its position in the three frames, totals, mean fruit diameter and crop load."""
+    from stages.yieldmap.cropload import crop_load, tcsa_cm2
+
+    trunk = trees.trunk_diameter_mm if trees.trunk_diameter_mm is not None else np.full(trees.n, np.nan)
+    tcsa = tcsa_cm2(trunk)
     xyz = np.column_stack([trees.xy, np.zeros(trees.n)])
     wgs = frames.enu_to_wgs84(xyz)
     en = frames.wgs84_to_projected(wgs[:, 0], wgs[:, 1])
@@ -127,4 +145,6 @@ def trees_table(trees: TreeSet, rows: RowSet, frames: RunFrames, count: np.ndarr
         "x_m": trees.xy[:, 0], "y_m": trees.xy[:, 1], "easting_m": en[:, 0], "northing_m": en[:, 1],
         "latitude_deg": wgs[:, 0], "longitude_deg": wgs[:, 1],
         "count": count, "mass_kg": iv.mass_kg, "mass_lo_kg": iv.lo_kg, "mass_hi_kg": iv.hi_kg,
+        "diameter_mean_mm": _maybe(diameter_mean_mm), "trunk_diameter_mm": _maybe(trunk),
+        "tcsa_cm2": _maybe(tcsa), "fruit_per_tcsa_cm2": _maybe(crop_load(count, tcsa)),
     }, where="yield trees")

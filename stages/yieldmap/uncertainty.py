@@ -139,8 +139,6 @@ def _interval(v_nom: np.ndarray, v_draw: np.ndarray, rho_ref: float, rho_min: fl
         q_lo = q_hi = v_nom
     else:
         q_lo, q_hi = np.quantile(v_draw, [a, 1.0 - a], axis=-1)
-    q_lo = np.minimum(q_lo, v_nom)
-    q_hi = np.maximum(q_hi, v_nom)
     return Interval(rho_ref * v_nom, rho_min * q_lo, rho_max * q_hi, rho_ref * q_lo, rho_ref * q_hi)
 
 
