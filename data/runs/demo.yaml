@@ -31,3 +31,11 @@ refine:
   # APE goes 0.276 -> 0.264 m and 3.17 -> 3.24 deg; at 1 m the reprojection factors correct the drift
   # (0.276 -> 0.140 m, 3.17 -> 1.90 deg; `python bench/refine.py --demo data/artifacts/demo/simulate/work`).
   landmark_prior_sigma_m: 1.0
+yieldmap:
+  rows:
+    # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left
+    # of the rows' direction, NNE at 12 deg, so westwards) and trees from the rows' south end; row 1 is a
+    # pollinator row, so the first (easternmost) fruit row is row 2. A grower states both of the block; with
+    # them, inferred ids are the field's. `orchard sim-layout` writes the whole plan as a layout file.
+    origin_corner: south-east
+    first_row_id: 2

@@ -221,6 +221,48 @@ class Matched(Section):
     matched_truth_visible_share: OptFloat
 
 
+class CropLoadEvaluation(Section):
+    """Crop load of the matched trees with a TCSA against the true apples of those trees per the same TCSA."""
+
+    trees: int
+    truth_mean_per_cm2: float = Field(description="[1/cm^2]")
+    predicted_mean_per_cm2: float = Field(description="[1/cm^2]")
+    bias_per_cm2: float = Field(description="mean predicted - truth [1/cm^2]")
+    mae_per_cm2: float = Field(description="mean |predicted - truth| [1/cm^2]")
+
+
+class TreeEvaluation(Section):
+    """The map's trees against the true trunk bases (matched one to one within half the tree spacing)."""
+
+    map_trees: int
+    truth_trees: int
+    truth_fruit_row_trees: int
+    matched: int
+    matched_same_id: int = Field(description="matched pairs with the truth's row and tree number")
+    matched_fruit_row: int
+    matched_fruit_row_same_id: int
+    phantom: int = Field(description="map trees matching no true tree")
+    missing_fruit_row: int = Field(description="fruit-row trees matching no map tree")
+    tolerance_m: float = Field(description="offset tolerance of the acceptance [m]")
+    fruit_row_within_tolerance: int = Field(description="fruit-row trees with a map tree within tolerance_m")
+    offset_median_m: OptFloat = Field(description="fruit-row tree to nearest map tree [m]")
+    offset_p90_m: OptFloat
+    offset_max_m: OptFloat
+    crop_load: CropLoadEvaluation | None = None
+
+
+class GradeEvaluation(Section):
+    """Apples of one size grade: the map (its diameters) against the truth (true diameters)."""
+
+    grade: str
+    predicted: int
+    truth_visible: int
+    truth_all: int
+    count_error_pct: OptFloat = Field(description="(predicted - truth_visible) / truth_visible [%]")
+    share_predicted: float = Field(description="the grade's share of the map's apples (0-1)")
+    share_truth: float = Field(description="the grade's share of the visible true apples (0-1)")
+
+
 class Evaluation(Section):
     """The yield map against the synthetic twin's truth (synthetic runs only)."""
 
@@ -231,6 +273,8 @@ class Evaluation(Section):
     rows: list[TruthRow]
     calibrated_half_rows: dict[Literal["count", "mass_kg"], HalfRowCalibration] | None = None
     matched: Matched | None = None
+    trees: TreeEvaluation | None = None
+    grades: list[GradeEvaluation] | None = None
 
 
 class YieldSummary(Report):

@@ -194,6 +194,8 @@ class EvaluationConfig(StageConfig):
     [frames] (paper: minimum track length 5)"""
     match_radius_m: float = Field(0.25, gt=0)
     """a landmark matches a true apple closer than this [m] (about one fruit diameter)"""
+    tree_tolerance_m: float = Field(0.2, gt=0)
+    """a true tree counts as found when a map tree lies within this distance [m] (issue 16: 0.2 m)"""
 
 
 class YieldConfig(StageConfig):

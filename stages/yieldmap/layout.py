@@ -1,11 +1,22 @@
-"""Reading a row/tree layout file (GeoPackage, GeoJSON or any OGR vector format) into ENU rows and trees.
+"""Reading the block's planting plan (a layout file) into ENU rows and trees, so ids are the grower's.
 
-A layer of (multi)line strings gives the rows, one per feature (the parts of a
-multi-line are joined in order). A layer of points gives the trees; their rows
-are the groups of the row attribute (a line through each group's trees along
-its principal direction) or, without that attribute, rows inferred from the
-tree points like rows from apples. The layer's CRS must be set; coordinates
-are converted through WGS84 into the run's ENU frame.
+Vector files (GeoPackage, GeoJSON or any OGR format): a layer of (multi)line
+strings gives the rows, one per feature (the parts of a multi-line are joined
+in order); a layer of points gives the trees, their rows being the groups of
+the row attribute (a line through each group's trees along its principal
+direction) or, without that attribute, rows inferred from the tree points like
+rows from apples. The layer's CRS must be set.
+
+CSV files (:mod:`stages.yieldmap.layout_csv`), coordinates in
+``yieldmap.rows.layout_crs``: either one line per tree (``row``, ``tree``, ``x``,
+``y``) or one line per row with its first and last tree (``row``, ``x_first``,
+``y_first``, ``x_last``, ``y_last`` and ``spacing_m`` or ``trees``), whose trees
+are placed evenly from the first to the last.
+
+Coordinates are converted through WGS84 into the run's ENU frame. A tree's id
+is ``row_id * 10000 + tree number``: its label when every tree label of the
+row is a whole number, else its position along the row (1-based, from the
+row's first tree). An optional trunk-diameter column [mm] feeds the crop load.
 """
 
 from __future__ import annotations
@@ -18,20 +29,28 @@ import numpy as np
 from schemas.errors import InputDataError, InputNotFoundError
 from stages.common.frames import RunFrames
 from stages.yieldmap.polyline import project
+from stages.yieldmap.layout_csv import CsvColumns
 from stages.yieldmap.rows import RowSet, TreeSet, infer_rows
 
 log = logging.getLogger(__name__)
 
 
 def read_layout(path: Path, frames: RunFrames, *, layer: str | None, row_field: str, tree_field: str,
-                expected_spacing_m: float) -> tuple[RowSet, TreeSet | None]:
-    """Rows (and trees, for a point layer) of the layout file at ``path``, in ENU metres."""
+                expected_spacing_m: float, trunk_field: str = "trunk_diameter_mm", csv: CsvColumns | None = None
+                ) -> tuple[RowSet, TreeSet | None]:
+    """Rows (and trees, for a point layer or a CSV) of the layout file at ``path``, in ENU metres."""
     import pyogrio
     import shapely
 
     path = Path(path)
     if not path.exists():
         raise InputNotFoundError(f"layout file {path} does not exist (yieldmap.rows.layout)")
+    if path.suffix.lower() == ".csv":
+        from stages.yieldmap.layout_csv import read_layout_csv
+
+        plan = read_layout_csv(path, csv or CsvColumns(row=row_field, tree=tree_field, trunk=trunk_field))
+        xy = _to_enu_xy(frames, plan.lonlat)
+        return rows_from_tree_points(xy, plan.rows, plan.trees, plan.trunk_mm, path)
     try:
         df = pyogrio.read_dataframe(path, layer=layer)
     except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, OSError) as exc:
@@ -47,7 +66,7 @@ def read_layout(path: Path, frames: RunFrames, *, layer: str | None, row_field: 
     if kinds <= line_kinds:
         return _rows_from_lines(df, frames, labels), None
     if kinds <= point_kinds:
-        return _rows_from_points(df, frames, labels, row_field, tree_field, expected_spacing_m, path)
+        return _rows_from_points(df, frames, labels, row_field, tree_field, trunk_field, expected_spacing_m, path)
     raise InputDataError(f"layout file {path}: layer mixes geometry types {sorted(kinds)} (shapely type ids); "
                          "use one layer of row lines or one layer of tree points")
 
@@ -92,7 +111,7 @@ def _rows_from_lines(df, frames: RunFrames, labels: list[str] | None) -> RowSet:
 
 
 def _rows_from_points(df, frames: RunFrames, labels: list[str] | None, row_field: str, tree_field: str,
-                      spacing: float, path: Path) -> tuple[RowSet, TreeSet]:
+                      trunk_field: str, spacing: float, path: Path) -> tuple[RowSet, TreeSet]:
     import shapely
 
     coords = shapely.get_coordinates(shapely.get_parts(df.geometry.values))
@@ -107,29 +126,75 @@ def _rows_from_points(df, frames: RunFrames, labels: list[str] | None, row_field
                                  "too few to find rows; add the attribute")
         rows = RowSet(rows.row_id, rows.names, rows.lines, "layout", rows.info)
         tree_row = project(xy, rows.lines).line
-    else:
-        uniq, tree_row = _ordered_labels(labels)
-        lines = []
-        for r in range(len(uniq)):
-            p = xy[tree_row == r]
-            c = p.mean(axis=0)
-            if len(p) == 1:
-                lines.append(np.array([c, c + [1e-3, 0.0]]))
-                continue
-            _, _, vt = np.linalg.svd(p - c, full_matrices=False)
-            t = (p - c) @ vt[0]
-            lines.append(np.array([c + t.min() * vt[0], c + t.max() * vt[0]]))
-        rows = RowSet(_row_ids(uniq), uniq, lines, "layout")
+        names = [str(v) for v in df[tree_field]] if tree_field in df.columns else None
+        return rows, _trees_on_rows(xy, tree_row, rows, names, _trunk(df, trunk_field, path), path)
     names = [str(v) for v in df[tree_field]] if tree_field in df.columns else None
-    ids, tnames = np.zeros(len(xy), np.int64), []
+    return rows_from_tree_points(xy, labels, names, _trunk(df, trunk_field, path), path)
+
+
+def _trunk(df, trunk_field: str, path: Path) -> np.ndarray | None:
+    if trunk_field not in df.columns:
+        return None
+    try:
+        return np.asarray(df[trunk_field], float)
+    except (TypeError, ValueError):
+        raise InputDataError(f"layout file {path}: column {trunk_field!r} (trunk diameter [mm]) is not numeric"
+                             ) from None
+
+
+def rows_from_tree_points(xy: np.ndarray, labels: list[str], tree_names: list[str] | None,
+                          trunk_mm: np.ndarray | None, path: Path) -> tuple[RowSet, TreeSet]:
+    """Rows through the trees ``xy (T, 2)`` ENU [m] grouped by row ``labels``: each a line along its trees'
+    principal direction, oriented from the tree with the lowest number (or, unnumbered, from its south or west
+    end) to the highest."""
+    uniq, tree_row = _ordered_labels(labels)
+    lines = []
+    for r in range(len(uniq)):
+        members = np.flatnonzero(tree_row == r)
+        p = xy[members]
+        c = p.mean(axis=0)
+        if len(p) == 1:
+            lines.append(np.array([c, c + [1e-3, 0.0]]))
+            continue
+        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+        d = vt[0] * _orientation(vt[0], p, [tree_names[m] for m in members] if tree_names is not None else None)
+        t = (p - c) @ d
+        lines.append(np.array([c + t.min() * d, c + t.max() * d]))
+    rows = RowSet(_row_ids(uniq), uniq, lines, "layout")
+    return rows, _trees_on_rows(xy, tree_row, rows, tree_names, trunk_mm, path)
+
+
+def _orientation(d: np.ndarray, p: np.ndarray, names: list[str] | None) -> float:
+    """+1 or -1: the sign that points ``d`` from the lowest-numbered tree to the highest (else south/west to
+    north/east: towards +north for a row within 45 deg of north-south, else towards +east)."""
+    if names is not None and all(n.strip().isdigit() for n in names) and len(set(names)) > 1:
+        num = np.array([int(n) for n in names])
+        t = p @ d
+        return 1.0 if t[int(np.argmax(num))] >= t[int(np.argmin(num))] else -1.0
+    return 1.0 if (d[1] if abs(d[1]) >= abs(d[0]) else d[0]) >= 0 else -1.0
+
+
+def _trees_on_rows(xy: np.ndarray, tree_row: np.ndarray, rows: RowSet, names: list[str] | None,
+                   trunk_mm: np.ndarray | None, path: Path) -> TreeSet:
+    """Tree ids ``row_id * 10000 + number`` (the label when whole, else the position from the row's start)."""
+    ids = np.zeros(len(xy), np.int64)
     for r in range(rows.n):
         members = np.flatnonzero(tree_row == r)
         line = rows.lines[r]
-        dirv = line[-1] - line[0]
-        along = (xy[members] - line[0]) @ dirv
-        for j, m in enumerate(members[np.argsort(along)]):
-            ids[m] = int(rows.row_id[r]) * 10000 + j + 1
-    for i in range(len(xy)):
-        tnames.append(names[i] if names is not None else f"{rows.row_id[tree_row[i]]}-{ids[i] % 10000}")
+        along = (xy[members] - line[0]) @ (line[-1] - line[0])
+        order = members[np.argsort(along, kind="stable")]
+        labels = [names[m].strip() for m in order] if names is not None else None
+        if labels is not None and all(v.isdigit() for v in labels):
+            number = np.array([int(v) for v in labels], np.int64)
+            if len(set(number.tolist())) != len(number):
+                raise InputDataError(f"layout file {path}: row {rows.names[r]!r} numbers two trees alike: "
+                                     f"{sorted(number.tolist())}")
+        else:
+            number = np.arange(1, len(order) + 1, dtype=np.int64)
+        ids[order] = int(rows.row_id[r]) * 10000 + number
+    tnames = [names[i] if names is not None else f"{rows.row_id[tree_row[i]]}-{ids[i] % 10000}" for i in range(len(xy))]
     log.info("layout %s: %d trees on %d rows", path, len(xy), rows.n)
-    return rows, TreeSet(ids, tree_row.astype(np.int64), tnames, xy, "layout")
+    order = np.lexsort((ids,))
+    trunk = None if trunk_mm is None else np.asarray(trunk_mm, float)[order]
+    return TreeSet(ids[order], tree_row[order].astype(np.int64), [tnames[i] for i in order], xy[order], "layout",
+                   trunk_diameter_mm=trunk)

@@ -18,8 +18,13 @@ Method (straight, parallel rows; ENU horizontal plane):
    scatter pooled over rows (a least-squares fit of parallel lines), and the
    rows found again along it. Row lines span the along-row extent of their
    apples.
-3. *Numbering.* Rows are numbered from west to east when they run within
-   45 deg of north-south, from south to north otherwise. The spacing is refined from the offsets between neighbouring
+3. *Numbering* (the field convention, from ``corner``, default the block's
+   south-west corner). Rows are numbered across the block away from the
+   corner's side: from west to east when they run within 45 deg of
+   north-south, from south to north otherwise (from east to west, or north to
+   south, for an eastern or northern corner). Row lines start at the corner's
+   end, so trees are numbered from there (from the south or west end by
+   default). The spacing is refined from the offsets between neighbouring
    rows (each gap divided by its nearest whole number of expected spacings),
    and ``row_id = 1 + round((offset - first offset) / spacing)``: rows without
    fruit in between keep their place in the numbering (the paper's site
@@ -114,14 +119,22 @@ def _axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([np.sin(th), np.cos(th)]), np.array([np.cos(th), -np.sin(th)])
 
 
-def _numbering_axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Row direction and the across-row axis rows are numbered along: eastwards for rows within 45 deg of
-    north-south, northwards otherwise (the direction is the across axis turned 90 deg anticlockwise)."""
-    _, nrm = _axes(azimuth_deg)
+def _numbering_axes(azimuth_deg: float, corner: str = "south-west") -> tuple[np.ndarray, np.ndarray]:
+    """Row direction and across-row axis of the field numbering from ``corner``: the across axis points away
+    from the corner's side (rows within 45 deg of north-south: eastwards from a western corner, westwards from an
+    eastern one; other rows: northwards from a southern corner, southwards from a northern one), and the row
+    direction away from the corner's end (north from a southern corner for north-south rows; east from a western
+    corner for the others)."""
+    d, nrm = _axes(azimuth_deg)
     north_south = abs((azimuth_deg % 180.0) - 90.0) > 45.0
-    if (nrm[0] if north_south else nrm[1]) < 0:
+    south, west = corner.startswith("south"), corner.endswith("west")
+    across_pos = west if north_south else south  # the across axis points +east (+north) from the corner
+    along_pos = south if north_south else west
+    if (nrm[0] if north_south else nrm[1]) * (1 if across_pos else -1) < 0:
         nrm = -nrm
-    return np.array([-nrm[1], nrm[0]]), nrm
+    if (d[1] if north_south else d[0]) * (1 if along_pos else -1) < 0:
+        d = -d
+    return d, nrm
 
 
 def _row_offsets(u: np.ndarray, *, expected_spacing_m: float, bin_m: float, sigma_m: float,
@@ -159,7 +172,7 @@ def _pooled_direction(p: np.ndarray, near: np.ndarray, k: int) -> float:
 
 
 def infer_rows(xy: np.ndarray, *, expected_spacing_m: float, step_deg: float, bin_m: float, sigma_m: float,
-               min_row_apples: int) -> RowSet:
+               min_row_apples: int, corner: str = "south-west") -> RowSet:
     """Rows through apple positions ``xy (N, 2)`` ENU [m] (see the module docstring for the method)."""
     xy = np.asarray(xy, float).reshape(-1, 2)
     if len(xy) < max(min_row_apples, 2):
@@ -174,7 +187,7 @@ def infer_rows(xy: np.ndarray, *, expected_spacing_m: float, step_deg: float, bi
     azimuth = _pooled_direction(p, near, len(offsets))
     if abs((azimuth - coarse + 90.0) % 180.0 - 90.0) > 2 * step_deg:
         azimuth = coarse  # the refinement jumped to another structure: keep the profile's answer
-    d, nrm = _numbering_axes(azimuth)
+    d, nrm = _numbering_axes(azimuth, corner)
     azimuth = float(np.degrees(np.arctan2(d[0], d[1])) % 360.0)
     u, s = p @ nrm, p @ d
     offsets, near = _row_offsets(u, **opts)

@@ -20,6 +20,7 @@ from stages.yieldmap.config import YieldConfig
 from stages.yieldmap.grades import Grades, size_grades_table
 from stages.yieldmap.grid import build_grid
 from stages.yieldmap.layout import read_layout
+from stages.yieldmap.layout_csv import CsvColumns
 from stages.yieldmap.polyline import project
 from stages.yieldmap.rows import RowSet, TreeSet, infer_rows
 from stages.yieldmap.size import reference_density
@@ -90,8 +91,6 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
 
     row_harvest = _harvest(config, _one_path(harvest, "yieldmap.harvest.path"), place, row_count, row_iv, tree_count,
                            tree_iv)
-    evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total)
-
     grades = Grades(config.grades.edges_mm)
     cols = AppleColumns(ids, xyz, en, wgs, sizing, per_apple, lm, place.apple_row, place.apple_tree, place.rows,
                         place.trees, grid, grades)
@@ -101,6 +100,7 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     trees = trees_table(place.trees, place.rows, frames, tree_count, tree_iv,
                         _group_mean(cols.diameter_mm, place.apple_tree, place.trees.n))
     size_grades = size_grades_table(grades, cols.diameter_mm, per_apple.mass_kg, place.apple_row, place.rows.row_id)
+    evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total, place.trees, trees, grades)
     summary = build_summary(config, frames, sizing, rho, total, grid_summary(config, frames, grid, cell_count),
                             rows_summary(place.rows, place.apple_row),
                             trees_summary(place.trees, place.apple_tree, trees),
@@ -163,7 +163,7 @@ def _place(config: YieldConfig, frames: RunFrames, layout: Path | None, xy: np.n
     if config.rows.max_row_distance_m is not None:
         apple_row[proj.distance_m > config.rows.max_row_distance_m] = -1
     if trees is None:
-        trees = place_trees(rows, apple_row, proj.along_m, config.rows.tree_spacing_m)
+        trees = place_trees(rows, apple_row, proj.along_m, config.rows.tree_spacing_m, config.rows.end_tree_share)
         tree_limit = None
     else:
         tree_limit = config.rows.max_tree_distance_m
@@ -184,26 +184,34 @@ def _harvest(config: YieldConfig, path: Path | None, place: Placement, row_count
 
 
 def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: np.ndarray, sizing: ApplesSizing,
-              per_apple: Interval, total: Interval) -> dict | None:
+              per_apple: Interval, total: Interval, tree_set: TreeSet, trees: pa.Table,
+              grades: Grades) -> dict | None:
     """The map against the twin's truth folder (None without one)."""
     if truth is None:
         return None
     from stages.yieldmap.evaluate import MapApples, evaluate
+    from stages.yieldmap.evaluate_trees import MapTrees
 
     ec = config.evaluation
     apples = MapApples(xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]), float(total.hi_kg[0]))
+    tcsa = trees.column("tcsa_cm2").to_numpy(zero_copy_only=False).astype(float)
+    map_trees = MapTrees(tree_set.xy, tree_set.tree_id, trees.column("count").to_numpy(), tcsa)
     return evaluate(Path(truth), frames, apples, min_visible_frames=ec.min_visible_frames,
-                    match_radius_m=ec.match_radius_m)
+                    match_radius_m=ec.match_radius_m, trees=map_trees, grades=grades,
+                    tree_spacing_m=config.rows.tree_spacing_m, tree_tolerance_m=ec.tree_tolerance_m)
 
 
 def _rows_and_trees(config: YieldConfig, frames: RunFrames, layout: Path | None,
                     xy: np.ndarray) -> tuple[RowSet, TreeSet | None]:
     rc = config.rows
     if layout is not None:
+        csv = CsvColumns(row=rc.row_field, tree=rc.tree_field, x=rc.x_field, y=rc.y_field, spacing=rc.spacing_field,
+                         trunk=rc.trunk_field, crs=rc.layout_crs)
         return read_layout(layout, frames, layer=rc.layout_layer, row_field=rc.row_field, tree_field=rc.tree_field,
-                           expected_spacing_m=rc.expected_spacing_m)
+                           expected_spacing_m=rc.expected_spacing_m, trunk_field=rc.trunk_field, csv=csv)
     rows = infer_rows(xy, expected_spacing_m=rc.expected_spacing_m, step_deg=rc.angle_step_deg,
-                      bin_m=rc.profile_bin_m, sigma_m=rc.profile_sigma_m, min_row_apples=rc.min_row_apples)
+                      bin_m=rc.profile_bin_m, sigma_m=rc.profile_sigma_m, min_row_apples=rc.min_row_apples,
+                      corner=rc.origin_corner)
     if rows.n:
         pos = rows.row_id.astype(np.int64) - 1
         if rc.reverse_numbering:

@@ -8,8 +8,16 @@ spacing concentrate near the trunk positions. Trees stand at
 (half a spacing beyond each end), including trees that carry no fruit. The
 mean resultant length ``R`` in [0, 1] says how clearly apples cluster by tree;
 with ``R`` near 0 (a continuous fruit wall) the phase is arbitrary and trees are
-equal row segments of length ``L``. Limits: assumes a regular spacing along
-each row; missing trees are still placed (with no fruit).
+equal row segments of length ``L``.
+
+No phantom trees: on inferred rows (whose line spans their fruit, which hangs
+up to half a spacing beyond the end trunks) a slot at a row's end is a tree
+only when it holds at least ``end_share`` of the row's median apples per
+occupied slot; every slot between the first and the last tree is kept, so a
+fruitless tree inside a row is present with zero. Rows from a layout line span
+their trunks: every slot within half a spacing of the line is a tree. Limits:
+assumes a regular spacing along each row; a fruitless tree at a row's end is
+not seen without a layout.
 """
 
 from __future__ import annotations
@@ -22,7 +30,8 @@ from stages.yieldmap.polyline import point_at
 from stages.yieldmap.rows import RowSet, TreeSet
 
 
-def place_trees(rows: RowSet, apple_row: np.ndarray, along_m: np.ndarray, spacing_m: float) -> TreeSet:
+def place_trees(rows: RowSet, apple_row: np.ndarray, along_m: np.ndarray, spacing_m: float,
+                end_share: float = 0.25) -> TreeSet:
     """Trees at ``spacing_m`` along every row of ``rows`` given apples' row index and arc length [m]."""
     ids, row_idx, names, pts = [], [], [], []
     concentration = {}
@@ -39,6 +48,8 @@ def place_trees(rows: RowSet, apple_row: np.ndarray, along_m: np.ndarray, spacin
         k0 = math.ceil((-0.5 * spacing_m - phase) / spacing_m)
         k1 = math.floor((lengths[r] + 0.5 * spacing_m - phase) / spacing_m)
         pos = phase + spacing_m * np.arange(k0, k1 + 1)
+        if rows.source == "inferred" and len(s) and len(pos):
+            pos = _trim_ends(pos, s, spacing_m, end_share)
         if len(pos) == 0:  # a row shorter than one spacing still holds one tree
             pos = np.array([0.5 * lengths[r]])
         xy = point_at(rows.lines[r], pos)
@@ -51,6 +62,15 @@ def place_trees(rows: RowSet, apple_row: np.ndarray, along_m: np.ndarray, spacin
     xy = np.concatenate(pts) if pts else np.zeros((0, 2))
     return TreeSet(np.array(ids, np.int64), np.concatenate(row_idx) if row_idx else np.zeros(0, np.int64), names,
                    xy, "inferred", {"spacing_m": spacing_m, "clustering_R": concentration})
+
+
+def _trim_ends(pos: np.ndarray, s: np.ndarray, spacing_m: float, end_share: float) -> np.ndarray:
+    """The slots ``pos`` from the first to the last whose apples (those nearest to it) reach ``end_share`` of the
+    median count of the occupied slots."""
+    slot = np.clip(np.round((s - pos[0]) / spacing_m).astype(np.int64), 0, len(pos) - 1)
+    count = np.bincount(slot, minlength=len(pos))
+    ok = np.flatnonzero(count >= end_share * np.median(count[count > 0]))
+    return pos[ok[0]:ok[-1] + 1]
 
 
 def assign_trees(trees: TreeSet, apple_row: np.ndarray, apple_xy: np.ndarray,
