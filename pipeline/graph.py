@@ -142,7 +142,8 @@ STAGES = [
                 Input("yieldmap.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
                 Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
                 Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary")),
-        outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot")),
+        outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot",
+                                                                   "trees_csv")),
     ),
     StageSpec(
         name="report", enabled=_has_camera, func="stages.report:report", workdir=True, extras=("provenance",),

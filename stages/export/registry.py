@@ -9,6 +9,7 @@ from stages.export.gpkg import GeoPackageExporter
 from stages.export.kml import KmlExporter
 from stages.export.mot import MotExporter
 from stages.export.ply import PlyExporter
+from stages.export.trees_csv import TreesCsvExporter
 
 EXPORTERS: dict[str, Exporter] = {
     "gpkg": GeoPackageExporter(),
@@ -17,5 +18,6 @@ EXPORTERS: dict[str, Exporter] = {
     "ply": PlyExporter(),
     "summary_csv": SummaryCsvExporter(),
     "mot": MotExporter(),
+    "trees_csv": TreesCsvExporter(),
 }
-"""output name -> exporter; every one runs (the stage declares all six outputs)"""
+"""output name -> exporter; every one runs (the stage declares every one as an output)"""

@@ -34,7 +34,7 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
     the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
     (origin and projected CRS). Returns output name -> file:
     ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
-    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt.
+    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt, ``trees_csv`` trees.csv.
     """
     from stages.export.registry import EXPORTERS
 
