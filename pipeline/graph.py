@@ -154,7 +154,8 @@ STAGES = [
                 Input("refine.observations_refined", "observations_refined"),
                 Input("triangulate.landmarks_init", "landmarks_init"),
                 Input("refine.landmarks_refined", "landmarks_refined"), Input("ingest.camera", "camera"),
-                Input("refine.refine_report", "refine_report")),
+                Input("refine.refine_report", "refine_report"), Input("yieldmap.trees", "trees"),
+                Input("yieldmap.size_grades", "size_grades")),
         outputs=(Output("report", "file", publish=True),),
     ),
 ]

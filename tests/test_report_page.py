@@ -13,6 +13,7 @@ from schemas.reports.base import report_json
 from schemas.reports.refine import RefineReport
 from schemas.types import Intrinsics
 from stages.report import ReportConfig, report
+from stages.report.markup import esc
 from stages.report.residuals import reprojection
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.config import HarvestConfig
@@ -61,7 +62,7 @@ def page(tmp_path_factory):
                      "dropped": {k: 0 for k in ("frames_non_finite_pose", "frames_without_prior",
                                                 "observations_frame_without_pose", "observations_non_finite",
                                                 "observations_outlier", "observations_unknown_landmark")}
-                     | {"frames_non_finite_pose_ids": []}}),
+                     | {"frames_non_finite_pose_ids": []}}), y["trees"], y["size_grades"],
                  provenance=PROVENANCE, config=ReportConfig(), workdir=tmp / "work")["report"]
     return out.read_text(), y, w
 
@@ -75,7 +76,7 @@ def test_page_is_self_contained_with_decodable_figures(page):
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
     assert not re.search(r'(src|href)="https?://', text)
-    assert p.h2[:3] == ["Yield", "Per row", "Against the synthetic twin's ground truth"]
+    assert p.h2[:5] == ["Yield", "Per row", "Size grades", "Per tree", "Against the synthetic twin's ground truth"]
     assert "Diagnostics" in p.h2 and "Provenance" in p.h2
 
 
@@ -88,6 +89,19 @@ def test_page_states_the_runs_numbers(page):
     assert f"{lo:,.1f} &ndash; {hi:,.1f} kg" in text
     assert "paper Table A1" in text and "leave-one-row-out" in text
     assert "tiny_twin" in text and "c" * 12 in text and "isam2-batch" in text
+
+
+def test_page_shows_grades_trees_and_zones_in_field_numbers(page):
+    text, y, _ = page
+    s = y["yield_summary"]
+    for g in s.grades:
+        assert f"<td class=l>{esc(g.grade)}</td><td>{esc(g.count)}</td>" in text
+    assert "Apples per grade and row" in text and "Yield zones" in text
+    t = y["trees"].sort_by([("row_id", "ascending"), ("tree_id", "ascending")]).slice(0, 1).to_pylist()[0]
+    assert f"<td class=l>{t['row_id']}</td><td class=l>{t['tree_id'] % 10000}</td><td class=l>{t['name']}</td>" in text
+    # the Per row table leads with the field number, in order
+    first = y["rows"].sort_by("row_id").slice(0, 1).to_pylist()[0]
+    assert f"<td class=l>{first['row_id']}</td><td class=l>{first['name']}</td>" in text
 
 
 def test_reprojection_residuals_are_exact_for_exact_observations():

@@ -50,18 +50,18 @@ def table3(s: YieldSummary) -> str:
 def rows_section(rows: pa.Table, limit: int) -> str:
     if rows.num_rows == 0:
         return "<p>No rows.</p>"
-    d = rows.to_pydict()
-    body = [(d["name"][i], d["source"][i], d["count"][i], d["mass_kg"][i], d["mass_lo_kg"][i], d["mass_hi_kg"][i],
+    d = rows.sort_by("row_id").to_pydict()
+    body = [(d["row_id"][i], d["name"][i], d["source"][i], d["count"][i], d["mass_kg"][i], d["mass_lo_kg"][i], d["mass_hi_kg"][i],
              d["length_m"][i], d["kg_per_m"][i], d["harvest_count"][i], d["harvest_kg"][i],
              d["calibrated_count"][i], d["calibrated_kg"][i]) for i in range(rows.num_rows)]
-    header = ("row", "source", "apples", "kg", "kg low", "kg high", "length m", "kg/m", "harvest apples",
+    header = ("row", "name", "source", "apples", "kg", "kg low", "kg high", "length m", "kg/m", "harvest apples",
               "harvest kg", "calibrated apples", "calibrated kg")
-    total = ("total (rows)", "", int(np.sum(d["count"])), float(np.sum(d["mass_kg"])), None, None,
+    total = ("total (rows)", "", "", int(np.sum(d["count"])), float(np.sum(d["mass_kg"])), None, None,
              float(np.sum(d["length_m"])), None, None, None, None, None)
-    shown = table(header, body[:limit], left=2, total=total if len(body) <= limit else None)
+    shown = table(header, body[:limit], left=3, total=total if len(body) <= limit else None)
     if len(body) <= limit:
         return shown
-    return shown + f"<details><summary>all {len(body)} rows</summary>{table(header, body, left=2, total=total)}" \
+    return shown + f"<details><summary>all {len(body)} rows</summary>{table(header, body, left=3, total=total)}" \
                    "</details>"
 
 
@@ -102,7 +102,8 @@ def harvest_section(s: YieldSummary) -> str:
     return out
 
 
-def evaluation_section(s: YieldSummary) -> str:
+def evaluation_section(s: YieldSummary, extra: str = "") -> str:
+    """The truth comparison; ``extra``: more of it (trees, grades) before the matched landmarks."""
     e = report_json(s.evaluation) if s.evaluation is not None else None
     if not e:
         return ""
@@ -117,7 +118,8 @@ def evaluation_section(s: YieldSummary) -> str:
          f"{a['mass_error_pct']:+.2f}%" if a["mass_error_pct"] is not None else None)])
     out += f'<p class="note">True mass of the visible apples inside the interval: ' \
            f'{esc(v["truth_mass_in_interval"])}.</p>'
-    out += "<h3>Per true row (predicted apples given to the nearest true row line)</h3>"
+    out += "<h3>Per true row (predicted apples given to the nearest true row line; the truth's row numbers, which " \
+           "the map's field numbers match when the layout or the numbering convention is the twin's)</h3>"
     out += table(("row", "fruit row", "predicted", "pred. kg", "true visible", "true visible kg", "true all",
                   "true all kg"), [(r["row"], r["fruit_row"], r["predicted"], r["predicted_kg"], r["truth_visible"],
                                     r["truth_visible_kg"], r["truth_all"], r["truth_all_kg"]) for r in e["rows"]])
@@ -130,6 +132,7 @@ def evaluation_section(s: YieldSummary) -> str:
                                      None if c.get("unharvested_error_pct") is None
                                      else f"{c['unharvested_error_pct']:+.2f}%", c.get("loo_rmse"))
                                     for k, c in cal.items()])
+    out += extra
     if "matched" in e:
         out += "<h3>Landmarks matched to true apples</h3>" + kv(sorted(e["matched"].items()))  # the file's order
     return out + "</section>"

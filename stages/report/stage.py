@@ -16,6 +16,7 @@ from schemas.reports.refine import RefineReport
 from schemas.reports.yield_summary import YieldSummary
 from schemas.types import Intrinsics
 from stages.report import figures, page
+from stages.report import yield_tables as yt
 from stages.report.config import ReportConfig
 from stages.report.residuals import reprojection
 
@@ -33,11 +34,12 @@ def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
 def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
            frame_poses: pa.Table, observations: pa.Table, observations_refined: pa.Table, landmarks_init: pa.Table,
            landmarks_refined: pa.Table,
-           camera: pa.Table, refine_report: RefineReport | None = None, *, provenance: dict, config: ReportConfig,
+           camera: pa.Table, refine_report: RefineReport | None = None, trees: pa.Table | None = None,
+           size_grades: pa.Table | None = None, *, provenance: dict, config: ReportConfig,
            workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
 
-    Inputs: the yield stage's ``yield_summary``, ``apples``, ``grid``, ``rows``;
+    Inputs: the yield stage's ``yield_summary``, ``apples``, ``grid``, ``rows``, ``trees``, ``size_grades``;
     ``frame_poses`` (fused) with ``landmarks_init`` (accepted DLT points) for the
     residuals before refinement, ``poses_refined`` with ``landmarks_refined`` for
     after; ``observations`` (triangulation's image measurements) and ``observations_refined``
@@ -62,7 +64,9 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
         "method": s.mass_kg.method,
         "rows_table": page.rows_section(rows, config.worst_rows),
         "harvest": page.harvest_section(s),
-        "evaluation": page.evaluation_section(s),
+        "evaluation": page.evaluation_section(s, yt.evaluation_section(s)),
+        "grades": yt.grades_section(s, size_grades) if size_grades is not None else "",
+        "trees_table": (yt.trees_section(trees, config.worst_rows) if trees is not None else "") + yt.zones_section(s),
         "fig_trajectory": figures.trajectory(_xyz(frame_poses, "frame_id"), _xyz(poses_refined, "frame_id"),
                                              _xyz(apples), dpi, config.max_points),
         "fig_reprojection": figures.reprojection_histograms(before.px, after.px, config.histogram_max_px, dpi),
