@@ -186,6 +186,13 @@ class ZonesConfig(StageConfig):
     """class breaks: equal-count 'quantiles' or Fisher-Jenks natural breaks 'jenks'"""
 
 
+class CropLoadConfig(StageConfig):
+    """Crop load per tree: apples per cm^2 of trunk cross-sectional area (:mod:`stages.yieldmap.cropload`)."""
+
+    trunk_source: Literal["layout", "none"] = "layout"
+    """where trunk diameters come from: the layout file's ``yieldmap.rows.trunk_field`` column, or nowhere"""
+
+
 class EvaluationConfig(StageConfig):
     """Synthetic runs: comparison with the twin's ground truth."""
 
@@ -219,5 +226,7 @@ class YieldConfig(StageConfig):
     """size grades by diameter"""
     zones: ZonesConfig = ZonesConfig()
     """yield zones of the grid"""
+    crop_load: CropLoadConfig = CropLoadConfig()
+    """crop load per tree (trunk cross-sectional area)"""
     evaluation: EvaluationConfig = EvaluationConfig()
     """evaluation against the synthetic twin's ground truth"""

@@ -2,13 +2,31 @@
 
 ``TCSA = pi d^2 / 4`` from the trunk diameter ``d`` (measured at a fixed height
 above the graft union); crop load = apples / TCSA. The trunk diameter comes
-from a pluggable source: today the layout file's trunk-diameter column (null
-where unknown); a LiDAR trunk fit can provide the same per-tree array later.
+from a source chosen by ``yieldmap.crop_load.trunk_source`` in
+:data:`TRUNK_SOURCES`: today ``layout`` (the layout file's trunk-diameter
+column, NaN where unknown) or ``none``; a LiDAR trunk fit (the semantic or
+branches stages) registers a function of the same signature.
 """
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
+
+from stages.yieldmap.rows import TreeSet
+
+
+def _layout_trunks(trees: TreeSet) -> np.ndarray:
+    return trees.trunk_diameter_mm if trees.trunk_diameter_mm is not None else np.full(trees.n, np.nan)
+
+
+def _no_trunks(trees: TreeSet) -> np.ndarray:
+    return np.full(trees.n, np.nan)
+
+
+TRUNK_SOURCES: dict[str, Callable[[TreeSet], np.ndarray]] = {"layout": _layout_trunks, "none": _no_trunks}
+"""trunk-diameter source name -> function of the trees giving ``(T,)`` diameters [mm] (NaN: unknown)"""
 
 
 def tcsa_cm2(trunk_diameter_mm: np.ndarray) -> np.ndarray:

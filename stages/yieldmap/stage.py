@@ -17,6 +17,7 @@ from schemas.types import Intrinsics
 from stages.common.frames import RunFrames
 from stages.yieldmap import harvest as hv
 from stages.yieldmap.config import YieldConfig
+from stages.yieldmap.cropload import TRUNK_SOURCES
 from stages.yieldmap.grades import Grades, size_grades_table
 from stages.yieldmap.grid import build_grid
 from stages.yieldmap.layout import read_layout
@@ -98,7 +99,8 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     kg_m2 = cell_iv.mass_kg / grid.size_m ** 2
     zone = classify(kg_m2, cell_count > 0, config.zones.method)
     trees = trees_table(place.trees, place.rows, frames, tree_count, tree_iv,
-                        _group_mean(cols.diameter_mm, place.apple_tree, place.trees.n))
+                        _group_mean(cols.diameter_mm, place.apple_tree, place.trees.n),
+                        TRUNK_SOURCES[config.crop_load.trunk_source](place.trees))
     size_grades = size_grades_table(grades, cols.diameter_mm, per_apple.mass_kg, place.apple_row, place.rows.row_id)
     evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total, place.trees, trees, grades)
     summary = build_summary(config, frames, sizing, rho, total, grid_summary(config, frames, grid, cell_count),

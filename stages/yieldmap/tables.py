@@ -130,11 +130,11 @@ def _maybe(values: np.ndarray) -> pa.Array:
 
 
 def trees_table(trees: TreeSet, rows: RowSet, frames: RunFrames, count: np.ndarray, iv: Interval,
-                diameter_mean_mm: np.ndarray) -> pa.Table:
-    """Every tree with its position in the three frames, totals, mean fruit diameter and crop load."""
+                diameter_mean_mm: np.ndarray, trunk: np.ndarray) -> pa.Table:
+    """Every tree with its position in the three frames, totals, mean fruit diameter and crop load (from the
+    trunk diameters ``trunk (T,)`` [mm], NaN where unknown)."""
     from stages.yieldmap.cropload import crop_load, tcsa_cm2
 
-    trunk = trees.trunk_diameter_mm if trees.trunk_diameter_mm is not None else np.full(trees.n, np.nan)
     tcsa = tcsa_cm2(trunk)
     xyz = np.column_stack([trees.xy, np.zeros(trees.n)])
     wgs = frames.enu_to_wgs84(xyz)
