@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 from pipeline.config import load_run_config
@@ -67,9 +68,13 @@ def main(argv: list[str] | None = None) -> int:
             "baseline": (cfg.model_copy(update={"rows": rows.model_copy(update={
                 "origin_corner": "south-west", "first_row_id": 1, "end_tree_share": 0.0})}), None),
         }
-        results = {k: yield_map(**inputs, layout=lay, truth=truth, config=c) for k, (c, lay) in variants.items()}
+        results, wall = {}, {}
+        for k, (c, lay) in variants.items():
+            t0 = time.perf_counter()
+            results[k] = yield_map(**inputs, layout=lay, truth=truth, config=c)
+            wall[k] = time.perf_counter() - t0
     for name, y in results.items():
-        print(_line(name, y["yield_summary"].evaluation))
+        print(_line(name, y["yield_summary"].evaluation) + f"; yield stage {wall[name]:.2f} s")
     e = results["layout"]["yield_summary"].evaluation
     print("size grades (map apples vs visible true apples, true diameters):")
     for g in e.grades:

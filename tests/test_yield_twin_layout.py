@@ -67,3 +67,34 @@ def test_the_cli_writes_the_plan(tmp_path):
     assert main(["sim-layout", str(tmp_path / "truth"), "--out", str(tmp_path / "plan.csv")]) == 0
     with open(tmp_path / "plan.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 6
+
+
+def test_the_truth_comparison_counts_trees_with_the_truths_ids_and_grades_by_true_diameter(tmp_path):
+    from stages.yieldmap import YieldConfig, yield_map
+    from stages.yieldmap.size import reference_density
+    from tests.worlds.yieldmap import make_world, write_truth
+
+    w = make_world(rows=2, trees_per_row=5, seed=91)
+    truth = write_truth(w, tmp_path / "truth", reference_density(0.080, 0.200))
+    th = np.radians(w.azimuth_deg)
+    trunks = w.row_starts[:, None, :] + np.arange(5)[None, :, None] * np.array([np.sin(th), np.cos(th)])
+    trunks = trunks.reshape(-1, 2)
+    r, j = np.repeat([1, 2], 5), np.tile(np.arange(5), 2)
+    pq.write_table(gt.TREES.table({
+        "tree_id": np.arange(10), "row_id": r.astype(np.int32), "index_in_row": j.astype(np.int32),
+        "x_m": trunks[:, 0], "y_m": trunks[:, 1], "z_m": np.zeros(10), "height_m": np.full(10, 3.0),
+        "load_factor": np.ones(10), "fruitless": np.zeros(10, bool), "n_apples": np.zeros(10, np.int32),
+        "mass_kg": np.zeros(10)}), truth / "trees.parquet")
+    cfg = YieldConfig.model_validate({"grades": {"edges_mm": [78.0, 82.0]}})
+    e = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, truth=truth,
+                  config=cfg)["yield_summary"].evaluation
+    t = e.trees
+    # inferred trees of an exact world sit within ~1 cm of the trunks, numbered like the truth (south-west)
+    assert (t.map_trees, t.matched, t.matched_same_id, t.phantom, t.missing_fruit_row) == (10, 10, 10, 0, 0)
+    assert t.fruit_row_within_tolerance == 10 and t.offset_max_m < 0.05
+    # the landmarks are the apples seen >= 5 times with exact boxes: the same apples per grade, save those whose
+    # float32 box rounding moves them across an edge (true diameters within 0.01 mm of one)
+    d = 2.0 * w.info["all_radius"][w.info["seen"] >= 5] * 1000.0
+    near = int(sum(np.sum(np.abs(d - edge) < 0.01) for edge in (78.0, 82.0)))
+    assert sum(abs(g.predicted - g.truth_visible) for g in e.grades) <= near
+    assert [g.grade for g in e.grades] == ["<78", "78-82", ">82"]
