@@ -43,3 +43,11 @@ def test_trees_csv_lists_every_tree_with_grades_that_add_up_to_its_count(tmp_pat
     # WGS84 to 9 decimals (half a 1e-9 deg rounding step ~ 0.06 mm)
     assert float(lines[0]["latitude_deg"]) == pytest.approx(y["trees"].column("latitude_deg")[0].as_py(), abs=6e-10)
     assert lines[0]["fruit_per_tcsa_cm2"] == ""  # no trunk diameters without a layout
+
+
+def test_layout_labels_cannot_become_spreadsheet_formulas_or_control_characters():
+    from stages.export.trees_csv import safe_text
+
+    assert safe_text('=HYPERLINK("http://x")') == "'=HYPERLINK(\"http://x\")"
+    assert [safe_text(v) for v in ("+1", "-2", "@a", "T\x1b[31m1\x01", "3-4")] == ["'+1", "'-2", "'@a", "T[31m1",
+                                                                                   "3-4"]

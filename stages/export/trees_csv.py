@@ -8,7 +8,10 @@ number along its row, ``tree_id mod 10000``), ``name`` (the layout's label),
 (``mass_lo_kg``, ``mass_hi_kg``), ``diameter_mean_mm``, one ``grade_<label>``
 column per size grade (apples of the tree in that grade, e.g. ``grade_65-70``),
 ``trunk_diameter_mm``, ``tcsa_cm2`` and the crop load ``fruit_per_tcsa_cm2``
-(empty when unknown). Lines are in field order: by row, then tree.
+(empty when unknown). Lines are in field order: by row, then tree. The tree's
+label comes from the user's layout file: control characters are dropped and a
+label that a spreadsheet would run as a formula (leading ``=``, ``+``, ``-``,
+``@``) is quoted with a leading apostrophe.
 """
 
 from __future__ import annotations
@@ -48,6 +51,15 @@ def _fmt(v, decimals: int | None = None) -> str:
     return str(v)
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def safe_text(v: str) -> str:
+    """A user string for a spreadsheet cell: no control characters, no leading formula character."""
+    v = _CONTROL.sub("", str(v))
+    return "'" + v if v[:1] in ("=", "+", "-", "@") else v
+
+
 def grade_counts(apples, tree_ids: np.ndarray) -> tuple[list[str], np.ndarray]:
     """The grade labels in size order and each tree's apples per grade ``(T, G)``."""
     grade = np.asarray(apples.column("grade").to_pylist(), dtype=object)
@@ -80,7 +92,7 @@ class TreesCsvExporter:
             w = csv.writer(fh)
             w.writerow([*TREE_COLUMNS, *(f"grade_{g}" for g in labels), *LOAD_COLUMNS])
             for rec, gc in zip(records, counts):
-                rec = {**rec, "row": rec["row_id"], "tree": int(rec["tree_id"]) % 10000}
+                rec = {**rec, "row": rec["row_id"], "tree": int(rec["tree_id"]) % 10000, "name": safe_text(rec["name"])}
                 w.writerow([_fmt(rec.get(c), _DECIMALS.get(c)) for c in TREE_COLUMNS] + [int(v) for v in gc]
                            + [_fmt(rec.get(c)) for c in LOAD_COLUMNS])
         log.info("export: wrote %s (%d trees)", Path(path).name, len(records))
