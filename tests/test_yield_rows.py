@@ -50,9 +50,21 @@ def test_rows_are_numbered_west_to_east_and_gaps_keep_their_numbers():
     lm = w.landmarks_refined.filter(keep)
     y = yield_map(lm, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
     rows = y["rows"]
-    assert rows.column("row_id").to_pylist() == [1, 2, 4, 5]
+    # the fruitless middle row keeps its number and is listed with zero fruit, halfway between its neighbours
+    assert rows.column("row_id").to_pylist() == [1, 2, 3, 4, 5]
+    assert rows.column("count").to_pylist()[2] == 0
     x0 = rows.column("x0_m").to_numpy()
     assert (np.diff(x0) > 0).all()
+    mid = np.array([rows.column("x0_m")[2].as_py(), rows.column("y0_m")[2].as_py()])
+    ends = np.stack([rows.column("x0_m").to_numpy(), rows.column("y0_m").to_numpy()], 1)
+    # its line sits on the lattice: across-row distance to rows 2 and 4 equal (a row offset has sd ~2 cm)
+    nrm = np.array([math.cos(math.radians(5.0)), -math.sin(math.radians(5.0))])
+    assert abs(abs((mid - ends[1]) @ nrm) - abs((ends[3] - mid) @ nrm)) < 0.1
+    # and no trees: without fruit or a layout its trunks are unknown
+    assert 3 not in set(y["trees"].column("row_id").to_pylist())
+    without = yield_map(lm, w.observations, w.poses_refined, w.camera, w.georef,
+                        config=YieldConfig(rows=RowsConfig(gap_rows=False)))
+    assert without["rows"].column("row_id").to_pylist() == [1, 2, 4, 5]
     first = _run(w, first_row_id=2, reverse_numbering=True)["rows"].column("row_id").to_pylist()
     assert first == [2, 3, 4, 5, 6]
 

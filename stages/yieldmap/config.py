@@ -100,6 +100,9 @@ class RowsConfig(StageConfig):
     first_row_id: int = 1
     """inferred rows: id of the first row (rows are numbered across the block from there; rows without fruit in
     between keep their number)"""
+    gap_rows: bool = True
+    """inferred rows: add the rows the numbering skips (no fruit between fruit rows, e.g. harvested pollinator
+    rows) with zero fruit and no trees, so the tables list every row between the first and the last"""
     reverse_numbering: bool = False
     """inferred rows: number the rows from the opposite side of the one origin_corner names"""
     max_row_distance_m: float | None = Field(None, gt=0)

@@ -30,9 +30,14 @@ Method (straight, parallel rows; ENU horizontal plane):
    fruit in between keep their place in the numbering (the paper's site
    alternates Fuji rows with harvested Gala rows).
 
+With ``gap_rows``, the rows the numbering skips (no fruit between two fruit
+rows) are added with zero fruit: lines at the offset interpolated between
+their neighbours over the extent common to both (their trees are not known
+without a layout and are not placed).
+
 Limits: curved rows, blocks with several row directions, or rows closer than
-half the expected spacing are not separated (supply a layout file); rows that
-carry no fruit have no line; the row extent is that of its fruit, not of its
+half the expected spacing are not separated (supply a layout file); rows
+without fruit outside the fruit rows are not seen; the row extent is that of its fruit, not of its
 trees; with fewer than two rows the spacing is the configured one.
 """
 
@@ -171,8 +176,25 @@ def _pooled_direction(p: np.ndarray, near: np.ndarray, k: int) -> float:
     return float(np.degrees(np.arctan2(dx, dy)) % 180.0)
 
 
+def _with_gap_rows(number: np.ndarray, offsets: np.ndarray, ends: np.ndarray,
+                   apples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Add the rows the numbering skips (no fruit between fruit rows): each at the offset interpolated between its
+    numbered neighbours, spanning the along-row extent common to them."""
+    full = np.arange(number[0], number[-1] + 1)
+    missing = np.setdiff1d(full, number)
+    if not len(missing):
+        return number, offsets, ends, apples
+    hi = np.searchsorted(number, missing)
+    w = (missing - number[hi - 1]) / (number[hi] - number[hi - 1])
+    gap_off = offsets[hi - 1] + w * (offsets[hi] - offsets[hi - 1])
+    gap_ends = np.stack([np.maximum(ends[hi - 1, 0], ends[hi, 0]), np.minimum(ends[hi - 1, 1], ends[hi, 1])], axis=1)
+    order = np.argsort(np.concatenate([number, missing]), kind="stable")
+    return (np.concatenate([number, missing])[order], np.concatenate([offsets, gap_off])[order],
+            np.concatenate([ends, gap_ends])[order], np.concatenate([apples, np.zeros(len(missing), np.int64)])[order])
+
+
 def infer_rows(xy: np.ndarray, *, expected_spacing_m: float, step_deg: float, bin_m: float, sigma_m: float,
-               min_row_apples: int, corner: str = "south-west") -> RowSet:
+               min_row_apples: int, corner: str = "south-west", gap_rows: bool = False) -> RowSet:
     """Rows through apple positions ``xy (N, 2)`` ENU [m] (see the module docstring for the method)."""
     xy = np.asarray(xy, float).reshape(-1, 2)
     if len(xy) < max(min_row_apples, 2):
@@ -198,12 +220,12 @@ def infer_rows(xy: np.ndarray, *, expected_spacing_m: float, step_deg: float, bi
         k = np.maximum(np.round(gaps / expected_spacing_m), 1.0)
         spacing = float(np.median(gaps / k))
     number = 1 + np.round((offsets - offsets[0]) / spacing).astype(np.int64)
-    lines = []
-    for r in range(len(offsets)):
-        sr = s[near == r]
-        ends = np.array([sr.min(), sr.max()])
-        lines.append(centre + offsets[r] * nrm + ends[:, None] * d)
+    ends = np.array([[s[near == r].min(), s[near == r].max()] for r in range(len(offsets))])
+    apples_per_row = np.bincount(near, minlength=len(offsets))
+    if gap_rows:
+        number, offsets, ends, apples_per_row = _with_gap_rows(number, offsets, ends, apples_per_row)
+    lines = [centre + offsets[r] * nrm + ends[r][:, None] * d for r in range(len(offsets))]
     info = {"azimuth_deg": azimuth, "azimuth_profile_deg": coarse, "spacing_m": spacing,
-            "offsets_m": offsets.tolist(), "apples_per_row": np.bincount(near, minlength=len(offsets)).tolist()}
+            "offsets_m": offsets.tolist(), "apples_per_row": apples_per_row.tolist()}
     log.info("rows: %d rows inferred at azimuth %.2f deg, spacing %.2f m", len(offsets), azimuth, spacing)
     return RowSet(number.astype(np.int32), [f"row {int(i)}" for i in number], lines, "inferred", info)

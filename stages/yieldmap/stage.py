@@ -213,7 +213,7 @@ def _rows_and_trees(config: YieldConfig, frames: RunFrames, layout: Path | None,
                            expected_spacing_m=rc.expected_spacing_m, trunk_field=rc.trunk_field, csv=csv)
     rows = infer_rows(xy, expected_spacing_m=rc.expected_spacing_m, step_deg=rc.angle_step_deg,
                       bin_m=rc.profile_bin_m, sigma_m=rc.profile_sigma_m, min_row_apples=rc.min_row_apples,
-                      corner=rc.origin_corner)
+                      corner=rc.origin_corner, gap_rows=rc.gap_rows)
     if rows.n:
         pos = rows.row_id.astype(np.int64) - 1
         if rc.reverse_numbering:

@@ -14,7 +14,8 @@ No phantom trees: on inferred rows (whose line spans their fruit, which hangs
 up to half a spacing beyond the end trunks) a slot at a row's end is a tree
 only when it holds at least ``end_share`` of the row's median apples per
 occupied slot; every slot between the first and the last tree is kept, so a
-fruitless tree inside a row is present with zero. Rows from a layout line span
+fruitless tree inside a row is present with zero; an inferred row without any
+fruit (a gap row) gets no trees. Rows from a layout line span
 their trunks: every slot within half a spacing of the line is a tree. Limits:
 assumes a regular spacing along each row; a fruitless tree at a row's end is
 not seen without a layout.
@@ -38,6 +39,8 @@ def place_trees(rows: RowSet, apple_row: np.ndarray, along_m: np.ndarray, spacin
     lengths = rows.lengths_m
     for r in range(rows.n):
         s = along_m[apple_row == r]
+        if rows.source == "inferred" and not len(s):
+            continue  # an inferred row without fruit (a gap in the numbering): its trees are unknown
         if len(s):
             ang = 2.0 * math.pi * s / spacing_m
             c, sn = float(np.mean(np.cos(ang))), float(np.mean(np.sin(ang)))
