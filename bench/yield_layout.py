@@ -6,6 +6,7 @@ fruit-row trees within 0.2 m, ids equal to the truth's), the per-grade counts
 and the crop load:
 
 * ``layout``: the twin's planting plan (``orchard sim-layout``) as the layout file;
+* ``rowplan``: the same plan as rows (first and last tree, tree count: ``--form rows``);
 * ``inferred``: no layout, the run config's numbering and tree placement;
 * ``baseline``: no layout, the previous inference (south-west numbering from row 1,
   every slot within half a spacing of the fruit kept: ``end_tree_share = 0``).
@@ -61,9 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     inputs = _inputs(art)
     with tempfile.TemporaryDirectory() as tmp:
         layout = write_planting_plan(truth, Path(tmp) / "layout.csv")
+        row_plan = write_planting_plan(truth, Path(tmp) / "rows.csv", form="rows")
         rows = cfg.rows
         variants = {
             "layout": (cfg.model_copy(update={"rows": rows.model_copy(update={"layout": str(layout)})}), layout),
+            "rowplan": (cfg.model_copy(update={"rows": rows.model_copy(update={"layout": str(row_plan)})}), row_plan),
             "inferred": (cfg, None),
             "baseline": (cfg.model_copy(update={"rows": rows.model_copy(update={
                 "origin_corner": "south-west", "first_row_id": 1, "end_tree_share": 0.0})}), None),

@@ -6,7 +6,10 @@ row's first tree, ``index_in_row + 1``), ``x`` longitude and ``y`` latitude
 at ``TRUNK_HEIGHT_M`` above the ground (where growers measure it for the
 trunk cross-sectional area), interpolated along the tapered trunk cylinder.
 Every tree is listed, fruitless ones and the near-empty pollinator rows
-included. The pipeline never reads it by itself: a run config points
+included. The row form (``form="rows"``) has one line per row instead: ``row``,
+the first and last tree's ``x_first``, ``y_first``, ``x_last``, ``y_last`` and
+the number of ``trees`` (a grower's plan of a regular planting; the twin's
+small planting jitter is then not in it). The pipeline never reads it by itself: a run config points
 ``yieldmap.rows.layout`` at it (``orchard sim-layout`` writes it).
 """
 
@@ -39,8 +42,9 @@ def trunk_diameters_mm(branches, tree_ids: np.ndarray, height_m: float = TRUNK_H
     return out
 
 
-def write_planting_plan(truth: Path, out: Path) -> Path:
-    """Write the twin's ``layout.csv`` (see the module docstring) from its truth folder ``truth``."""
+def write_planting_plan(truth: Path, out: Path, form: str = "trees") -> Path:
+    """Write the twin's ``layout.csv`` (see the module docstring; ``form`` 'trees' or 'rows') from its truth
+    folder ``truth``."""
     from schemas.ground_truth import read_scene, read_truth
 
     scene = read_scene(truth)
@@ -54,10 +58,24 @@ def write_planting_plan(truth: Path, out: Path) -> Path:
     trunk = trunk_diameters_mm(read_truth(truth, "branches"), trees.column("tree_id").to_numpy())
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    if form == "rows":
+        return _write_rows(out, trees.column("row_id").to_numpy(), lon, lat)
     with open(out, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["row", "tree", "x", "y", "trunk_diameter_mm"])
         for r, j, x, y, d in zip(trees.column("row_id").to_pylist(), trees.column("index_in_row").to_pylist(), lon,
                                  lat, trunk):
             w.writerow([r, j + 1, f"{x:.9f}", f"{y:.9f}", f"{d:.1f}"])
+    return out
+
+
+def _write_rows(out: Path, row: np.ndarray, lon: np.ndarray, lat: np.ndarray) -> Path:
+    """One line per row: its first and last tree (rows sorted by tree along them) and its tree count."""
+    with open(out, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["row", "x_first", "y_first", "x_last", "y_last", "trees"])
+        for r in np.unique(row):
+            k = np.flatnonzero(row == r)
+            w.writerow([int(r), f"{lon[k[0]]:.9f}", f"{lat[k[0]]:.9f}", f"{lon[k[-1]]:.9f}", f"{lat[k[-1]]:.9f}",
+                        len(k)])
     return out

@@ -98,3 +98,13 @@ def test_the_truth_comparison_counts_trees_with_the_truths_ids_and_grades_by_tru
     near = int(sum(np.sum(np.abs(d - edge) < 0.01) for edge in (78.0, 82.0)))
     assert sum(abs(g.predicted - g.truth_visible) for g in e.grades) <= near
     assert [g.grade for g in e.grades] == ["<78", "78-82", ">82"]
+
+
+def test_the_twins_row_plan_places_its_trees_evenly_between_the_first_and_last(tmp_path):
+    xy, r, j = _truth(tmp_path / "truth", rows=3, trees_per_row=4)
+    path = write_planting_plan(tmp_path / "truth", tmp_path / "rows.csv", form="rows")
+    rows, trees = read_layout(path, RunFrames(ORIGIN, 32722), layer=None, row_field="row", tree_field="tree",
+                              expected_spacing_m=3.5, csv=CsvColumns())
+    assert trees.n == 12 and sorted(trees.tree_id.tolist()) == sorted((r * 10000 + j + 1).tolist())
+    # the twin's trees here are exactly 1 m apart, so even placement between the ends is exact (to ~0.1 mm)
+    np.testing.assert_allclose(trees.xy, xy[np.argsort(r * 10000 + j + 1)], atol=1e-3)

@@ -20,11 +20,13 @@ def register(subparsers) -> None:
                               epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("truth", type=Path, metavar="TRUTH", help="the twin's truth folder (scene.json, trees.parquet)")
     p.add_argument("--out", type=Path, required=True, metavar="CSV", help="the layout CSV to write")
+    p.add_argument("--form", choices=("trees", "rows"), default="trees",
+                   help="one line per tree (default, with trunk diameters) or per row (first and last tree, count)")
     p.set_defaults(func=cmd_sim_layout)
 
 
 def cmd_sim_layout(args) -> int:
     from sim.planting import write_planting_plan
 
-    print(f"layout: {write_planting_plan(args.truth, args.out)}")
+    print(f"layout: {write_planting_plan(args.truth, args.out, args.form)}")
     return 0
