@@ -116,3 +116,13 @@ def test_the_interval_is_the_monte_carlo_quantiles_even_when_the_nominal_lies_ou
     assert iv.measurement_lo_kg[0] == pytest.approx(750.0 * lo) and iv.measurement_hi_kg[0] == pytest.approx(750 * hi)
     assert iv.mass_kg[0] < iv.measurement_lo_kg[0]
     assert iv.lo_kg[0] == pytest.approx(650.0 * lo) and iv.hi_kg[0] == pytest.approx(850.0 * hi)
+
+
+def test_the_robust_cv_of_sizes_is_the_lognormal_sigma():
+    from stages.yieldmap.plausibility import robust_cv
+
+    rng = np.random.default_rng(74)
+    # ln r ~ N(ln 0.04, 0.09^2): the MAD-based sd of 20000 draws has a relative sd of ~1.17 / sqrt(20000) ~ 0.8 %
+    r = 0.04 * np.exp(rng.normal(0.0, 0.09, 20000))
+    assert robust_cv(r) == pytest.approx(0.09, rel=0.04)
+    assert robust_cv(np.array([np.nan])) is None

@@ -275,6 +275,8 @@ class Evaluation(Section):
     matched: Matched | None = None
     trees: TreeEvaluation | None = None
     grades: list[GradeEvaluation] | None = None
+    diameter_robust_cv_truth: OptFloat = Field(None, description="robust CV of the visible true apples' diameters "
+                                               "(1.4826 MAD of ln d), beside the map's diameter_robust_cv")
 
 
 class YieldSummary(Report):
@@ -287,6 +289,9 @@ class YieldSummary(Report):
     count_size_outliers: int = Field(0, description="measured radius inside the range but beyond "
                                      "yieldmap.plausibility.max_robust_z robust sd of the log-volume (imputed)")
     diameter_mm: Spread | None = Field(None, description="fruit diameter [mm] over the apples")
+    diameter_robust_cv: OptFloat = Field(None, description="robust coefficient of variation of the measured "
+                                         "diameters: 1.4826 MAD of ln d (0-1); a spread much wider than the "
+                                         "block's fruit is measurement noise, which spreads the grades too")
     grades: list[GradeTotal] = Field(default_factory=list, description="the block's size-grade distribution")
     zones: ZonesSummary | None = Field(None, description="yield zones of the grid")
     density_kg_m3: Density

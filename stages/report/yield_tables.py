@@ -36,7 +36,12 @@ def grades_section(s: YieldSummary, size_grades: pa.Table) -> str:
     if sz is not None:
         out += f'<p class="note">Diameter median {sz.median:.1f} mm (p05 {sz.p05:.1f}, p95 {sz.p95:.1f}); ' \
                f'{s.count_size_outliers} size outlier(s) by the size distribution and {s.count_implausible_size} ' \
-               f'outside the plausible radius range took the median size.</p>'
+               f'outside the plausible radius range took the median size.'
+        cv = s.diameter_robust_cv
+        if cv is not None:
+            out += f' The measured diameters spread by a robust CV of {100 * cv:.1f} %: where a block\'s fruit ' \
+                   f'spread less, the excess is measurement noise, and the grades spread with it.'
+        out += '</p>'
     return out
 
 
@@ -103,4 +108,7 @@ def evaluation_section(s: YieldSummary) -> str:
                       "true share"), [(g.grade, g.predicted, g.truth_visible, g.truth_all, _pct(g.count_error_pct),
                                        f"{100 * g.share_predicted:.1f}%", f"{100 * g.share_truth:.1f}%")
                                       for g in e.grades])
+        if e.diameter_robust_cv_truth is not None and s.diameter_robust_cv is not None:
+            out += f'<p class="note">Robust CV of the diameters: map {100 * s.diameter_robust_cv:.1f} %, visible ' \
+                   f'true apples {100 * e.diameter_robust_cv_truth:.1f} %.</p>'
     return out

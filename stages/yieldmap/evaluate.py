@@ -30,6 +30,7 @@ import numpy as np
 from stages.common.frames import RunFrames, parse_origin, reframe
 from stages.common.matching import greedy_match
 from stages.yieldmap.harvest import calibrate
+from stages.yieldmap.plausibility import robust_cv
 from stages.yieldmap.polyline import project
 
 log = logging.getLogger(__name__)
@@ -90,6 +91,7 @@ def evaluate(truth: Path, frames: RunFrames, apples: MapApples, *, min_visible_f
         out["trees"] = evaluate_trees(truth, frames, trees, spacing_m=tree_spacing_m, tolerance_m=tree_tolerance_m)
     if grades is not None:
         out["grades"] = evaluate_grades(grades, 2000.0 * apples.radius_m, 2.0 * t.radius_mm, t.visible)
+        out["diameter_robust_cv_truth"] = robust_cv(t.radius_mm[t.visible])
     log.info("truth: %d landmarks vs %d visible (>= %d frames) apples (%s %%), %d on the trees",
              len(apples.xyz), int(t.visible.sum()), min_visible_frames, out["visible"]["count_error_pct"],
              len(t.mass_kg))

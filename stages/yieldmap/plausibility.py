@@ -37,6 +37,16 @@ def robust_z(radius_m: np.ndarray) -> np.ndarray:
     return z
 
 
+def robust_cv(radius_m: np.ndarray) -> float | None:
+    """1.4826 MAD of ln r over the finite positive radii: the robust CV of the size (None without any)."""
+    r = np.asarray(radius_m, float)
+    r = r[np.isfinite(r) & (r > 0)]
+    if not len(r):
+        return None
+    lr = np.log(r)
+    return float(MAD_TO_SD * np.median(np.abs(lr - np.median(lr))))
+
+
 def outliers(radius_m: np.ndarray, max_robust_z: float | None) -> tuple[np.ndarray, np.ndarray]:
     """The robust z of every radius and whether it is an outlier (never, when ``max_robust_z`` is None)."""
     z = robust_z(radius_m)

@@ -12,6 +12,7 @@ from schemas.reports.yield_summary import (Density, Evaluation, GradeTotal, Grid
 from stages.common.frames import RunFrames
 from stages.yieldmap.config import YieldConfig
 from stages.yieldmap.grid import Grid
+from stages.yieldmap.plausibility import robust_cv
 from stages.yieldmap.rows import RowSet, TreeSet
 from stages.yieldmap.sizing import ApplesSizing
 from stages.yieldmap.uncertainty import Interval
@@ -39,7 +40,8 @@ def counts(sz: ApplesSizing) -> dict:
     n = len(sz.measured)
     return {"count": n, "count_measured": int(sz.measured.sum()), "count_imputed": int(n - sz.measured.sum()),
             "count_implausible_size": int(sz.implausible.sum()), "count_size_outliers": int(sz.outlier.sum()),
-            "diameter_mm": Spread(**_spread(sz.radius_m, 2000.0))}
+            "diameter_mm": Spread(**_spread(sz.radius_m, 2000.0)),
+            "diameter_robust_cv": robust_cv(sz.radius_m[sz.measured])}
 
 
 def grades_summary(size_grades: pa.Table) -> list[GradeTotal]:
