@@ -81,9 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     e = results["layout"]["yield_summary"].evaluation
     print("size grades (map apples vs visible true apples, true diameters):")
     for g in e.grades:
+        corr = "" if g.noise_corrected is None else (f"  noise-corrected {g.noise_corrected:7.1f} error "
+                                                      f"{g.noise_corrected_error_pct:+.1f} %")
         print(f"  {g.grade:6s} predicted {g.predicted:5d}  truth {g.truth_visible:5d}  error "
               f"{g.count_error_pct if g.count_error_pct is None else round(g.count_error_pct, 1)} %  share "
-              f"{g.share_predicted:.3f} vs {g.share_truth:.3f}")
+              f"{g.share_predicted:.3f} vs {g.share_truth:.3f}{corr}")
     c = e.trees.crop_load
     if c is not None:
         print(f"crop load (layout TCSA, {c.trees} trees): truth mean {c.truth_mean_per_cm2:.3f}/cm2, map "

@@ -126,3 +126,25 @@ def test_the_robust_cv_of_sizes_is_the_lognormal_sigma():
     r = 0.04 * np.exp(rng.normal(0.0, 0.09, 20000))
     assert robust_cv(r) == pytest.approx(0.09, rel=0.04)
     assert robust_cv(np.array([np.nan])) is None
+
+
+def test_noise_corrected_grades_recover_the_true_distribution_from_noisy_sizes():
+    from stages.yieldmap.grades import noise_corrected_counts
+
+    rng = np.random.default_rng(75)
+    n, tau, noise = 20000, 0.09, 0.25
+    true_d = 78.0 * np.exp(rng.normal(0.0, tau, n))
+    meas_d = true_d * np.exp(rng.normal(0.0, noise, n))
+    g = Grades((65.0, 70.0, 75.0, 80.0))
+    truth = np.bincount(g.index(true_d), minlength=5)
+    measured = np.bincount(g.index(meas_d), minlength=5)
+    corrected = noise_corrected_counts(g, meas_d, np.ones(n, bool), tau)
+    assert corrected.sum() == pytest.approx(n)
+    # the measured grades are far off (the spread is 2.9x the fruit's); the corrected ones are within sampling
+    # error: the robust spread of 20000 draws is known to ~0.8 %, which moves a grade's expected share by well
+    # under 1 % of n, plus binomial noise sqrt(n p (1 - p)) <= 71; 2 % of n (400) bounds both
+    assert np.abs(measured - truth).max() > 2000
+    assert np.abs(corrected - truth).max() < 0.02 * n
+    # an apple without its own measurement follows the prior
+    one = noise_corrected_counts(g, np.array([78.0, 78.0, 78.0]), np.array([True, True, False]), tau)
+    assert one.sum() == pytest.approx(3.0)

@@ -39,3 +39,8 @@ yieldmap:
     # them, inferred ids are the field's. `orchard sim-layout` writes the whole plan as a layout file.
     origin_corner: south-east
     first_row_id: 2
+  grades:
+    # the block's fruit-size spread as a packing house's records give it: the twin's design (sim preset demo:
+    # diameter sd 7 mm on a mean of 80 mm, CV 0.0875), not measured from its truth; the summary then also gives
+    # the grade distribution with the measurement noise removed
+    fruit_cv: 0.0875

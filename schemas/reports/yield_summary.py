@@ -261,6 +261,9 @@ class GradeEvaluation(Section):
     count_error_pct: OptFloat = Field(description="(predicted - truth_visible) / truth_visible [%]")
     share_predicted: float = Field(description="the grade's share of the map's apples (0-1)")
     share_truth: float = Field(description="the grade's share of the visible true apples (0-1)")
+    noise_corrected: OptFloat = Field(None, description="expected apples of the noise-corrected distribution")
+    noise_corrected_error_pct: OptFloat = Field(None, description="(noise_corrected - truth_visible) / "
+                                                                  "truth_visible [%]")
 
 
 class Evaluation(Section):
@@ -293,6 +296,9 @@ class YieldSummary(Report):
                                          "diameters: 1.4826 MAD of ln d (0-1); a spread much wider than the "
                                          "block's fruit is measurement noise, which spreads the grades too")
     grades: list[GradeTotal] = Field(default_factory=list, description="the block's size-grade distribution")
+    grades_noise_corrected: dict[str, float] | None = Field(
+        None, description="grade label -> expected apples with the measurement noise removed (yieldmap.grades."
+                          "fruit_cv set; null otherwise)")
     zones: ZonesSummary | None = Field(None, description="yield zones of the grid")
     density_kg_m3: Density
     volume_m3: float = Field(description="total nominal volume [m^3]")

@@ -42,6 +42,11 @@ def grades_section(s: YieldSummary, size_grades: pa.Table) -> str:
             out += f' The measured diameters spread by a robust CV of {100 * cv:.1f} %: where a block\'s fruit ' \
                    f'spread less, the excess is measurement noise, and the grades spread with it.'
         out += '</p>'
+    if s.grades_noise_corrected:
+        out += "<h3>Grades with the measurement noise removed</h3>" + table(
+            ("grade [mm]", "expected apples"), list(s.grades_noise_corrected.items())) + \
+            '<p class="note">The block\'s distribution for its known fruit-size spread (yieldmap.grades.fruit_cv): ' \
+            'each apple\'s grade probabilities given its measurement and that spread.</p>'
     return out
 
 
@@ -105,9 +110,10 @@ def evaluation_section(s: YieldSummary) -> str:
     if e.grades:
         out += "<h3>Size grades against the truth (true diameters of the visible apples)</h3>"
         out += table(("grade [mm]", "map apples", "true visible", "true all", "count error", "map share",
-                      "true share"), [(g.grade, g.predicted, g.truth_visible, g.truth_all, _pct(g.count_error_pct),
-                                       f"{100 * g.share_predicted:.1f}%", f"{100 * g.share_truth:.1f}%")
-                                      for g in e.grades])
+                      "true share", "noise-corrected", "its error"),
+                     [(g.grade, g.predicted, g.truth_visible, g.truth_all, _pct(g.count_error_pct),
+                       f"{100 * g.share_predicted:.1f}%", f"{100 * g.share_truth:.1f}%", g.noise_corrected,
+                       _pct(g.noise_corrected_error_pct)) for g in e.grades])
         if e.diameter_robust_cv_truth is not None and s.diameter_robust_cv is not None:
             out += f'<p class="note">Robust CV of the diameters: map {100 * s.diameter_robust_cv:.1f} %, visible ' \
                    f'true apples {100 * e.diameter_robust_cv_truth:.1f} %.</p>'

@@ -173,6 +173,9 @@ class GradesConfig(StageConfig):
 
     edges_mm: tuple[float, ...] = (65.0, 70.0, 75.0, 80.0)
     """ascending bin edges of the diameter [mm]: grades < 65, 65-70, 70-75, 75-80 and > 80 mm by default"""
+    fruit_cv: float | None = Field(None, gt=0, lt=1)
+    """the block's fruit-size spread, robust CV of the diameters [-] (packing-house records); set: the summary
+    also gives the block's grade distribution with the measurement noise removed; unset: only the measured one"""
 
     @model_validator(mode="after")
     def _ascending(self) -> "GradesConfig":

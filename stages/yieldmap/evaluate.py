@@ -71,7 +71,7 @@ class MapApples:
 
 def evaluate(truth: Path, frames: RunFrames, apples: MapApples, *, min_visible_frames: int,
              match_radius_m: float, trees=None, grades=None, tree_spacing_m: float = 1.0,
-             tree_tolerance_m: float = 0.2) -> dict:
+             tree_tolerance_m: float = 0.2, corrected_grades: dict[str, float] | None = None) -> dict:
     """The evaluation dict (see the module docstring); with ``trees`` (a
     :class:`stages.yieldmap.evaluate_trees.MapTrees`) and ``grades`` also the tree and size-grade comparisons."""
     from stages.yieldmap.evaluate_trees import evaluate_grades, evaluate_trees
@@ -90,7 +90,8 @@ def evaluate(truth: Path, frames: RunFrames, apples: MapApples, *, min_visible_f
     if trees is not None and truth_path(truth, "trees").is_file():
         out["trees"] = evaluate_trees(truth, frames, trees, spacing_m=tree_spacing_m, tolerance_m=tree_tolerance_m)
     if grades is not None:
-        out["grades"] = evaluate_grades(grades, 2000.0 * apples.radius_m, 2.0 * t.radius_mm, t.visible)
+        out["grades"] = evaluate_grades(grades, 2000.0 * apples.radius_m, 2.0 * t.radius_mm, t.visible,
+                                        corrected_grades)
         out["diameter_robust_cv_truth"] = robust_cv(t.radius_mm[t.visible])
     log.info("truth: %d landmarks vs %d visible (>= %d frames) apples (%s %%), %d on the trees",
              len(apples.xyz), int(t.visible.sum()), min_visible_frames, out["visible"]["count_error_pct"],

@@ -95,13 +95,16 @@ def _crop_load(trees: MapTrees, t_count: np.ndarray, im: np.ndarray, jt: np.ndar
 
 
 def evaluate_grades(grades: Grades, diameter_mm: np.ndarray, truth_diameter_mm: np.ndarray,
-                    truth_visible: np.ndarray) -> list[dict]:
-    """Per grade: predicted apples against the visible and all true apples in that grade (true diameter)."""
+                    truth_visible: np.ndarray, corrected: dict[str, float] | None = None) -> list[dict]:
+    """Per grade: predicted apples (and the noise-corrected expectation, when given) against the visible and
+    all true apples in that grade (true diameter)."""
     k = len(grades.labels)
     pred = np.bincount(grades.index(diameter_mm), minlength=k)
     vis = np.bincount(grades.index(truth_diameter_mm[truth_visible]), minlength=k)
     allc = np.bincount(grades.index(truth_diameter_mm), minlength=k)
     return [{"grade": g, "predicted": int(pred[i]), "truth_visible": int(vis[i]), "truth_all": int(allc[i]),
              "count_error_pct": _pct(float(pred[i]), float(vis[i])),
-             "share_predicted": float(pred[i] / max(pred.sum(), 1)), "share_truth": float(vis[i] / max(vis.sum(), 1))}
+             "share_predicted": float(pred[i] / max(pred.sum(), 1)), "share_truth": float(vis[i] / max(vis.sum(), 1)),
+             "noise_corrected": None if corrected is None else corrected[g],
+             "noise_corrected_error_pct": None if corrected is None else _pct(corrected[g], float(vis[i]))}
             for i, g in enumerate(grades.labels)]

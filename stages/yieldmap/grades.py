@@ -5,6 +5,18 @@ Grades are the intervals between ascending bin edges ``e_1 < ... < e_m`` [mm]:
 ``'>80'`` (a diameter on an edge goes to the grade above it, as a sizer's
 ring passes it). Every grade appears in every row's distribution, empty ones
 with zero count and mass, so distributions of rows and runs line up.
+
+Noise-corrected distribution (when the block's fruit spread ``tau``, the
+robust CV of its diameters, is known, e.g. from packing-house records): with
+``x = ln d`` measured as true ``ln d`` plus independent noise, the measured
+robust spread ``s`` gives the noise variance ``sigma^2 = s^2 - tau^2``. Under a
+normal prior ``N(mu, tau^2)`` (``mu`` the measured median) each measured apple's
+true ``ln d`` is ``N(mu + w (x - mu), w sigma^2)`` with ``w = tau^2 / (tau^2 +
+sigma^2)``, and an apple without a measurement follows the prior. The expected
+apples per grade are the sums of these probabilities; their spread over the
+apples is ``w^2 (tau^2 + sigma^2) + w sigma^2 = tau^2``, the block's, where the
+measured grades spread by ``s``. Limits: assumes unbiased, size-independent
+noise; it corrects the distribution, not any single apple's grade.
 """
 
 from __future__ import annotations
@@ -45,6 +57,31 @@ class Grades:
     def label(self, diameter_mm: np.ndarray) -> list[str]:
         labels = np.array(self.labels, dtype=object)
         return labels[self.index(diameter_mm)].tolist()
+
+
+def noise_corrected_counts(grades: Grades, diameter_mm: np.ndarray, measured: np.ndarray,
+                           fruit_cv: float) -> np.ndarray:
+    """Expected apples per grade ``(G,)`` with the measurement noise removed (see the module docstring)."""
+    from scipy.stats import norm
+
+    from stages.yieldmap.plausibility import robust_cv
+
+    d = np.asarray(diameter_mm, float)
+    m = np.asarray(measured, bool) & np.isfinite(d) & (d > 0)
+    if not m.any():
+        return np.zeros(len(grades.labels))
+    x = np.log(d[m])
+    mu = float(np.median(x))
+    s = robust_cv(d[m]) or 0.0
+    tau2 = fruit_cv ** 2
+    sigma2 = max(s * s - tau2, 0.0)
+    w = tau2 / (tau2 + sigma2) if tau2 + sigma2 > 0 else 1.0
+    mean = np.concatenate([mu + w * (x - mu), np.full(int((~m).sum()), mu)])
+    sd = np.concatenate([np.full(len(x), np.sqrt(w * sigma2)), np.full(int((~m).sum()), fruit_cv)])
+    edges = np.log(np.asarray(grades.edges_mm, float))
+    cdf = norm.cdf((edges[None, :] - mean[:, None]) / np.maximum(sd, 1e-12)[:, None])
+    cdf = np.column_stack([np.zeros(len(mean)), cdf, np.ones(len(mean))])
+    return np.diff(cdf, axis=1).sum(axis=0)
 
 
 def grade_totals(grade: np.ndarray, groups: np.ndarray, n_groups: int, n_grades: int,

@@ -18,7 +18,7 @@ from stages.common.frames import RunFrames
 from stages.yieldmap import harvest as hv
 from stages.yieldmap.config import YieldConfig
 from stages.yieldmap.cropload import TRUNK_SOURCES
-from stages.yieldmap.grades import Grades, size_grades_table
+from stages.yieldmap.grades import Grades, noise_corrected_counts, size_grades_table
 from stages.yieldmap.grid import build_grid
 from stages.yieldmap.layout import read_layout
 from stages.yieldmap.layout_csv import CsvColumns
@@ -102,13 +102,16 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
                         _group_mean(cols.diameter_mm, place.apple_tree, place.trees.n),
                         TRUNK_SOURCES[config.crop_load.trunk_source](place.trees))
     size_grades = size_grades_table(grades, cols.diameter_mm, per_apple.mass_kg, place.apple_row, place.rows.row_id)
-    evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total, place.trees, trees, grades)
+    corrected = None if config.grades.fruit_cv is None else dict(zip(grades.labels, noise_corrected_counts(
+        grades, cols.diameter_mm, sizing.measured, config.grades.fruit_cv).tolist()))
+    evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total, place.trees, trees, grades,
+                           corrected)
     summary = build_summary(config, frames, sizing, rho, total, grid_summary(config, frames, grid, cell_count),
                             rows_summary(place.rows, place.apple_row),
                             trees_summary(place.trees, place.apple_tree, trees),
                             row_harvest.report if row_harvest is not None else None, evaluation,
                             grades_summary(size_grades), zones_summary(config.zones.method, zone, kg_m2,
-                                                                       cell_iv.mass_kg))
+                                                                       cell_iv.mass_kg), corrected)
     log.info("yield: %d apples, %.1f kg [%.1f, %.1f] in %d cells, %d rows, %d trees", n, summary.mass_kg.nominal,
              *summary.mass_kg.interval, grid.n, place.rows.n, place.trees.n)
     return {"apples": apples_table(cols), "grid": grid_table(grid, frames, cell_count, cell_iv, zone),
@@ -187,7 +190,7 @@ def _harvest(config: YieldConfig, path: Path | None, place: Placement, row_count
 
 def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: np.ndarray, sizing: ApplesSizing,
               per_apple: Interval, total: Interval, tree_set: TreeSet, trees: pa.Table,
-              grades: Grades) -> dict | None:
+              grades: Grades, corrected: dict[str, float] | None) -> dict | None:
     """The map against the twin's truth folder (None without one)."""
     if truth is None:
         return None
@@ -199,7 +202,7 @@ def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: n
     tcsa = trees.column("tcsa_cm2").to_numpy(zero_copy_only=False).astype(float)
     map_trees = MapTrees(tree_set.xy, tree_set.tree_id, trees.column("count").to_numpy(), tcsa)
     return evaluate(Path(truth), frames, apples, min_visible_frames=ec.min_visible_frames,
-                    match_radius_m=ec.match_radius_m, trees=map_trees, grades=grades,
+                    match_radius_m=ec.match_radius_m, trees=map_trees, grades=grades, corrected_grades=corrected,
                     tree_spacing_m=config.rows.tree_spacing_m, tree_tolerance_m=ec.tree_tolerance_m)
 
 

@@ -110,13 +110,14 @@ def trees_summary(trees: TreeSet, apple_tree: np.ndarray, table: pa.Table) -> Tr
 def build_summary(config: YieldConfig, frames: RunFrames, sizing: ApplesSizing, rho: float, total: Interval,
                   grid: GridSummary, rows: RowsSummary, trees: TreesSummary, harvest: dict | None,
                   evaluation: dict | None, grades: list[GradeTotal] | None = None,
-                  zones: ZonesSummary | None = None) -> YieldSummary:
+                  zones: ZonesSummary | None = None, corrected: dict[str, float] | None = None) -> YieldSummary:
     """The run's :class:`YieldSummary` from its parts (``harvest``/``evaluation``: the comparison dicts or None)."""
     origin = frames.origin
     return YieldSummary(
         **counts(sizing), density_kg_m3=density(config, rho), volume_m3=float(sizing.volume_m3.sum()),
         mass_kg=mass(config, total, float(sizing.volume_m3.sum())), radius_mm=radius(sizing),
         size=size(config, sizing), grid=grid, rows=rows, trees=trees, grades=grades or [], zones=zones,
+        grades_noise_corrected=corrected,
         harvest=None if harvest is None else Harvest.model_validate(harvest),
         evaluation=None if evaluation is None else Evaluation.model_validate(evaluation),
         origin=GeodeticOrigin(latitude_deg=origin[0], longitude_deg=origin[1], altitude_m=origin[2]),
