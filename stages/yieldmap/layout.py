@@ -28,8 +28,8 @@ import numpy as np
 
 from schemas.errors import InputDataError, InputNotFoundError
 from stages.common.frames import RunFrames
+from stages.yieldmap.layout_csv import CsvColumns, read_layout_csv
 from stages.yieldmap.polyline import project
-from stages.yieldmap.layout_csv import CsvColumns
 from stages.yieldmap.rows import RowSet, TreeSet, infer_rows
 
 log = logging.getLogger(__name__)
@@ -46,8 +46,6 @@ def read_layout(path: Path, frames: RunFrames, *, layer: str | None, row_field: 
     if not path.exists():
         raise InputNotFoundError(f"layout file {path} does not exist (yieldmap.rows.layout)")
     if path.suffix.lower() == ".csv":
-        from stages.yieldmap.layout_csv import read_layout_csv
-
         plan = read_layout_csv(path, csv or CsvColumns(row=row_field, tree=tree_field, trunk=trunk_field))
         xy = _to_enu_xy(frames, plan.lonlat)
         return rows_from_tree_points(xy, plan.rows, plan.trees, plan.trunk_mm, path)
