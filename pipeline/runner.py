@@ -175,11 +175,12 @@ class Runner:
     def _run_selected(self, selected: list[str], opts: RunOptions) -> list[StageOutcome]:
         pmap = DaskMap(opts.scheduler, progress=opts.progress)
         outcomes: list[StageOutcome] = []
+        to_publish: list[tuple[StageSpec, bool]] = []  # published once every selected stage has passed
         try:
             for name in selected:
                 fresh = self.check(name, opts.verify)
                 if fresh.ok and not opts.force:
-                    self._publish(self.dag[name], only_changed=True)
+                    to_publish.append((self.dag[name], True))
                     log.info("%-12s up to date", name)
                     outcomes.append(StageOutcome(name, "up to date", fresh.wall_s or 0.0))
                     continue
@@ -187,12 +188,16 @@ class Runner:
                 log.info("%-12s running (%s)", name, why)
                 pmap.label = name
                 man = self._execute(self.dag[name], pmap, opts.scheduler)
+                to_publish.append((self.dag[name], False))
                 rows = {k: v["rows"] for k, v in man["outputs"].items() if "rows" in v}
                 log.info("%-12s done in %.2f s %s", name, man["wall_s"],
                          " ".join(f"{k}={v}" for k, v in rows.items()))
                 outcomes.append(StageOutcome(name, "ran", man["wall_s"], why, rows))
         finally:
             pmap.close()
+        # deliverables come only from a run that passed: a stage that fails leaves reports/<RUN>/ as it was
+        for spec, only_changed in to_publish:
+            self._publish(spec, only_changed=only_changed)
         return outcomes
 
     def _load_inputs(self, spec: StageSpec) -> tuple[dict[str, Any], dict[str, dict]]:
@@ -273,7 +278,6 @@ class Runner:
         except BaseException:
             staging.abort()
             raise
-        self._publish(spec)
         return self.store.manifest(spec.name)
 
     def _write(self, spec: StageSpec, staging, result) -> None:
@@ -308,7 +312,8 @@ class Runner:
             raise SchemaError(f"stage {spec.name} did not produce output(s) {sorted(missing)}")
 
     def _publish(self, spec: StageSpec, only_changed: bool = False) -> None:
-        """Copy published outputs into reports/<RUN>/ (atomically; ``only_changed``: where missing or differing)."""
+        """Copy published outputs into reports/<RUN>/ (each file atomically; ``only_changed``: where missing or
+        differing). Called only after every selected stage of the run has passed."""
         import os
         import shutil
 

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from schemas import sensors as ss
-from schemas.errors import InputNotFoundError
+from schemas.errors import InputDataError, InputNotFoundError
 from schemas.perception import DETECTIONS
 from schemas.table import TableRef
 from stages.common.boxes import iou_matrix
@@ -110,14 +110,18 @@ def test_empty_run(tmp_path):
     assert rep["detections_per_frame"] is None and rep["score"] is None
 
 
-def test_all_frames_undecodable(tmp_path):
+def test_undecodable_frames_are_counted_and_too_many_fail(tmp_path):
     table = ss.FRAMES.table({"frame_id": [0, 1], "stamp_ns": [0, 1], "encoding": ["jpeg", "jpeg"],
                              "width_px": [W, W], "height_px": [H, H], "image": [b"junk", b""], "path": [None, None]})
     path = tmp_path / "frames.parquet"
     pq.write_table(table, path)
-    rep = detect(TableRef(str(path), ss.FRAMES), config=CFG)["detect_report"]
-    assert rep["undecodable_frames"] == {"count": 2, "first_frame_ids": [0, 1]}
-    assert rep["frames_decoded"] == 0 and rep["detections_per_frame"] is None
+    ref = TableRef(str(path), ss.FRAMES)
+    with pytest.raises(InputDataError, match=r"^0 of 2 frames decodable, below detect.min_decodable_share 0.5; "
+                                             r"first: frame 0, encoding 'jpeg', 320x240 px"):
+        detect(ref, config=CFG)
+    # with the floor at 0 a run without any decodable frame still fails; the report counts them otherwise
+    with pytest.raises(InputDataError, match="0 of 2 frames decodable"):
+        detect(ref, config=CFG.model_copy(update={"min_decodable_share": 0.0}))
 
 
 def test_expected_size_from_the_camera(tmp_path):

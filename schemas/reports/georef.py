@@ -19,6 +19,21 @@ class FixCounts(Section):
         description="dropped fixes per reason (reasons with none left out)")
 
 
+class ResidualBound(Section):
+    """The alignment's horizontal residual RMS checked against what the GNSS noise and the fused poses' error
+    explain: ``bound_m = georef.residual_bound_factor * sqrt(gnss_sigma_m^2 + pose_sigma_m^2)``."""
+
+    gnss_sigma_m: float = Field(gt=0, description="horizontal GNSS noise, 1-sigma radial [m]")
+    gnss_sigma_source: Literal["config", "reported", "unreported"] = Field(
+        description="georef.gnss_sigma_m, the RMS of the used fixes' reported horizontal sigma, or "
+                    "georef.unreported_gnss_sigma_m when the fixes report no covariance")
+    pose_sigma_m: float = Field(ge=0, description="georef.pose_sigma_m: horizontal error of the fused poses [m]")
+    factor: float = Field(gt=0, description="georef.residual_bound_factor [-]")
+    bound_m: float = Field(gt=0, description="largest acceptable residual_horizontal_rms_m [m]")
+    exceeded: bool = Field(description="residual_horizontal_rms_m > bound_m (the stage failed unless "
+                           "georef.on_large_residual is warn)")
+
+
 class Alignment(Section):
     """The similarity mapping the fused trajectory (GNSS antenna track) onto the ENU fixes, and its residuals.
 
@@ -39,6 +54,7 @@ class Alignment(Section):
     residual_rms_all_m: OptFloat = Field(description="RMS over every pair, outliers included [m]")
     trajectory_extent_m: float = Field(description="diagonal of the used fixes' ENU bounding box [m]")
     path_length_m: float = Field(description="length of the polyline through the used fixes [m]")
+    bound: ResidualBound = Field(description="the residual check against the GNSS noise")
 
 
 class PriorCounts(Section):

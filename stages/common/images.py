@@ -9,6 +9,8 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 _RAW_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3}
+RAW_ENCODINGS = frozenset(_RAW_CHANNELS)
+"""the sensor_msgs/Image encodings :func:`decode_frame` decodes"""
 
 
 def decode_frame(encoding: str, width: int, height: int, image: bytes | None, path: str | None) -> np.ndarray | None:

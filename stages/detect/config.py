@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, FiniteFloat
 
 from stages.config import StageConfig
 
@@ -62,7 +62,7 @@ class ColorConfig(StageConfig):
     max_diameter: float = Field(3.0, gt=0)
     """candidates larger than this multiple of the expected diameter are dropped [-] (the training split's
     largest true box is 2.26 times its median)"""
-    score_weights: tuple[float, float, float, float, float, float, float] = (
+    score_weights: tuple[FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat] = (
         4.0452, 7.7447, -3.1581, -6.5571, -1.8155, 3.8842, -3.5904)
     """logistic weights of the score: bias, then mean redness, disc fill, ring occupancy, aspect ratio,
     log(diameter / expected), its square; fitted with ``orchard eval-detect TRAIN --fit-score`` (logistic
@@ -104,6 +104,9 @@ class DetectConfig(StageConfig):
     """at most this many detections per frame, best first [count]"""
     row_groups_per_task: int = Field(1, ge=1)
     """frames row groups (64 frames each by default) read and processed by one partition task [count]"""
+    min_decodable_share: float = Field(0.5, ge=0, le=1)
+    """the stage fails when a smaller share of the frames decodes to an image [-] (ingest flags the frames it
+    can tell are broken; this catches the rest; with 0 only a run without any decodable frame fails)"""
     color: ColorConfig = ColorConfig()
     """parameters of the colour/shape backend"""
     onnx: OnnxConfig = OnnxConfig()

@@ -10,6 +10,7 @@ from typing import Sequence
 import numpy as np
 import pyarrow as pa
 
+from schemas.errors import InputDataError
 from schemas.perception import DETECTIONS
 from schemas.table import TableRef
 from schemas.types import Intrinsics
@@ -38,7 +39,8 @@ def detect(frames: TableRef, camera: pa.Table | None = None, model: Sequence[Pat
     ``detect_report``: backend, tasks, frame counts, the undecodable frames and the frames without
     detections (count and first ids), detections per frame, score quantiles, and for the colour
     detector the expected apple diameter and where it came from (config, camera or fallback).
-    Undecodable frames and frames without detections are reported, never fatal.
+    Undecodable frames and frames without detections are reported; fewer decodable frames than
+    ``detect.min_decodable_share`` of them fail the stage (InputDataError, naming the first).
     """
     if model:
         config = config.model_copy(update={"onnx": config.onnx.model_copy(update={"model_path": str(model[0])})})
@@ -50,7 +52,9 @@ def detect(frames: TableRef, camera: pa.Table | None = None, model: Sequence[Pat
     report = {"backend": config.backend, "tasks": len(parts), **report, **size_note}
     if report["frames"] == 0:
         log.warning("detect: the run has no frames; writing an empty detections table")
-    elif report["undecodable_frames"]["count"]:
+    else:
+        check_decodable(report["frames"], report["frames_decoded"], _first_undecodable(results), config)
+    if report["undecodable_frames"]["count"]:
         log.warning("detect: %d of %d frames could not be decoded (first ids %s)",
                     report["undecodable_frames"]["count"], report["frames"],
                     report["undecodable_frames"]["first_frame_ids"])
@@ -66,10 +70,12 @@ def detect_partition(frames: TableRef, config: DetectConfig, groups: tuple[int, 
     ids = part.column("frame_id").to_numpy()
     cols = [part.column(c).to_pylist() for c in ("encoding", "width_px", "height_px", "image", "path")]
     out_ids, out_det, out_boxes, out_scores, bad, empty = [], [], [], [], [], []
+    first_bad = None
     for fid, enc, w, h, data, path in zip(ids, *cols, strict=True):
         image = decode_frame(enc, w, h, data, path)
         if image is None:
             bad.append(int(fid))
+            first_bad = first_bad or (int(fid), enc, int(w), int(h), path)
             continue
         d = detector.detect(image)
         if not len(d):
@@ -80,12 +86,30 @@ def detect_partition(frames: TableRef, config: DetectConfig, groups: tuple[int, 
         out_boxes.append(d.boxes)
         out_scores.append(d.scores)
     return {
-        "frames": len(ids), "undecodable": bad, "empty": empty,
+        "frames": len(ids), "undecodable": bad, "empty": empty, "first_undecodable": first_bad,
         "frame_id": np.concatenate(out_ids) if out_ids else np.zeros(0, np.int64),
         "det_id": np.concatenate(out_det) if out_det else np.zeros(0, np.int32),
         "boxes": np.concatenate(out_boxes) if out_boxes else np.zeros((0, 4), np.float32),
         "scores": np.concatenate(out_scores) if out_scores else np.zeros(0, np.float32),
     }
+
+
+def check_decodable(frames: int, decoded: int, first: tuple | None, config: DetectConfig) -> None:
+    """Fail in one line when fewer than ``detect.min_decodable_share`` of the frames decode (or none does)."""
+    if decoded and decoded >= config.min_decodable_share * frames:
+        return
+    where = ""
+    if first is not None:
+        fid, enc, w, h, path = first
+        what = f"file {path}" if path else f"{w}x{h} px"
+        where = f"; first: frame {fid}, encoding {enc!r}, {what}"
+    raise InputDataError(f"{decoded} of {frames} frames decodable, below detect.min_decodable_share "
+                         f"{config.min_decodable_share}{where} (see ingest_report.json topics.image.flagged)")
+
+
+def _first_undecodable(results: list[dict]) -> tuple | None:
+    firsts = [r["first_undecodable"] for r in results if r["first_undecodable"] is not None]
+    return min(firsts) if firsts else None
 
 
 def with_expected_size(config: DetectConfig, camera: pa.Table | None) -> tuple[DetectConfig, dict]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from pydantic import Field
+
 from stages.config import StageConfig
 
 
@@ -40,3 +42,20 @@ class GeorefConfig(StageConfig):
     """pose of a frame: interpolated between the bracketing poses (slerp), or the nearest pose"""
     crs_epsg: int | None = None
     """projected CRS for export (EPSG code); unset: the UTM zone of the origin"""
+    residual_bound_factor: float = Field(4.0, gt=0)
+    """the stage fails (or warns, see on_large_residual) when the alignment's horizontal residual RMS exceeds
+    this multiple of sqrt(gnss_sigma^2 + pose_sigma_m^2) [-]. The residual of a good alignment is the GNSS
+    noise and the fused poses' error added in quadrature, and the RMS over the >= 50 pairs of a run is within
+    ~20 % of its sigma (chi distribution), so 4 only trips on a fault: stamps that do not match, a wrong
+    lever arm or frame, a trajectory from another run"""
+    gnss_sigma_m: float | None = Field(None, gt=0)
+    """horizontal GNSS noise, 1-sigma radial [m]; unset: the RMS of the used fixes' reported horizontal sigma
+    sqrt(cov_EE + cov_NN), or unreported_gnss_sigma_m when they report no covariance"""
+    unreported_gnss_sigma_m: float = Field(1.0, gt=0)
+    """horizontal GNSS noise assumed when the fixes report no covariance (a folder source's CSV) [m] (a
+    single-frequency code receiver)"""
+    pose_sigma_m: float = Field(0.15, ge=0)
+    """horizontal error of the fused GNSS-VIO poses against the true track, 1-sigma radial [m] (slow VIO
+    drift of ~0.1 m per axis)"""
+    on_large_residual: Literal["fail", "warn"] = "fail"
+    """what a residual above the bound does: fail the stage, or log a warning and go on"""

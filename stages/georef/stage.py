@@ -17,6 +17,7 @@ from stages.common.frames import geodetic_to_enu, utm_epsg
 from stages.common.interp import interp_poses, interp_positions
 from stages.common.poses import Poses
 from stages.georef.align import Similarity, align
+from stages.georef.bound import check_residual, reported_sigma_h, residual_bound
 from stages.georef.config import GeorefConfig
 
 log = logging.getLogger(__name__)
@@ -35,6 +36,8 @@ class Fixes:
     """the ENU origin (latitude [deg], longitude [deg], height [m]): configured or the first used fix"""
     enu: np.ndarray
     """``(M, 3)`` ENU [m] (NaN for non-finite fixes)"""
+    sigma_h: np.ndarray
+    """``(M,)`` reported horizontal sigma, radial [m] (NaN where the fix reports none)"""
 
 
 def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, config: GeorefConfig) -> dict:
@@ -88,8 +91,8 @@ def _fixes(config: GeorefConfig, gnss: pa.Table) -> Fixes:
     finite = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
     reason[~finite] = "nan"
     reason[finite & (status < max(config.min_status, 0))] = "status"
+    cov = np.stack(gnss.column("covariance_m2").to_numpy(zero_copy_only=False)) if len(lat) else np.zeros((0, 9))
     if config.max_horizontal_sigma_m is not None and len(lat):
-        cov = np.stack(gnss.column("covariance_m2").to_numpy(zero_copy_only=False)) if len(lat) else np.zeros((0, 9))
         sig_h = np.sqrt(np.maximum(cov[:, 0], 0) + np.maximum(cov[:, 4], 0))
         bad = (reason == None) & (sig_h > config.max_horizontal_sigma_m)  # noqa: E711 - object array
         reason[bad] = "sigma"
@@ -98,7 +101,8 @@ def _fixes(config: GeorefConfig, gnss: pa.Table) -> Fixes:
     enu = np.full((len(lat), 3), np.nan)
     if finite.any():
         enu[finite] = geodetic_to_enu(lat[finite], lon[finite], alt[finite], origin)
-    return Fixes(gnss.column("stamp_ns").to_numpy(), status, reason, used, origin, enu)
+    sigma_h = reported_sigma_h(cov, gnss.column("covariance_type").to_numpy())
+    return Fixes(gnss.column("stamp_ns").to_numpy(), status, reason, used, origin, enu, sigma_h)
 
 
 def _align(config: GeorefConfig, fixes: Fixes, p_stamp: np.ndarray, p_xyz: np.ndarray,
@@ -120,18 +124,22 @@ def _align(config: GeorefConfig, fixes: Fixes, p_stamp: np.ndarray, p_xyz: np.nd
     res_h = np.linalg.norm((sim.apply(traj_at_fix) - enu[gi])[:, :2], axis=1)
     r_in = res[inl]
     extent = float(np.linalg.norm(np.ptp(enu[gi], axis=0))) if len(gi) else 0.0
+    residual_h = float(np.sqrt(np.mean(res_h[inl] ** 2)))
+    bound = residual_bound(config, fixes.sigma_h[gi][inl], residual_h)
     alignment = Alignment(
         pairs=int(len(gi)), inliers=int(inl.sum()),
         rotation_matrix=sim.R.tolist(), translation_m=sim.t.tolist(), scale=sim.scale,
         yaw_deg=float(np.degrees(np.arctan2(sim.R[1, 0], sim.R[0, 0]))),
         residual_rms_m=float(np.sqrt(np.mean(r_in ** 2))),
-        residual_horizontal_rms_m=float(np.sqrt(np.mean(res_h[inl] ** 2))),
+        residual_horizontal_rms_m=residual_h,
         residual_median_m=float(np.median(r_in)), residual_p90_m=float(np.percentile(r_in, 90)),
         residual_max_m=float(r_in.max()), residual_rms_all_m=float(np.sqrt(np.mean(res ** 2))),
         trajectory_extent_m=extent,
-        path_length_m=float(np.linalg.norm(np.diff(enu[gi], axis=0), axis=1).sum()) if len(gi) > 1 else 0.0)
-    log.info("georef: aligned %d pose/GNSS pairs, residual RMS %.3f m over a %.1f m extent",
-             len(gi), alignment.residual_rms_m, extent)
+        path_length_m=float(np.linalg.norm(np.diff(enu[gi], axis=0), axis=1).sum()) if len(gi) > 1 else 0.0,
+        bound=bound)
+    log.info("georef: aligned %d pose/GNSS pairs, residual RMS %.3f m (horizontal %.3f m, bound %.3f m) over a "
+             "%.1f m extent", len(gi), alignment.residual_rms_m, residual_h, bound.bound_m, extent)
+    check_residual(config, bound, residual_h, len(gi))
     return sim, alignment
 
 

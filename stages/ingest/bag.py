@@ -11,7 +11,7 @@ import numpy as np
 from schemas.errors import BagReadError, InputDataError, InputNotFoundError, TopicError
 from stages.ingest.collect import Collector
 from stages.ingest.config import IngestConfig, TopicMap
-from stages.ingest.imagesize import encoded_size
+from stages.ingest.frame_checks import encoded_frame, raw_frame_problem
 from stages.ingest.pointcloud import decode_xyzi
 
 log = logging.getLogger(__name__)
@@ -124,19 +124,14 @@ def _dispatch(col: Collector, role: str, topic: str, msgtype: str, msg, bag_t: i
         stamp = _stamp(msg.header, bag_t)
         data = bytes(np.asarray(msg.data, dtype=np.uint8))
         if msgtype.endswith("CompressedImage"):
-            size = encoded_size(data)
-            if size is None:
-                col.stats[role].drop("unreadable_image_header")
-                fmt, w, h = (msg.format or "unknown"), 0, 0
-            else:
-                fmt, w, h = size
-            yield from col.add_frame(stamp, fmt, w, h, data)
+            fmt, w, h, problem = encoded_frame(data, msg.format)
+            yield from col.add_frame(stamp, fmt, w, h, data, problem=problem)
         else:
             if len(data) < int(msg.step) * int(msg.height):
-                col.stats[role].drop("short_image_data")
+                col.drop_frame("short_image_data")
                 return
             yield from col.add_frame(stamp, f"raw:{msg.encoding}:{int(msg.step)}", int(msg.width), int(msg.height),
-                                     data)
+                                     data, problem=raw_frame_problem(msg.encoding))
     elif role == "lidar":
         xyz, inten = decode_xyzi(msg, f"{where} topic {topic}")
         yield from col.add_scan(_stamp(msg.header, bag_t), xyz, inten)

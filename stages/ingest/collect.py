@@ -15,9 +15,16 @@ import numpy as np
 import pyarrow as pa
 
 from schemas import sensors
+from schemas.errors import InputDataError
 from stages.ingest.config import IngestConfig
+from stages.ingest.floors import check_frames, check_pairing, check_poses
+from stages.ingest.frame_checks import size_problem
+from stages.ingest.stamps import conflict_message, repeated_stamps, sorted_rows
 
 log = logging.getLogger(__name__)
+
+FIRST_FLAGGED = 10
+"""flagged messages listed per topic in the report (the counts are always complete)"""
 
 
 @dataclass
@@ -29,14 +36,28 @@ class TopicStats:
     count: int = 0
     stamps: list[int] = field(default_factory=list)
     dropped: dict[str, int] = field(default_factory=dict)
+    flagged: dict[str, int] = field(default_factory=dict)
+    first_flagged: list[dict] = field(default_factory=list)
+    reordered: int = 0
 
-    def drop(self, reason: str) -> None:
-        self.dropped[reason] = self.dropped.get(reason, 0) + 1
+    def drop(self, reason: str, n: int = 1) -> None:
+        """Count ``n`` messages left out of the output table."""
+        if n:
+            self.dropped[reason] = self.dropped.get(reason, 0) + n
+
+    def flag(self, index: int, stamp_ns: int, reason: str, detail: str) -> None:
+        """Count a kept message (row ``index`` of the output) that is unusable or suspect."""
+        self.flagged[reason] = self.flagged.get(reason, 0) + 1
+        self.first_flagged.append({"index": index, "stamp_ns": stamp_ns, "reason": reason, "detail": detail})
+        if len(self.first_flagged) > FIRST_FLAGGED:  # keep the lowest indices (frames are flagged out of order)
+            self.first_flagged = sorted(self.first_flagged, key=lambda f: f["index"])[:FIRST_FLAGGED]
 
     def summary(self, max_gap_s: float) -> dict:
         s = np.asarray(self.stamps, dtype=np.int64)
         out: dict = {"topic": self.topic, "msgtype": self.msgtype, "messages": self.count, "kept": int(s.size),
-                     "dropped": dict(self.dropped)}
+                     "dropped": dict(self.dropped), "flagged": dict(self.flagged),
+                     "first_flagged": sorted(self.first_flagged, key=lambda f: f["index"]),
+                     "reordered": self.reordered}
         if s.size:
             s = np.sort(s)
             span = (s[-1] - s[0]) / 1e9
@@ -64,6 +85,9 @@ class Collector:
         self._frames: list[dict] = []
         self._frame_stamps: list[int] = []
         self._last_frame_stamp: int | None = None
+        self._sized: list[tuple[int, int, int, int]] = []
+        """(frame_id, stamp_ns, width, height) of the frames without a problem so far (checked against the
+        CameraInfo size at the end: CameraInfo may arrive after the first images)"""
         self._scans: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._n_scans = 0
         self._last_scan_stamp: int | None = None
@@ -83,15 +107,26 @@ class Collector:
         st.count += 1
         if last is not None and stamp_ns <= last:
             st.drop("duplicate_stamp" if stamp_ns == last else "out_of_order_stamp")
+            st.reordered += stamp_ns < last
             return False
         st.stamps.append(stamp_ns)
         return True
 
+    def drop_frame(self, reason: str) -> None:
+        """Count an image message that cannot become a frame at all (e.g. raw data shorter than its size)."""
+        self.stats["image"].count += 1
+        self.stats["image"].drop(reason)
+
     def add_frame(self, stamp_ns: int, encoding: str, width: int, height: int, image: bytes | None,
-                  path: str | None = None) -> Iterator[tuple[str, pa.Table]]:
+                  path: str | None = None, problem: tuple[str, str] | None = None) -> Iterator[tuple[str, pa.Table]]:
+        """Add a frame; ``problem`` (reason, detail) flags it in the report (it stays in the table)."""
         if not self._in_order("image", stamp_ns, self._last_frame_stamp):
             return
         self._last_frame_stamp = stamp_ns
+        if problem is not None:
+            self.stats["image"].flag(len(self._frame_stamps), stamp_ns, *problem)
+        else:
+            self._sized.append((len(self._frame_stamps), stamp_ns, width, height))
         self._frames.append({"frame_id": len(self._frame_stamps), "stamp_ns": stamp_ns, "encoding": encoding,
                              "width_px": width, "height_px": height, "image": image, "path": path})
         self._frame_stamps.append(stamp_ns)
@@ -129,7 +164,10 @@ class Collector:
     def add_row(self, output: str, role: str, stamp_ns: int, row: tuple) -> None:
         st = self.stats[role]
         st.count += 1
-        self._rows[output].append((stamp_ns, *row))
+        rows = self._rows[output]
+        if rows and stamp_ns < rows[-1][0]:
+            st.reordered += 1
+        rows.append((stamp_ns, *row))
 
     def set_camera(self, info: dict) -> None:
         st = self.stats["camera_info"]
@@ -153,40 +191,68 @@ class Collector:
         yield "poses_fused", poses
         yield "raw_vio", self._small("raw_vio", "raw_vio", sensors.POSES, pose=True)
         yield "imu", self._small("imu", "imu", sensors.IMU)
-        index, assoc = associate(np.asarray(self._frame_stamps, np.int64),
-                                 poses.column("stamp_ns").to_numpy(), self.config.pose_tolerance_ns)
+        frame_stamps = np.asarray(self._frame_stamps, np.int64)
+        pose_stamps = poses.column("stamp_ns").to_numpy()
+        index, assoc = associate(frame_stamps, pose_stamps, self.config.pose_tolerance_ns)
+        usable = self._check_floors(assoc, frame_stamps, pose_stamps)
         yield "frame_index", index
         yield "ingest_report", {
             "sources": sources,
             "topics": {role: st.summary(self.config.max_gap_report_s) for role, st in sorted(self.stats.items())},
-            "frames": {"total": len(self._frame_stamps), **assoc},
+            "frames": {"total": len(self._frame_stamps), "usable": usable, **assoc},
             "lidar_scans": self._n_scans,
             "camera": camera is not None,
         }
 
+    def _check_floors(self, assoc: dict, frame_stamps: np.ndarray, pose_stamps: np.ndarray) -> int:
+        """Flag frames whose size differs from CameraInfo's, then apply the usable-share floors (raising
+        InputDataError); returns the number of usable frames."""
+        usable = len(self._sized)
+        image, poses = self.stats.get("image"), self.stats.get("poses")
+        if image is not None:
+            for fid, stamp, w, h in self._sized:
+                problem = size_problem(w, h, self.camera)
+                if problem is not None:
+                    image.flag(fid, stamp, *problem)
+                    usable -= 1
+            check_frames(image, usable, self.config)
+        if poses is not None:
+            check_poses(poses, self.config)
+        if image is not None and poses is not None:
+            check_pairing(image.topic, assoc, (int(frame_stamps[0]), int(frame_stamps[-1])),
+                          (int(pose_stamps[0]), int(pose_stamps[-1])), self.config)
+        return usable
+
     def _small(self, output: str, role: str, schema, pose: bool = False) -> pa.Table:
+        """The rows of a small table in stamp order, checked; independent of the order the rows came in.
+
+        Poses: non-finite ones (or a zero quaternion) are dropped, then identical rows with one stamp are
+        dropped but one; rows with one stamp and different values are an error naming both. Other tables:
+        of the rows with one stamp, the first in order of their values is kept (counted as
+        ``duplicate_stamp`` when identical, ``conflicting_duplicate_stamp`` otherwise).
+        """
         rows = self._rows[output]
-        st = self.stats.get(role)
+        st = self.stats.get(role) or TopicStats(output, "")
         if not rows:
             return schema.empty()
-        rows.sort(key=lambda r: r[0])
-        arr = list(zip(*rows))
-        cols = dict(zip(schema.names, arr))
+        rows = sorted_rows(rows)
+        cols = dict(zip(schema.names, list(zip(*rows))))
         stamps = np.asarray(cols["stamp_ns"], np.int64)
         keep = np.ones(len(stamps), bool)
-        dup = np.zeros(len(stamps), bool)
-        dup[1:] = stamps[1:] == stamps[:-1]
-        keep &= ~dup
         if pose:
             num = np.stack([np.asarray(cols[k], np.float64) for k in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")], 1)
             bad = ~np.isfinite(num).all(axis=1) | (np.linalg.norm(num[:, 3:], axis=1) < 1e-9)
-            if st is not None and bad.any():
-                st.dropped["nan_or_invalid_pose"] = st.dropped.get("nan_or_invalid_pose", 0) + int((bad & keep).sum())
+            st.drop("nan_or_invalid_pose", int(bad.sum()))
             keep &= ~bad
-        if st is not None:
-            if dup.any():
-                st.dropped["duplicate_stamp"] = st.dropped.get("duplicate_stamp", 0) + int(dup.sum())
-            st.stamps = stamps[keep].tolist()
+            same, differ = repeated_stamps(stamps, num, keep)
+            if differ.any():
+                raise InputDataError(conflict_message(st.topic, stamps, num, keep, differ))
+        else:
+            same, differ = repeated_stamps(stamps, None, keep, rows=[r[1:] for r in rows])
+            st.drop("conflicting_duplicate_stamp", int(differ.sum()))
+        st.drop("duplicate_stamp", int(same.sum()))
+        keep &= ~(same | differ)
+        st.stamps = stamps[keep].tolist()
         idx = np.flatnonzero(keep)
         out = {k: [v[i] for i in idx] for k, v in cols.items()}
         return schema.table(out, where=f"ingest {output}")

@@ -106,8 +106,18 @@ class IngestConfig(StageConfig):
 
     source: Source = SyntheticSource()
     """where the recording comes from (bag, folder or synthetic)"""
-    pose_tolerance_ns: int = 80_000_000
+    pose_tolerance_ns: int = Field(80_000_000, ge=0)
     """largest |frame stamp - pose stamp| for pose-image association [ns] (paper: 80 ms)"""
+    min_usable_frame_share: float = Field(0.5, ge=0, le=1)
+    """ingest fails when a smaller share of the image messages is usable: kept, with a readable header, a
+    supported encoding, a whole JPEG and CameraInfo's size [-] (a recording that loses half its frames has
+    a fault to fix before it is mapped; with 0 only a recording without any usable frame fails)"""
+    min_usable_pose_share: float = Field(0.5, ge=0, le=1)
+    """ingest fails when a smaller share of the pose messages (rows of a pose CSV) is kept: finite, a
+    non-zero quaternion, a distinct stamp [-] (no pose kept always fails when poses are configured)"""
+    min_frames_with_pose_share: float = Field(0.5, ge=0, le=1)
+    """ingest fails when a smaller share of the frames has a pose within pose_tolerance_ns [-] (frames
+    without a pose are not mapped)"""
     frames_per_row_group: int = 64
     """frames per Parquet row group: the unit a detect partition reads [frames]"""
     scans_per_row_group: int = 10

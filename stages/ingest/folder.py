@@ -15,9 +15,9 @@ from typing import Iterator
 from schemas.errors import InputDataError, InputNotFoundError
 from stages.ingest.collect import Collector
 from stages.ingest.config import FolderSource, IngestConfig
-from stages.ingest.imagesize import encoded_size
+from stages.ingest.frame_checks import encoded_frame
 
-IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png"}
+IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".webp"}
 
 
 def read_folder(root: Path, source: FolderSource, config: IngestConfig) -> Iterator[tuple[str, object]]:
@@ -54,15 +54,8 @@ def read_folder(root: Path, source: FolderSource, config: IngestConfig) -> Itera
             files.append((int(p.stem), p))
     files.sort()
     for stamp, p in files:
-        with open(p, "rb") as fh:
-            head = fh.read(1 << 16)
-        size = encoded_size(head)
-        if size is None:
-            col.stats["image"].drop("unreadable_image_header")
-            fmt, w, h = p.suffix.lower().lstrip("."), 0, 0
-        else:
-            fmt, w, h = size
-        yield from col.add_frame(stamp, fmt, w, h, None, path=str(p.resolve()))
+        fmt, w, h, problem = encoded_frame(p.read_bytes(), p.suffix.lower().lstrip("."))
+        yield from col.add_frame(stamp, fmt, w, h, None, path=str(p.resolve()), problem=problem)
     yield from col.finish([str(root)])
 
 
