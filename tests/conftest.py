@@ -79,6 +79,7 @@ ingest:
 georef:
   align: se3
   rotation: yaw
+  pose_sigma_m: 2.0  # wheel odometry drifts by metres (data/runs/husky_test1.yaml)
 """
 
 

@@ -15,3 +15,6 @@ georef:
   align: se3
   rotation: yaw
   prior: gnss
+  # wheel odometry, not fused GNSS-VIO poses: it drifts by metres over the 160 m drive (the residual is ~6.4 m),
+  # so the residual bound allows for it
+  pose_sigma_m: 2.0

@@ -36,7 +36,7 @@ class TopicSummary(Section):
                                     "suspect, per reason (unreadable_image_header, unsupported_encoding, "
                                     "damaged_jpeg, size_differs_from_camera_info)")
     first_flagged: list[Flagged] = Field(default_factory=list, description="the first 10 flagged messages")
-    reordered: int = Field(0, ge=0, description="messages read after one with a later stamp (sorted into stamp "
+    reordered: int = Field(0, ge=0, description="messages read right after one with a later stamp (sorted into stamp "
                            "order for the small tables; dropped and counted in ``dropped`` for frames and scans)")
     first_stamp_ns: int | None = None
     last_stamp_ns: int | None = None

@@ -51,9 +51,9 @@ class GeorefConfig(StageConfig):
     gnss_sigma_m: float | None = Field(None, gt=0)
     """horizontal GNSS noise, 1-sigma radial [m]; unset: the RMS of the used fixes' reported horizontal sigma
     sqrt(cov_EE + cov_NN), or unreported_gnss_sigma_m when they report no covariance"""
-    unreported_gnss_sigma_m: float = Field(1.0, gt=0)
-    """horizontal GNSS noise assumed when the fixes report no covariance (a folder source's CSV) [m] (a
-    single-frequency code receiver)"""
+    unreported_gnss_sigma_m: float = Field(0.5, gt=0)
+    """horizontal GNSS noise assumed when the fixes report no covariance (a folder source's CSV) [m]: an RTK
+    receiver's float solution or SBAS; set gnss_sigma_m for a plainer receiver"""
     pose_sigma_m: float = Field(0.15, ge=0)
     """horizontal error of the fused GNSS-VIO poses against the true track, 1-sigma radial [m] (slow VIO
     drift of ~0.1 m per axis)"""
