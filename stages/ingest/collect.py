@@ -235,6 +235,9 @@ class Collector:
         st = self.stats.get(role) or TopicStats(output, "")
         if not rows:
             return schema.empty()
+        if st.reordered:
+            log.warning("ingest: %d of %d %s rows came right after a later-stamped one (%s); sorted into stamp "
+                        "order", st.reordered, len(rows), output, st.topic)
         rows = sorted_rows(rows)
         cols = dict(zip(schema.names, list(zip(*rows))))
         stamps = np.asarray(cols["stamp_ns"], np.int64)

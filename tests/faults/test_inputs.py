@@ -19,7 +19,15 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.conftest import ROOT, Project
-from tests.worlds.recordings import TOPICS, bag_run, export_folder, folder_run, read_csv, rewrite_bag, write_csv
+from tests.worlds.recordings import (
+    TOPICS,
+    bag_run,
+    export_folder,
+    folder_run,
+    read_csv,
+    rewrite_bag,
+    write_csv,
+)
 
 FRAMES = 228
 """frames of the tiny twin (sim preset tiny: 22.8 s at 10 fps)"""
@@ -279,10 +287,10 @@ def _reverse_pose_stamps(rec: Path) -> None:
 def test_reversed_pose_stamps(tiny):
     rec = tiny.folder()
     _reverse_pose_stamps(rec)
-    fails_cleanly(tiny, ("stage georef: alignment residual_horizontal_rms_m ", " m over ",
-                         "exceeds the bound ", " m = georef.residual_bound_factor 4 x sqrt(GNSS sigma 0.500 m "
-                         "(georef.unreported_gnss_sigma_m: the fixes report no covariance)^2 + georef.pose_sigma_m "
-                         "0.15 m^2)"), kept=STAGES[2:])
+    bound = ("m = georef.residual_bound_factor 4 x sqrt(GNSS sigma 0.500 m (georef.unreported_gnss_sigma_m: the "
+             "fixes report no covariance)^2 + georef.pose_sigma_m 0.15 m^2)")
+    fails_cleanly(tiny, ("stage georef: alignment residual_horizontal_rms_m ", " m over ", "exceeds the bound ",
+                         bound), kept=STAGES[2:])
     assert tiny.report("ingest", "ingest_report")["topics"]["poses"]["reordered"] == FRAMES - 1
 
 
