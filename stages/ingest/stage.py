@@ -17,6 +17,12 @@ def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[
     ``frames`` and ``lidar`` as they are read, then ``camera``, ``gnss``,
     ``poses_fused``, ``raw_vio``, ``imu``, ``frame_index`` (pose association
     within ``pose_tolerance_ns``) and the ``ingest_report`` dict.
+
+    Frames ingest can tell are broken (unreadable header, unsupported encoding, a damaged JPEG, another size
+    than CameraInfo's) stay in ``frames`` and are flagged in the report; the small tables are sorted by stamp
+    whatever order their rows came in, identical repeats dropped and counted, a pose stamp repeated with other
+    values an error. Too little usable (``min_usable_frame_share``, ``min_usable_pose_share``,
+    ``min_frames_with_pose_share``) raises :class:`InputDataError` naming the topic or file and the first problem.
     """
     from stages.ingest.bag import read_bags
     from stages.ingest.folder import read_folder
