@@ -10,7 +10,7 @@ from stages.config import StageConfig
 
 
 class ExportConfig(StageConfig):
-    """GIS and data deliverables: GeoPackage, KML, GeoTIFF, PLY, summary CSV and MOT tracks."""
+    """GIS and data deliverables: GeoPackage (with a QGIS project), map PDF/PNG, KML/KMZ, GeoTIFF, PLY, CSV, MOT, TUM."""
 
     gpkg_version: Literal["1.2", "1.3"] = "1.3"
     """GeoPackage version written (GDAL >= 3.9 defaults to 1.4, which GDAL 3.6 / QGIS 3.22 warn about)"""
@@ -24,3 +24,8 @@ class ExportConfig(StageConfig):
     """grid cells written to the KML: those holding apples (smaller file) or every surveyed cell"""
     mot_visible_only: bool = True
     """MOT export: only rows where the tracker saw the apple (False: propagated rows too)"""
+    map_renderer: Literal["auto", "qgis", "matplotlib"] = "auto"
+    """who draws yield_map.pdf/.png: QGIS's print layout when its Python bindings are installed (auto), QGIS
+    or fail (qgis), or always the matplotlib sheet (matplotlib; the GeoPackage then holds no QGIS project)"""
+    map_dpi: int = Field(150, ge=50, le=600)
+    """resolution of yield_map.png [dots per inch]"""

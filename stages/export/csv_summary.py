@@ -4,6 +4,8 @@ Columns: scope (row / unassigned / total), row_id, name, count, mass_kg,
 mass_lo_kg, mass_hi_kg (interval of that line), length_m, kg_per_m,
 harvest_count, harvest_kg, calibrated_count, calibrated_kg (empty when not
 available). The row masses and the unassigned line add up to the total.
+Text cells (row names from the layout file) pass :func:`stages.export.sanitise.csv_text`, so a name such as
+``=HYPERLINK(...)`` is text in a spreadsheet, not a formula.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.export.base import ExportBundle
+from stages.export.sanitise import csv_text
 
 log = logging.getLogger(__name__)
 
@@ -27,6 +30,8 @@ def _fmt(v) -> str:
         return ""
     if isinstance(v, float):
         return f"{v:.6g}" if np.isfinite(v) else ""
+    if isinstance(v, str):
+        return csv_text(v)
     return str(v)
 
 

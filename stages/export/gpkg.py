@@ -14,7 +14,7 @@ it coloured). Written with GeoPackage version 1.2 or 1.3 (``VERSION``).
 from __future__ import annotations
 
 import logging
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +23,24 @@ import pyarrow as pa
 from stages.export.base import ExportBundle
 from stages.export.colors import quantile_classes
 from stages.export.raster import grid_raster
-from stages.export.styles import Symbol, graduated_qml, graduated_sld, single_qml, single_sld
+from stages.export.styles import (
+    Label,
+    Symbol,
+    categorized_qml,
+    categorized_sld,
+    graduated_qml,
+    graduated_sld,
+    single_qml,
+    single_sld,
+)
 
 log = logging.getLogger(__name__)
 
 GEOM = "geom"
 RASTER = "mass_kg"
 RASTER_RENDERED = "mass_kg_rendered"
+ZONES = "yield_zones"
+CROP_LOAD = "crop_load"
 
 
 def _wkb_points(x: np.ndarray, y: np.ndarray) -> pa.Array:
@@ -82,58 +93,121 @@ def _trajectory_table(frames, enu: np.ndarray, kind: str) -> tuple[pa.Table, pa.
     return t, _line(en)
 
 
+ZONE_COLOURS = (("low", "low yield", (215, 48, 39, 255)), ("medium", "medium yield", (254, 224, 139, 255)),
+                ("high", "high yield", (26, 152, 80, 255)))
+"""the yield zones' categories (grid.zone): red, yellow, green"""
+
+ROW_LABEL = Label('"name"', size_pt=9.0, placement=2, distance_mm=1.5)
+TREE_LABEL = Label("\"name\" || ' ' || format_number(\"mass_kg\", 1) || ' kg'", size_pt=6.0, distance_mm=0.8)
+
+
+def _style_row(layer: str, qml: str, sld: str, desc: str, default: bool = True) -> tuple:
+    return layer, qml, sld, desc, default
+
+
 def _styles(b: ExportBundle) -> list[dict]:
+    """``layer_styles`` rows: each layer's default style (graduated classes include zero where a feature can
+    hold no fruit, so empty cells and fruitless trees are drawn grey), labels on rows and trees."""
     cfg = b.config
     out = []
     apples_cls = quantile_classes(b.apples.column("mass_g").to_numpy(), cfg.classes, cfg.colormap)
     # marker diameter [mm on screen] grows with the fruit radius: 1.2 mm at 30 mm radius, 4.4 mm at 50 mm
     size_expr = 'scale_linear("radius_mm", 30, 50, 1.2, 4.4)'
-    out.append(("apples", graduated_qml("mass_g", apples_cls, "marker", size_expression=size_expr, label_unit="g"),
-                graduated_sld("apples", "mass_g", apples_cls, "marker"), "apples: colour by mass, size by radius"))
-    for layer, kind, unit in (("grid", "fill", "kg"), ("rows", "line", "kg"), ("trees", "marker", "kg")):
+    out.append(_style_row("apples", graduated_qml("mass_g", apples_cls, "marker", size_expression=size_expr,
+                                                  label_unit="g"),
+                          graduated_sld("apples", "mass_g", apples_cls, "marker"),
+                          "apples: colour by mass, size by radius"))
+    labels = {"rows": ROW_LABEL, "trees": TREE_LABEL}
+    for layer, kind in (("grid", "fill"), ("rows", "line"), ("trees", "marker")):
         tab = {"grid": b.grid, "rows": b.rows, "trees": b.trees}[layer]
-        cls = quantile_classes(tab.column("mass_kg").to_numpy(), cfg.classes, cfg.colormap)
+        cls = quantile_classes(tab.column("mass_kg").to_numpy(), cfg.classes, cfg.colormap, zero=True)
         size = {"fill": 0.2, "line": 1.2, "marker": 3.0}[kind]
-        outline = (0, 0, 0, 0) if kind == "fill" else (35, 35, 35, 255)
-        out.append((layer, graduated_qml("mass_kg", cls, kind, size_mm=size, label_unit=unit, outline=outline),
-                    graduated_sld(layer, "mass_kg", cls, kind, size), f"{layer}: graduated colours by mass_kg"))
+        outline = (160, 160, 160, 255) if kind == "fill" else (35, 35, 35, 255)
+        out.append(_style_row(layer, graduated_qml("mass_kg", cls, kind, size_mm=size, label_unit="kg",
+                                                   outline=outline, label=labels.get(layer)),
+                              graduated_sld(layer, "mass_kg", cls, kind, size),
+                              f"{layer}: graduated colours by mass_kg (grey: no fruit)"))
+    if ZONES in _layers_present(b):
+        out.append(_style_row(ZONES, categorized_qml("zone", list(ZONE_COLOURS), "fill", outline=(90, 90, 90, 255)),
+                              categorized_sld(ZONES, "zone", list(ZONE_COLOURS), "fill"),
+                              "yield zones: grid cells classified low / medium / high"))
+    if CROP_LOAD in _layers_present(b):
+        cls = quantile_classes(b.trees.column("fruit_per_tcsa_cm2").to_numpy(zero_copy_only=False).astype(float),
+                               cfg.classes, "PuRd", zero=True)
+        out.append(_style_row(CROP_LOAD, graduated_qml("fruit_per_tcsa_cm2", cls, "marker", size_mm=3.2,
+                                                       label_unit="fruit/cm²", label=Label(
+                                                           "format_number(\"fruit_per_tcsa_cm2\", 1)", 6.0)),
+                              graduated_sld(CROP_LOAD, "fruit_per_tcsa_cm2", cls, "marker", 3.2),
+                              "crop load: fruit per cm² of trunk cross-sectional area (grey: no fruit)"))
     fused = Symbol("line", (120, 120, 120, 255), 0.4, dashed=True)
     refined = Symbol("line", (31, 119, 180, 255), 0.5)
-    out.append(("trajectory_fused", single_qml(fused), single_sld("trajectory_fused", fused),
-                "fused GNSS-VIO camera trajectory (dashed grey)"))
-    out.append(("trajectory_refined", single_qml(refined), single_sld("trajectory_refined", refined),
-                "refined camera trajectory (blue)"))
-    now = datetime.now(timezone.utc).replace(microsecond=0)
+    out.append(_style_row("trajectory_fused", single_qml(fused), single_sld("trajectory_fused", fused),
+                          "fused GNSS-VIO camera trajectory (dashed grey)"))
+    out.append(_style_row("trajectory_refined", single_qml(refined), single_sld("trajectory_refined", refined),
+                          "refined camera trajectory (blue)"))
+    now = datetime.now(UTC).replace(microsecond=0)
     return [{"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer, "f_geometry_column": GEOM,
-             "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": True, "description": desc,
-             "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc in out]
+             "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": default, "description": desc,
+             "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc, default in out]
+
+
+def _layers_present(b: ExportBundle) -> set[str]:
+    """The optional decision layers whose columns the yield tables carry (grid.zone, trees.fruit_per_tcsa_cm2)."""
+    out = set()
+    if "zone" in b.grid.column_names:
+        out.add(ZONES)
+    if "fruit_per_tcsa_cm2" in b.trees.column_names:
+        out.add(CROP_LOAD)
+    return out
+
+
+def _coverage_metadata(path: Path, band: np.ndarray, nodata: float) -> None:
+    """The gridded coverage's no-data, unit and per-tile statistics, written into the extension's tables.
+
+    The GPKG driver fills ``data_null`` only through CreateCopy, and its tile statistics count the no-data
+    cells (min -9999); both columns are the extension's own, so they are set here: ``data_null``, ``uom`` kg,
+    and each tile's min/max/mean/std_dev over its valid cells (null for a tile with none).
+    """
+    import sqlite3
+
+    con = sqlite3.connect(path)
+    try:
+        with con:
+            con.execute("UPDATE gpkg_2d_gridded_coverage_ancillary SET data_null = ?, uom = 'kg', field_name = "
+                        "'mass_kg', quantity_definition = 'nominal apple mass per grid cell' "
+                        "WHERE tile_matrix_set_name = ?", (nodata, RASTER))
+            tw, th = con.execute("SELECT tile_width, tile_height FROM gpkg_tile_matrix WHERE table_name = ? "
+                                 "ORDER BY zoom_level DESC LIMIT 1", (RASTER,)).fetchone()
+            max_zoom = con.execute(f'SELECT MAX(zoom_level) FROM "{RASTER}"').fetchone()[0]
+            tiles = con.execute(f'SELECT id, tile_column, tile_row FROM "{RASTER}" WHERE zoom_level = ?',
+                                (max_zoom,)).fetchall()
+            for tid, col, row in tiles:
+                win = band[row * th:(row + 1) * th, col * tw:(col + 1) * tw]
+                valid = win[win != nodata].astype(np.float64)
+                stats = ((float(valid.min()), float(valid.max()), float(valid.mean()), float(valid.std()))
+                         if valid.size else (None, None, None, None))
+                con.execute("UPDATE gpkg_2d_gridded_tile_ancillary SET min = ?, max = ?, mean = ?, std_dev = ? "
+                            "WHERE tpudt_name = ? AND tpudt_id = ?", (*stats, RASTER, tid))
+    finally:
+        con.close()
 
 
 def _write_rasters(b: ExportBundle, path: Path, version: str) -> None:
-    import sqlite3
-
     import rasterio
 
     cfg = b.config
     gr = grid_raster(b.grid, ("mass_kg",), cfg.nodata)
     crs = f"EPSG:{b.frames.crs_epsg}"
     _, h, w = gr.bands.shape
-    common = dict(driver="GPKG", width=w, height=h, crs=crs, transform=gr.transform, APPEND_SUBDATASET="YES",
-                  VERSION=version)
+    common = {"driver": "GPKG", "width": w, "height": h, "crs": crs, "transform": gr.transform,
+              "APPEND_SUBDATASET": "YES", "VERSION": version}
     with rasterio.open(path, "w", count=1, dtype="float32", RASTER_TABLE=RASTER,
                        RASTER_IDENTIFIER="mass per cell [kg]",
                        RASTER_DESCRIPTION="nominal apple mass per grid cell; no-data outside the surveyed cells",
+                       UOM="kg", FIELD_NAME="mass_kg", QUANTITY_DEFINITION="nominal apple mass per grid cell",
                        **common) as ds:
         ds.write(gr.bands[0], 1)
-    # The GPKG driver stores a Float32 coverage's no-data in the coverage metadata (data_null), which it only
-    # fills through CreateCopy; the column is the extension's own, so set it directly.
-    con = sqlite3.connect(path)
-    try:
-        with con:
-            con.execute("UPDATE gpkg_2d_gridded_coverage_ancillary SET data_null = ? WHERE tile_matrix_set_name = ?",
-                        (float(cfg.nodata), RASTER))
-    finally:
-        con.close()
+    _coverage_metadata(path, gr.bands[0], float(cfg.nodata))
     vals = gr.bands[0]
     cls = quantile_classes(vals[gr.surveyed], cfg.classes, cfg.colormap)
     rgba = np.zeros((4, h, w), np.uint8)
@@ -167,6 +241,15 @@ class GeoPackageExporter:
             ("trees", _with_geometry(b.trees, _wkb_points(b.trees.column("easting_m").to_numpy(),
                                                           b.trees.column("northing_m").to_numpy())), "Point"),
         ]
+        present = _layers_present(b)
+        if ZONES in present:
+            cols = [c for c in ("cell_id", "ix", "iy", "zone", "count", "mass_kg", "kg_per_m2") if c in b.grid.column_names]
+            layers.append((ZONES, _with_geometry(b.grid.select(cols), _cells(b.grid)), "Polygon"))
+        if CROP_LOAD in present:
+            cols = [c for c in ("tree_id", "row_id", "name", "count", "mass_kg", "diameter_mean_mm", "tcsa_cm2",
+                                "fruit_per_tcsa_cm2") if c in b.trees.column_names]
+            layers.append((CROP_LOAD, _with_geometry(b.trees.select(cols), _wkb_points(
+                b.trees.column("easting_m").to_numpy(), b.trees.column("northing_m").to_numpy())), "Point"))
         for name, enu in (("trajectory_fused", b.trajectory_fused_enu), ("trajectory_refined",
                                                                           b.trajectory_refined_enu)):
             t, g = _trajectory_table(b.frames, enu, name)

@@ -25,8 +25,8 @@ def _centres(poses: pa.Table) -> np.ndarray:
 
 
 def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
-           frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary, *, config: ExportConfig,
-           workdir: Path) -> dict[str, Path]:
+           frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary, *,
+           config: ExportConfig, workdir: Path, run_name: str = "") -> dict[str, Path]:
     """Write every deliverable into ``workdir``.
 
     Inputs: the yield stage's ``apples``, ``grid``, ``rows``, ``trees`` and
@@ -34,15 +34,20 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
     the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
     (origin and projected CRS). Returns output name -> file:
     ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
-    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt, ``trees_csv`` trees.csv.
+    ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt, ``trees_csv`` trees.csv, and the map sheet
+    ``map_pdf`` yield_map.pdf and ``map_png`` yield_map.png, drawn from the finished GeoPackage
+    (:mod:`stages.export.map_layout`; ``run_name`` goes into its title).
     """
+    from stages.export.map_layout import render_map
     from stages.export.registry import EXPORTERS
 
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     bundle = ExportBundle(apples, grid, rows, trees, _centres(frame_poses), _centres(poses_refined), tracks,
                           yield_summary, RunFrames.from_origin(georef.origin, georef.crs_epsg), config)
-    return {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
+    files = {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
+    files.update(render_map(bundle, files["gpkg"], workdir, run_name))
+    return files
 
 
 __all__ = ["ExportConfig", "export"]

@@ -74,8 +74,41 @@ def _symbol(parent: ET.Element, name: str, s: Symbol) -> None:
     _ddp(layer, s.size_expression)
 
 
-def _qgis_root() -> ET.Element:
-    return ET.Element("qgis", version=QGIS_VERSION, styleCategories="AllStyleCategories")
+@dataclass(frozen=True)
+class Label:
+    """Labels of a layer: a QGIS ``expression``, text size [pt], ``placement`` (QGIS: 0 around the point,
+    2 parallel to a line) and the distance from the feature [mm]."""
+
+    expression: str
+    size_pt: float = 8.0
+    placement: int = 0
+    distance_mm: float = 1.0
+
+
+def _qgis_root(label: Label | None = None) -> ET.Element:
+    return ET.Element("qgis", version=QGIS_VERSION, styleCategories="AllStyleCategories",
+                      labelsEnabled="1" if label else "0")
+
+
+def _labeling(root: ET.Element, label: Label | None) -> None:
+    """A simple labelling: black text with a white buffer, placed ``label.placement``, never hidden by overlap."""
+    if label is None:
+        return
+    lab = ET.SubElement(root, "labeling", type="simple")
+    st = ET.SubElement(lab, "settings", calloutType="simple")
+    ET.SubElement(st, "text-style", fieldName=label.expression, isExpression="1", fontSize=f"{label.size_pt:g}",
+                  fontSizeUnit="Point", textColor="20,20,20,255", fontFamily="Sans Serif", fontWeight="50",
+                  namedStyle="Regular", textOpacity="1", multilineHeight="1", allowHtml="0")
+    ET.SubElement(st, "text-format", wrapChar="", multilineAlign="3", autoWrapLength="0", plussign="0",
+                  formatNumbers="0", decimals="3")
+    ET.SubElement(st, "text-buffer", bufferDraw="1", bufferSize="0.7", bufferSizeUnits="MM",
+                  bufferColor="255,255,255,255", bufferOpacity="0.85", bufferJoinStyle="128", bufferNoFill="1")
+    ET.SubElement(st, "placement", placement=str(label.placement), dist=f"{label.distance_mm:g}", distUnits="MM",
+                  placementFlags="10", offsetType="0", quadOffset="4", priority="5", overrunDistance="0",
+                  overrunDistanceUnit="MM", repeatDistance="0", centroidWhole="0", fitInPolygonOnly="0")
+    ET.SubElement(st, "rendering", obstacle="1", displayAll="1", labelPerPart="0", mergeLines="0",
+                  scaleVisibility="0", upsidedownLabels="0", drawLabels="1", limitNumLabels="0",
+                  fontLimitPixelSize="0", zIndex="0")
 
 
 def _tostring(root: ET.Element) -> str:
@@ -85,34 +118,73 @@ def _tostring(root: ET.Element) -> str:
 
 def graduated_qml(attr: str, classes: Classes, kind: str, *, size_mm: float = 2.0,
                   size_expression: str | None = None, label_unit: str = "",
-                  outline: tuple[int, int, int, int] = (35, 35, 35, 255)) -> str:
-    """QML of a graduated-colour renderer on ``attr`` with ``classes`` for ``kind`` marker/line/fill symbols."""
-    root = _qgis_root()
+                  outline: tuple[int, int, int, int] = (35, 35, 35, 255), label: Label | None = None) -> str:
+    """QML of a graduated-colour renderer on ``attr`` with ``classes`` for ``kind`` marker/line/fill symbols.
+
+    Edges are written with 17 significant digits (a double round-trips), so the extreme values of the data
+    stay inside the first and last range; with ``classes.zero`` the first range ``[0, 0]`` draws the
+    features without fruit.
+    """
+    root = _qgis_root(label)
     r = ET.SubElement(root, "renderer-v2", type="graduatedSymbol", attr=attr, graduatedMethod="GraduatedColor",
                       symbollevels="0", forceraster="0", enableorderby="0", referencescale="-1")
     ranges = ET.SubElement(r, "ranges")
     syms = ET.SubElement(r, "symbols")
-    for i in range(classes.n):
+    for i, text in enumerate(classes.labels(label_unit)):
         lo, hi = float(classes.edges[i]), float(classes.edges[i + 1])
-        ET.SubElement(ranges, "range", symbol=str(i), lower=f"{lo:.15g}", upper=f"{hi:.15g}",
-                      label=f"{lo:.3g} - {hi:.3g}{(' ' + label_unit) if label_unit else ''}", render="true")
+        ET.SubElement(ranges, "range", symbol=str(i), lower=f"{lo:.17g}", upper=f"{hi:.17g}", label=text,
+                      render="true")
         _symbol(syms, str(i), Symbol(kind, tuple(int(v) for v in classes.rgba[i]), size_mm, outline,
                                      size_expression=size_expression))
     cm = ET.SubElement(r, "classificationMethod", id="Quantile")
     ET.SubElement(cm, "labelFormat", format="%1 - %2", labelprecision="3", trimtrailingzeroes="1")
+    _labeling(root, label)
     ET.SubElement(root, "layerOpacity").text = "1"
     return _tostring(root)
 
 
-def single_qml(symbol: Symbol) -> str:
+def categorized_qml(attr: str, categories: list[tuple[str, str, tuple[int, int, int, int]]], kind: str, *,
+                    size_mm: float = 2.0, outline: tuple[int, int, int, int] = (0, 0, 0, 0),
+                    label: Label | None = None) -> str:
+    """QML of a categorised renderer on ``attr``: one ``(value, legend text, RGBA)`` per category."""
+    root = _qgis_root(label)
+    r = ET.SubElement(root, "renderer-v2", type="categorizedSymbol", attr=attr, symbollevels="0", forceraster="0",
+                      enableorderby="0", referencescale="-1")
+    cats = ET.SubElement(r, "categories")
+    syms = ET.SubElement(r, "symbols")
+    for i, (value, text, rgba) in enumerate(categories):
+        ET.SubElement(cats, "category", symbol=str(i), value=value, label=text, render="true")
+        _symbol(syms, str(i), Symbol(kind, rgba, size_mm, outline))
+    _labeling(root, label)
+    ET.SubElement(root, "layerOpacity").text = "1"
+    return _tostring(root)
+
+
+def single_qml(symbol: Symbol, label: Label | None = None) -> str:
     """QML of a single-symbol renderer."""
-    root = _qgis_root()
+    root = _qgis_root(label)
     r = ET.SubElement(root, "renderer-v2", type="singleSymbol", symbollevels="0", forceraster="0",
                       enableorderby="0", referencescale="-1")
     syms = ET.SubElement(r, "symbols")
     _symbol(syms, "0", symbol)
+    _labeling(root, label)
     ET.SubElement(root, "layerOpacity").text = "1"
     return _tostring(root)
+
+
+def categorized_sld(layer: str, attr: str, categories: list[tuple[str, str, tuple[int, int, int, int]]],
+                    kind: str, size_mm: float = 2.0) -> str:
+    """SLD 1.1 of the categories: one rule per value with a ``PropertyIsEqualTo`` filter."""
+    root, fts = _sld_doc(layer)
+    for value, text, rgba in categories:
+        rule = ET.SubElement(fts, f"{{{_SE}}}Rule")
+        ET.SubElement(rule, f"{{{_SE}}}Name").text = text
+        eq = ET.SubElement(ET.SubElement(rule, f"{{{_OGC}}}Filter"), f"{{{_OGC}}}PropertyIsEqualTo")
+        ET.SubElement(eq, f"{{{_OGC}}}PropertyName").text = attr
+        ET.SubElement(eq, f"{{{_OGC}}}Literal").text = value
+        _sld_symbolizer(rule, kind, rgba, size_mm)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode", xml_declaration=True)
 
 
 _SLD = "http://www.opengis.net/sld"
@@ -163,15 +235,23 @@ def _sld_doc(layer: str) -> tuple[ET.Element, ET.Element]:
 def graduated_sld(layer: str, attr: str, classes: Classes, kind: str, size_mm: float = 2.0) -> str:
     """SLD 1.1 of the same classes: one rule per class with a ``PropertyIsBetween`` filter."""
     root, fts = _sld_doc(layer)
-    for i in range(classes.n):
+    for i, text in enumerate(classes.labels("")):
         rule = ET.SubElement(fts, f"{{{_SE}}}Rule")
         lo, hi = float(classes.edges[i]), float(classes.edges[i + 1])
-        ET.SubElement(rule, f"{{{_SE}}}Name").text = f"{lo:.3g} - {hi:.3g}"
+        ET.SubElement(rule, f"{{{_SE}}}Name").text = text
         flt = ET.SubElement(rule, f"{{{_OGC}}}Filter")
+        if classes.zero and i == 1:  # (0, hi]: zero is the grey class only (SLD draws every matching rule)
+            both = ET.SubElement(flt, f"{{{_OGC}}}And")
+            for op, v in (("PropertyIsGreaterThan", lo), ("PropertyIsLessThanOrEqualTo", hi)):
+                cmp_ = ET.SubElement(both, f"{{{_OGC}}}{op}")
+                ET.SubElement(cmp_, f"{{{_OGC}}}PropertyName").text = attr
+                ET.SubElement(cmp_, f"{{{_OGC}}}Literal").text = f"{v:.17g}"
+            _sld_symbolizer(rule, kind, classes.rgba[i], size_mm)
+            continue
         between = ET.SubElement(flt, f"{{{_OGC}}}PropertyIsBetween")
         ET.SubElement(between, f"{{{_OGC}}}PropertyName").text = attr
-        ET.SubElement(ET.SubElement(between, f"{{{_OGC}}}LowerBoundary"), f"{{{_OGC}}}Literal").text = f"{lo:.15g}"
-        ET.SubElement(ET.SubElement(between, f"{{{_OGC}}}UpperBoundary"), f"{{{_OGC}}}Literal").text = f"{hi:.15g}"
+        ET.SubElement(ET.SubElement(between, f"{{{_OGC}}}LowerBoundary"), f"{{{_OGC}}}Literal").text = f"{lo:.17g}"
+        ET.SubElement(ET.SubElement(between, f"{{{_OGC}}}UpperBoundary"), f"{{{_OGC}}}Literal").text = f"{hi:.17g}"
         _sld_symbolizer(rule, kind, classes.rgba[i], size_mm)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True)
