@@ -137,13 +137,15 @@ STAGES = [
                  Output("yield_summary", "json", "schemas.reports.yield_summary:YieldSummary")),
     ),
     StageSpec(
-        name="export", enabled=_has_camera, func="stages.export:export", workdir=True,
+        name="export", enabled=_has_camera, func="stages.export:export", workdir=True, extras=("run_name",),
         inputs=(Input("yieldmap.apples", "apples"), Input("yieldmap.grid", "grid"), Input("yieldmap.rows", "rows"),
                 Input("yieldmap.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
                 Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
-                Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary")),
-        outputs=tuple(Output(n, "file", publish=True) for n in ("gpkg", "kml", "geotiff", "ply", "summary_csv", "mot",
-                                                                   "trees_csv")),
+                Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary"),
+                Input("ingest.camera", "camera")),
+        outputs=tuple(Output(n, "file", publish=True) for n in (
+            "gpkg", "kml", "kmz", "geotiff", "ply", "summary_csv", "mot", "seqinfo", "tum_fused", "tum_refined",
+            "trees_csv", "map_pdf", "map_png")),
     ),
     StageSpec(
         name="report", enabled=_has_camera, func="stages.report:report", workdir=True, extras=("provenance",),

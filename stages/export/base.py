@@ -27,7 +27,9 @@ class ExportBundle:
     ``apples``/``grid``/``rows``/``trees``: the yield tables (:mod:`schemas.yieldmap`);
     ``trajectory_fused_enu``/``trajectory_refined_enu``: camera centres ``(M, 3)`` ENU [m]
     in frame order; ``tracks``: the tracker's table (:data:`schemas.perception.TRACKS`);
-    ``summary``: ``yield_summary.json`` (typed); ``frames``: origin and projected CRS.
+    ``summary``: ``yield_summary.json`` (typed); ``frames``: origin and projected CRS;
+    ``frame_poses``/``poses_refined``: the two pose tables (stamps and orientations, for TUM files);
+    ``camera``: the intrinsics table (image size, for the MOT ``seqinfo.ini``); ``run_name``: the run.
     """
 
     apples: pa.Table
@@ -40,6 +42,10 @@ class ExportBundle:
     summary: YieldSummary
     frames: RunFrames
     config: ExportConfig
+    frame_poses: pa.Table
+    poses_refined: pa.Table
+    camera: pa.Table | None = None
+    run_name: str = ""
 
 
 class Exporter(Protocol):

@@ -32,6 +32,7 @@ class GeoTiffExporter:
             ds.write(gr.bands)
             ds.set_band_description(1, "mass_kg: nominal apple mass per cell [kg]")
             ds.set_band_description(2, "count: apples per cell")
+            ds.units = ("kg", "1")  # GDAL's band unit type (gdalinfo: "Unit Type: kg"), not a plain tag
             ds.update_tags(1, unit="kg")
             ds.update_tags(2, unit="1")
             ds.update_tags(cell_size_m=str(gr.size_m), total_mass_kg=str(bundle.summary.mass_kg.nominal),

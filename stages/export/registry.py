@@ -6,10 +6,11 @@ from stages.export.base import Exporter
 from stages.export.csv_summary import SummaryCsvExporter
 from stages.export.geotiff import GeoTiffExporter
 from stages.export.gpkg import GeoPackageExporter
-from stages.export.kml import KmlExporter
-from stages.export.mot import MotExporter
+from stages.export.kml import KmlExporter, KmzExporter
+from stages.export.mot import MotExporter, SeqinfoExporter
 from stages.export.ply import PlyExporter
 from stages.export.trees_csv import TreesCsvExporter
+from stages.export.tum import TumFusedExporter, TumRefinedExporter
 
 EXPORTERS: dict[str, Exporter] = {
     "gpkg": GeoPackageExporter(),
@@ -19,5 +20,9 @@ EXPORTERS: dict[str, Exporter] = {
     "summary_csv": SummaryCsvExporter(),
     "mot": MotExporter(),
     "trees_csv": TreesCsvExporter(),
+    "kmz": KmzExporter(),
+    "seqinfo": SeqinfoExporter(),
+    "tum_fused": TumFusedExporter(),
+    "tum_refined": TumRefinedExporter(),
 }
-"""output name -> exporter; every one runs (the stage declares every one as an output)"""
+"""output name -> exporter; every one runs (the stage declares these outputs and the map's map_pdf, map_png)"""
