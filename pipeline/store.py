@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 
 from pipeline.errors import ArtifactError, SchemaError
 from pipeline.hashing import file_sha256, path_sha256, stat_of
+from pipeline.parquet_meta import file_metadata
 from schemas.table import TableSchema
 
 log = logging.getLogger(__name__)
@@ -81,10 +82,12 @@ class Staging:
     # tables ---------------------------------------------------------------
     def append_table(self, name: str, chunk: pa.Table | pa.RecordBatch, schema: TableSchema) -> None:
         """Append a chunk to table output ``name`` (one or more row groups)."""
+        given = chunk.schema.metadata
         table = schema.validate(chunk, where=f"{self.stage}.{name}")
         if name not in self._writers:
             path = self.dir / f"{name}.parquet"
-            writer = pq.ParquetWriter(path, schema.arrow(), **_parquet_options(schema))
+            arrow = schema.arrow().with_metadata(file_metadata(schema, given))
+            writer = pq.ParquetWriter(path, arrow, **_parquet_options(schema))
             self._writers[name] = (writer, schema, path, [0])
         writer, _, _, rows = self._writers[name]
         if table.num_rows:
@@ -94,7 +97,9 @@ class Staging:
     def write_table(self, name: str, table: pa.Table, schema: TableSchema) -> None:
         if name in self._writers or name in self.outputs:
             raise SchemaError(f"{self.stage}: output {name!r} written twice")
+        given = table.schema.metadata
         table = schema.validate(table, where=f"{self.stage}.{name}")
+        table = table.replace_schema_metadata(file_metadata(schema, given))
         path = self.dir / f"{name}.parquet"
         pq.write_table(table, path, row_group_size=1 << 20, **_parquet_options(schema))
         self._record(name, "table", path, rows=table.num_rows)

@@ -47,8 +47,8 @@ class PlyExporter:
         o = bundle.frames.origin
         header = ["ply", "format binary_little_endian 1.0",
                   "comment orchard apples: x y z in local ENU metres (east, north, up)",
-                  "comment units: x y z [m], radius [m], mass [kg] (the GeoPackage and CSV use mm and g), "
-                  "red green blue by mass class, apple_id = apples.apple_id",
+                  ("comment units: x y z [m], radius [m], mass [kg] (the GeoPackage and CSV use mm and g), "
+                   "red green blue by mass class, apple_id = apples.apple_id"),
                   f"comment enu_origin latitude_deg {o[0]:.9f} longitude_deg {o[1]:.9f} altitude_m {o[2]:.3f}",
                   f"element vertex {len(v)}"]
         header += [f"property {_PLY_TYPES[_DTYPE[n].str]} {n}" for n in _DTYPE.names]
