@@ -157,7 +157,8 @@ STAGES = [
                 Input("triangulate.landmarks_init", "landmarks_init"),
                 Input("refine.landmarks_refined", "landmarks_refined"), Input("ingest.camera", "camera"),
                 Input("refine.refine_report", "refine_report"), Input("yieldmap.trees", "trees"),
-                Input("yieldmap.size_grades", "size_grades")),
+                Input("yieldmap.size_grades", "size_grades"),
+                Input("export.map_png", "map_png")),
         outputs=(Output("report", "file", publish=True),),
     ),
 ]

@@ -123,3 +123,19 @@ def radius_histogram(radius_mm: np.ndarray, dpi: int) -> str:
     ax.set_ylabel("apples")
     ax.set_title("Reconstructed radius distribution")
     return _encode(fig, dpi)
+
+
+MAP_RENDERER_KEY = "Renderer"
+"""the PNG text chunk in which the export stage names what drew yield_map.png (QGIS layout or matplotlib)"""
+
+
+def map_sheet(path) -> tuple[str, str]:
+    """The export stage's map sheet ``yield_map.png`` as a data URI, and the renderer its PNG names."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    data = Path(path).read_bytes()
+    with Image.open(io.BytesIO(data)) as im:
+        renderer = (im.text or {}).get(MAP_RENDERER_KEY, "not stated")
+    return "data:image/png;base64," + base64.b64encode(data).decode("ascii"), renderer

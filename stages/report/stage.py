@@ -31,12 +31,21 @@ def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
     return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
 
 
+def _map_section(map_png: Path | None) -> str:
+    if map_png is None:
+        return ""
+    uri, renderer = figures.map_sheet(map_png)
+    return ('<section><h2>Map</h2><figure><img alt="yield map sheet" style="max-width:100%" src="' + uri + '">'
+            '<figcaption class="note">The printable map (yield_map.pdf / .png): grid cells, rows and trees by mass, '
+            'grey where there is no fruit. Drawn by: ' + html.escape(renderer) + '.</figcaption></figure></section>')
+
+
 def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: pa.Table, poses_refined: pa.Table,
            frame_poses: pa.Table, observations: pa.Table, observations_refined: pa.Table, landmarks_init: pa.Table,
            landmarks_refined: pa.Table,
            camera: pa.Table, refine_report: RefineReport | None = None, trees: pa.Table | None = None,
-           size_grades: pa.Table | None = None, *, provenance: dict, config: ReportConfig,
-           workdir: Path) -> dict[str, Path]:
+           size_grades: pa.Table | None = None, map_png: Path | None = None, *, provenance: dict,
+           config: ReportConfig, workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
 
     Inputs: the yield stage's ``yield_summary``, ``apples``, ``grid``, ``rows``, ``trees``, ``size_grades``;
@@ -44,7 +53,8 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
     residuals before refinement, ``poses_refined`` with ``landmarks_refined`` for
     after; ``observations`` (triangulation's image measurements) and ``observations_refined``
     (the same, merged landmarks relabelled by refine's association), ``camera`` (intrinsics); the
-    optional ``refine_report``; ``provenance`` from the engine (run,
+    optional ``refine_report``; ``map_png``, the export stage's printable map sheet (embedded with the name
+    of what drew it: QGIS's print layout or the matplotlib fallback); ``provenance`` from the engine (run,
     version, config, every stage's manifest summary).
     """
     intr = Intrinsics.from_camera_table(camera)
@@ -75,6 +85,7 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
         "fig_radius": figures.radius_histogram(apples.column("radius_mm").to_numpy(), dpi),
         "harvest_caption": " and the harvest (diamonds)" if harvest_given else "",
         "diagnostics": page.diagnostics_section(s, before.stats(), after.stats(), refine_report),
+        "map_section": _map_section(map_png),
         "provenance": page.provenance_section(provenance),
     }
     template = Template(resources.files("stages.report").joinpath("templates/report.html").read_text("utf-8"))
