@@ -83,7 +83,7 @@ def _field_type(col: pa.ChunkedArray) -> str:
 
 def _schema(doc: ET.Element, sid: str, table: pa.Table, units: dict[str, str]) -> dict[str, str]:
     """A ``Schema`` element typing ``table``'s columns (display names carry the units); name -> type."""
-    sch = _sub(doc, "Schema", name=sid, id=sid)
+    sch = _sub(doc, "Schema", name=sid, id=f"{sid}_fields")  # ids are unique across styles and schemas
     types = {}
     for name in table.column_names:
         types[name] = _field_type(table.column(name))
@@ -103,7 +103,7 @@ def _value(v, kind: str) -> str:
 
 def _extended(pm: ET.Element, sid: str, record: dict, types: dict[str, str]) -> None:
     """``SchemaData`` of one record; a null or NaN value is left out (a typed field cannot hold an empty string)."""
-    sd = _sub(_sub(pm, "ExtendedData"), "SchemaData", schemaUrl=f"#{sid}")
+    sd = _sub(_sub(pm, "ExtendedData"), "SchemaData", schemaUrl=f"#{sid}_fields")
     for k, v in record.items():
         if v is None or (isinstance(v, float) and not np.isfinite(v)):
             continue
@@ -195,7 +195,11 @@ def _cell_table(grid: pa.Table) -> pa.Table:
 
 
 def _legend_overlay(doc: ET.Element) -> None:
-    ov = _sub(doc, "ScreenOverlay")
+    # in a folder of its own: a Document holding a non-container feature is read by GDAL's LIBKML driver as a
+    # layer itself, which then takes the Schemas away from the folders
+    folder = _sub(doc, "Folder")
+    _sub(folder, "name", "legend")
+    ov = _sub(folder, "ScreenOverlay")
     _sub(ov, "name", "Legend")
     _sub(_sub(ov, "Icon"), "href", LEGEND_HREF)
     _sub(ov, "overlayXY", x="0", y="0", xunits="fraction", yunits="fraction")
