@@ -251,8 +251,7 @@ def build_kml(b: ExportBundle, title: str, kmz: bool = False) -> ET.ElementTree:
     k = cls["apples"].index(a.column("mass_g").to_numpy())
     lon, lat, alt = (a.column(c).to_numpy() for c in ("longitude_deg", "latitude_deg", "altitude_m"))
     for i, rec in enumerate(tables["apple"].to_pylist()):
-        pm = _placemark(f, f"apple {rec['apple_id']}: {rec['mass_g']:.0f} g", f"apple{k[i]}", "apple", rec,
-                        types["apple"])
+        pm = _placemark(f, f"apple {rec['apple_id']}", f"apple{k[i]}", "apple", rec, types["apple"])
         _sub(_sub(pm, "Point"), "coordinates", f"{lon[i]:.8f},{lat[i]:.8f},{alt[i]:.3f}")
 
     f = _sub(doc, "Folder")
@@ -276,7 +275,7 @@ def build_kml(b: ExportBundle, title: str, kmz: bool = False) -> ET.ElementTree:
     for rec, wkb in zip(tables["row"].to_pylist(), b.rows.column("geometry_wkb").to_pylist()):
         en = shapely.get_coordinates(shapely.from_wkb(wkb))
         ll = b.frames.projected_to_wgs84(en[:, 0], en[:, 1])
-        pm = _placemark(f, f"{rec['name']}: {rec['mass_kg']:.1f} kg", "row", "row", rec, types["row"])
+        pm = _placemark(f, str(rec["name"]), "row", "row", rec, types["row"])
         _sub(_sub(pm, "LineString"), "coordinates", _coords(ll[:, ::-1]))
 
     f = _sub(doc, "Folder")
@@ -284,8 +283,7 @@ def build_kml(b: ExportBundle, title: str, kmz: bool = False) -> ET.ElementTree:
     k = cls["trees"].index(b.trees.column("mass_kg").to_numpy())
     lon, lat = b.trees.column("longitude_deg").to_numpy(), b.trees.column("latitude_deg").to_numpy()
     for i, rec in enumerate(tables["tree"].to_pylist()):
-        pm = _placemark(f, f"tree {rec['name']}: {rec['mass_kg']:.1f} kg", f"tree{k[i]}", "tree", rec,
-                        types["tree"])
+        pm = _placemark(f, f"tree {rec['name']}", f"tree{k[i]}", "tree", rec, types["tree"])
         _sub(_sub(pm, "Point"), "coordinates", f"{lon[i]:.8f},{lat[i]:.8f}")
 
     f = _sub(doc, "Folder")

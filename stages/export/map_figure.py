@@ -17,6 +17,11 @@ from stages.export.colors import quantile_classes
 A4_LANDSCAPE_IN = (11.69, 8.27)
 
 
+def _plain(text: object) -> str:
+    """A user string as matplotlib plain text: ``$`` escaped (no mathtext), control characters dropped."""
+    return "".join(c for c in str(text) if c.isprintable()).replace("$", r"\$")
+
+
 def _nice_length(span_m: float) -> float:
     """A round scale-bar length near a fifth of ``span_m``: 1, 2 or 5 times a power of ten [m]."""
     target = max(span_m / 5.0, 1e-3)
@@ -52,7 +57,7 @@ def _draw_map(ax, b: ExportBundle) -> list:
         e, n = t.column("easting_m").to_numpy(), t.column("northing_m").to_numpy()
         ax.scatter(e, n, s=22, c=cls.rgba[cls.index(mass)] / 255.0, edgecolors="0.15", linewidths=0.5, zorder=4)
         for x, y, name, m in zip(e, n, t.column("name").to_pylist(), mass):
-            ax.annotate(f"{name} {m:.1f} kg", (x, y), xytext=(3, 3), textcoords="offset points", fontsize=4.5,
+            ax.annotate(f"{_plain(name)} {m:.1f} kg", (x, y), xytext=(3, 3), textcoords="offset points", fontsize=4.5,
                         zorder=5)
         handles.append(Patch(color="none", label="Trees: mass [kg]"))
         handles += [Patch(facecolor=c / 255.0, edgecolor="0.15", label=lab)
@@ -66,7 +71,7 @@ def _draw_rows(ax, b: ExportBundle) -> None:
     for name, wkb in zip(b.rows.column("name").to_pylist(), b.rows.column("geometry_wkb").to_pylist()):
         xy = shapely.get_coordinates(shapely.from_wkb(wkb))
         ax.plot(xy[:, 0], xy[:, 1], color="0.2", lw=1.0, zorder=3)
-        ax.annotate(str(name), tuple(xy[-1]), xytext=(4, 4), textcoords="offset points", fontsize=7, weight="bold",
+        ax.annotate(_plain(name), tuple(xy[-1]), xytext=(4, 4), textcoords="offset points", fontsize=7, weight="bold",
                     zorder=5)
 
 
@@ -89,7 +94,7 @@ def draw_sheet(b: ExportBundle, texts: dict[str, str], pdf: Path, png: Path, dpi
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=A4_LANDSCAPE_IN)
-    fig.text(0.035, 0.955, texts["title"], fontsize=18, weight="bold", va="top")
+    fig.text(0.035, 0.955, _plain(texts["title"]), fontsize=18, weight="bold", va="top")
     fig.text(0.035, 0.895, texts["subtitle"], fontsize=9, va="top")
     ax = fig.add_axes((0.035, 0.04, 0.66, 0.83))
     handles = _draw_map(ax, b)
