@@ -1,0 +1,75 @@
+"""The map's colour classes include zero, its styles say so, and the matplotlib sheet stands in without QGIS."""
+
+from __future__ import annotations
+
+import sqlite3
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from stages.export import ExportConfig, export
+from stages.export.colors import ZERO_RGBA, quantile_classes
+from stages.export.map_layout import png_renderer
+from stages.export.styles import graduated_qml, graduated_sld
+from stages.yieldmap import YieldConfig, yield_map
+from tests.worlds.yieldmap import make_world
+
+
+def test_zero_class_holds_exactly_the_zeros_and_every_positive_value_is_classed():
+    rng = np.random.default_rng(3)
+    v = np.concatenate([np.zeros(7), rng.gamma(2.0, 1.5, 200)])
+    cls = quantile_classes(v, 5, "YlOrRd", zero=True)
+    k = cls.index(v)
+    assert cls.n == 6 and (k[v == 0] == 0).all() and (k[v > 0] >= 1).all()
+    # quantile classes of the positive values: each coloured class holds ~1/5 of them (ties at the edges aside)
+    counts = np.bincount(k[v > 0], minlength=6)[1:]
+    assert counts.sum() == 200 and counts.min() >= 200 / 5 - 2
+    assert tuple(cls.rgba[0]) == tuple(ZERO_RGBA) and cls.labels("kg")[0] == "0 kg (none)"
+    # a value is in the class whose [lower, upper] holds it, as QGIS takes the first range holding it
+    for val, i in zip(v, k):
+        assert cls.edges[i] <= val <= cls.edges[i + 1]
+        assert not any(cls.edges[j] <= val <= cls.edges[j + 1] for j in range(i))
+
+
+def test_the_qml_and_sld_draw_zero_with_the_grey_class():
+    cls = quantile_classes(np.array([0.0, 0.0, 1.0, 2.0, 3.0]), 3, "YlOrRd", zero=True)
+    root = ET.fromstring(graduated_qml("mass_kg", cls, "fill", label_unit="kg").split("\n", 1)[1])
+    ranges = root.findall("renderer-v2/ranges/range")
+    assert (float(ranges[0].get("lower")), float(ranges[0].get("upper"))) == (0.0, 0.0)
+    assert float(ranges[1].get("lower")) == 0.0 and float(ranges[-1].get("upper")) == 3.0
+    sld = ET.fromstring(graduated_sld("grid", "mass_kg", cls, "fill").split("?>", 1)[1])
+    ogc = "{http://www.opengis.net/ogc}"
+    # the first coloured rule excludes zero (SLD draws every matching rule, so 0 would be painted twice)
+    assert sld.find(f".//{ogc}And/{ogc}PropertyIsGreaterThan") is not None
+
+
+@pytest.fixture(scope="module")
+def matplotlib_export(tmp_path_factory):
+    w = make_world(rows=2, trees_per_row=3, seed=21)
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
+    files = export(y["apples"], y["grid"], y["rows"], y["trees"], w.poses_refined, w.frame_poses, w.tracks, w.georef,
+                   y["yield_summary"], w.camera, config=ExportConfig(map_renderer="matplotlib"),
+                   workdir=tmp_path_factory.mktemp("mpl"), run_name="mpl")
+    return files, y
+
+
+def test_the_matplotlib_sheet_says_so_and_the_geopackage_then_holds_no_project(matplotlib_export):
+    files, _ = matplotlib_export
+    assert png_renderer(files["map_png"]).startswith("matplotlib fallback")
+    assert files["map_pdf"].read_bytes()[:5] == b"%PDF-"
+    con = sqlite3.connect(files["gpkg"])
+    try:
+        assert not con.execute("SELECT 1 FROM sqlite_master WHERE name = 'qgis_projects'").fetchall()
+    finally:
+        con.close()
+
+
+def test_the_report_embeds_the_map_sheet_and_names_its_renderer(matplotlib_export):
+    from stages.report.stage import _map_section
+
+    files, _ = matplotlib_export
+    html = _map_section(files["map_png"])
+    assert '<img alt="yield map sheet"' in html and "data:image/png;base64," in html
+    assert "Drawn by: matplotlib fallback" in html
+    assert _map_section(None) == ""
