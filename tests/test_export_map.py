@@ -73,3 +73,36 @@ def test_the_report_embeds_the_map_sheet_and_names_its_renderer(matplotlib_expor
     assert '<img alt="yield map sheet"' in html and "data:image/png;base64," in html
     assert "Drawn by: matplotlib fallback" in html
     assert _map_section(None) == ""
+
+
+def test_zone_and_crop_load_layers_are_written_and_styled_when_the_yield_tables_carry_them(tmp_path):
+    import pyarrow as pa
+    import pyogrio
+
+    from stages.export.map_layout import map_layers
+
+    w = make_world(rows=2, trees_per_row=3, seed=21)
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
+    grid, trees = y["grid"], y["trees"]
+    kg = grid.column("mass_kg").to_numpy()
+    zone = np.where(kg <= 0, None, np.where(kg < np.median(kg[kg > 0]), "low", "high"))
+    grid = grid.append_column("zone", pa.array(zone.tolist(), pa.string()))
+    load = trees.column("count").to_numpy() / 12.0  # a trunk of 12 cm^2 TCSA for every tree
+    trees = trees.append_column("tcsa_cm2", pa.array(np.full(trees.num_rows, 12.0)))
+    trees = trees.append_column("fruit_per_tcsa_cm2", pa.array(load))
+    files = export(y["apples"], grid, y["rows"], trees, w.poses_refined, w.frame_poses, w.tracks, w.georef,
+                   y["yield_summary"], w.camera, config=ExportConfig(map_renderer="matplotlib"), workdir=tmp_path)
+    zones = pyogrio.read_dataframe(files["gpkg"], layer="yield_zones")
+    assert len(zones) == grid.num_rows and zones["zone"].isna().sum() == int((kg <= 0).sum())
+    crop = pyogrio.read_dataframe(files["gpkg"], layer="crop_load")
+    np.testing.assert_allclose(crop["fruit_per_tcsa_cm2"], load)
+    con = sqlite3.connect(files["gpkg"])
+    try:
+        styles = dict(con.execute("SELECT f_table_name, styleQML FROM layer_styles WHERE useAsDefault").fetchall())
+    finally:
+        con.close()
+    assert 'type="categorizedSymbol"' in styles["yield_zones"] and 'attr="zone"' in styles["yield_zones"]
+    assert 'attr="fruit_per_tcsa_cm2"' in styles["crop_load"] and 'lower="0"' in styles["crop_load"]
+    b = type("B", (), {"trees": trees, "grid": grid, "summary": y["yield_summary"]})
+    layers = {m.table: m.visible for m in map_layers(b)}
+    assert layers["yield_zones"] is False and layers["crop_load"] is False and layers["grid"] is True

@@ -94,8 +94,9 @@ def _trajectory_table(frames, enu: np.ndarray, kind: str) -> tuple[pa.Table, pa.
 
 
 ZONE_COLOURS = (("low", "low yield", (215, 48, 39, 255)), ("medium", "medium yield", (254, 224, 139, 255)),
-                ("high", "high yield", (26, 152, 80, 255)))
-"""the yield zones' categories (grid.zone): red, yellow, green"""
+                ("high", "high yield", (26, 152, 80, 255)), ("", "no fruit", (215, 215, 215, 255)))
+"""the yield zones' categories (grid.zone): red, yellow, green, and grey for the cells without fruit (null
+zone; QGIS's empty-value category takes every other value, null included)"""
 
 ROW_LABEL = Label('"name"', size_pt=9.0, placement=2, distance_mm=1.5)
 TREE_LABEL = Label("\"name\" || ' ' || format_number(\"mass_kg\", 1) || ' kg'", size_pt=6.0, distance_mm=0.8)
