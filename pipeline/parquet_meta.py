@@ -9,7 +9,8 @@ not. So the writer adds plain key-value pairs to the file footer, derived from t
   and frame only where declared);
 - ``geo``: GeoParquet 1.1 metadata for binary columns named ``*_wkb`` (WKB geometries), with the CRS as
   PROJJSON when the table says which EPSG code its ``projected`` frame is (schema metadata
-  ``orchard.crs_epsg``), else ``null`` (GeoParquet's "undefined CRS"; the run's CRS is in georef.json).
+  ``orchard.crs_epsg``, which the runner sets from the run's ``georef.json``), else ``null`` (GeoParquet's
+  "undefined CRS").
 
 DuckDB shows them with ``SELECT decode(key), decode(value) FROM parquet_kv_metadata('file.parquet')``.
 """
@@ -32,9 +33,14 @@ def _projjson(epsg: int) -> dict:
     return CRS.from_epsg(epsg).to_json_dict()
 
 
+def geo_columns(schema: TableSchema) -> list:
+    """The schema's WKB geometry columns (binary, named ``*_wkb``)."""
+    return [c for c in schema.columns if c.name.endswith("_wkb") and pa.types.is_binary(c.type)]
+
+
 def geo_metadata(schema: TableSchema, crs_epsg: int | None) -> dict | None:
     """GeoParquet metadata of the table's WKB columns, or None when it has none."""
-    cols = [c for c in schema.columns if c.name.endswith("_wkb") and pa.types.is_binary(c.type)]
+    cols = geo_columns(schema)
     if not cols:
         return None
     crs = _projjson(crs_epsg) if crs_epsg is not None else None

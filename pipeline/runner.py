@@ -25,6 +25,7 @@ from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, Sc
 from pipeline.codehash import code_version
 from pipeline.hashing import json_sha256, path_sha256, stat_of
 from pipeline.lock import run_lock
+from pipeline.parquet_meta import CRS_KEY, geo_columns
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
 from pipeline.store import ArtifactStore, plain_json, quick_check, verify_entry
@@ -291,6 +292,7 @@ class Runner:
                 if not isinstance(value, (pa.Table, pa.RecordBatch)):
                     raise SchemaError(f"stage {spec.name} output {name!r} must be an Arrow table, got "
                                       f"{type(value).__name__}")
+                value = self._with_crs(value, out.schema)
                 if streamed:
                     staging.append_table(name, value, out.schema)
                 else:
@@ -306,6 +308,25 @@ class Runner:
         missing = set(outs) - seen - set(tables)
         if missing:
             raise SchemaError(f"stage {spec.name} did not produce output(s) {sorted(missing)}")
+
+    def _with_crs(self, table, schema):
+        """A table with WKB geometry columns, tagged with the run's projected CRS (``georef.json``'s crs_epsg) so
+        its GeoParquet metadata names the CRS (:mod:`pipeline.parquet_meta`); other tables unchanged."""
+        if not geo_columns(schema) or CRS_KEY in (table.schema.metadata or {}):
+            return table
+        man = self.store.manifest("georef")
+        entry = (man or {}).get("outputs", {}).get("georef")
+        if entry is None:
+            return table
+        import json
+
+        try:
+            epsg = json.loads(self.store.output_path("georef", entry).read_text()).get("crs_epsg")
+        except (OSError, ValueError):
+            return table
+        if epsg is None:
+            return table
+        return table.replace_schema_metadata({**(table.schema.metadata or {}), CRS_KEY: str(int(epsg)).encode()})
 
     def _publish(self, spec: StageSpec, only_changed: bool = False) -> None:
         """Copy published outputs into reports/<RUN>/ (atomically; ``only_changed``: where missing or differing)."""
