@@ -10,8 +10,9 @@ import pytest
 from tests.conftest import ROOT, Project
 
 STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "refine", "yieldmap", "export", "report"]
-DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "trees.csv",
-                "tracks_mot.txt", "report.html"]
+DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "yield_map.kmz", "yield_map.pdf", "yield_map.png", "mass.tif",
+                "landmarks.ply", "summary.csv", "trees.csv", "tracks_mot.txt", "seqinfo.ini", "trajectory_fused.tum",
+                "trajectory_refined.tum", "report.html"]
 
 pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
 
