@@ -106,3 +106,25 @@ def test_zone_and_crop_load_layers_are_written_and_styled_when_the_yield_tables_
     b = type("B", (), {"trees": trees, "grid": grid, "summary": y["yield_summary"]})
     layers = {m.table: m.visible for m in map_layers(b)}
     assert layers["yield_zones"] is False and layers["crop_load"] is False and layers["grid"] is True
+
+
+@pytest.mark.parametrize("mode", ["auto", "qgis"])
+def test_a_failing_qgis_falls_back_in_auto_mode_and_fails_in_qgis_mode(tmp_path, monkeypatch, mode):
+    from schemas.errors import StageError
+    from stages.export import map_layout
+
+    def broken(*args, **kwargs):
+        raise StageError("export x.gpkg: QGIS layout render failed (exit 1): boom")
+
+    monkeypatch.setattr(map_layout, "qgis_available", lambda: True)
+    monkeypatch.setattr(map_layout, "render_qgis", broken)
+    w = make_world(rows=1, trees_per_row=3, seed=23)
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
+    args = (y["apples"], y["grid"], y["rows"], y["trees"], w.poses_refined, w.frame_poses, w.tracks, w.georef,
+            y["yield_summary"], w.camera)
+    if mode == "qgis":
+        with pytest.raises(StageError, match="QGIS layout render failed"):
+            export(*args, config=ExportConfig(map_renderer="qgis"), workdir=tmp_path)
+        return
+    files = export(*args, config=ExportConfig(), workdir=tmp_path)
+    assert png_renderer(files["map_png"]).startswith("matplotlib fallback (QGIS failed: export x.gpkg")

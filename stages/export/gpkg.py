@@ -2,15 +2,21 @@
 
 Layers: ``apples`` (points, graduated by ``mass_g``, marker size from
 ``radius_mm``), ``grid`` (square polygons, graduated by ``mass_kg``), ``rows``
-(lines, graduated by ``mass_kg``), ``trees`` (points, graduated by
-``mass_kg``), ``trajectory_fused`` and ``trajectory_refined`` (one line each),
-the attribute table ``layer_styles`` (QGIS reads each layer's default style
-from it), and two rasters: ``mass_kg`` (Float32 gridded coverage, kg per cell,
-no-data outside the surveyed cells) and ``mass_kg_rendered`` (RGBA picture of
-it, so viewers that do not read raster styles from the GeoPackage still show
-it coloured). Written with GeoPackage version 1.2 or 1.3 (``VERSION``).
+(lines, graduated by ``mass_kg``, labelled by name), ``trees`` (points,
+graduated by ``mass_kg``, labelled with name and kg), ``yield_zones`` (the grid
+cells by ``zone``, categorised) and ``crop_load`` (trees by
+``fruit_per_tcsa_cm2``) when the yield tables carry those columns,
+``trajectory_fused`` and ``trajectory_refined`` (one line each), the attribute
+table ``layer_styles`` (QGIS reads each layer's default style from it), and two
+rasters: ``mass_kg`` (Float32 gridded coverage, unit kg, no-data outside the
+surveyed cells, tile statistics over the valid cells) and ``mass_kg_rendered``
+(RGBA picture of it, so viewers that do not read raster styles from the
+GeoPackage still show it coloured). The graduated styles of grid, rows and
+trees start with a grey class ``[0, 0]``: cells and trees without fruit are
+drawn, not left out. Written with GeoPackage version 1.2 or 1.3 (``VERSION``).
+The QGIS project with the print layout is added afterwards by
+:mod:`stages.export.map_layout`.
 """
-
 from __future__ import annotations
 
 import logging

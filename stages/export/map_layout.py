@@ -151,17 +151,27 @@ def render_map(b: ExportBundle, gpkg: Path, workdir: Path, run: str = "") -> dic
     cfg = b.config
     workdir = Path(workdir)
     pdf, png = workdir / PDF_NAME, workdir / PNG_NAME
+    renderer = ""
     if cfg.map_renderer != "matplotlib" and qgis_available():
-        res = render_qgis(b, gpkg, workdir, run, cfg.map_dpi)
-        renderer = f"QGIS {res['qgis_version']} print layout '{LAYOUT_NAME}' (project '{PROJECT_NAME}' in {gpkg.name})"
+        try:
+            res = render_qgis(b, gpkg, workdir, run, cfg.map_dpi)
+            renderer = (f"QGIS {res['qgis_version']} print layout '{LAYOUT_NAME}' (project '{PROJECT_NAME}' in "
+                        f"{gpkg.name})")
+        except StageError as exc:
+            if cfg.map_renderer == "qgis":
+                raise
+            # auto: the map still comes out, and the sheet and the report say why QGIS did not draw it
+            log.warning("%s; drawing the matplotlib sheet instead", exc)
+            renderer = f"matplotlib fallback (QGIS failed: {str(exc)[:160]}; no project stored in the GeoPackage)"
     elif cfg.map_renderer == "qgis":
         raise StageError("export: export.map_renderer is 'qgis' but QGIS's Python bindings are not importable by "
                          f"{SYSTEM_PYTHON} (install Debian python3-qgis)")
-    else:
+    if not renderer.startswith("QGIS"):
         from stages.export.map_figure import draw_sheet
 
         draw_sheet(b, sheet_texts(b, run), pdf, png, cfg.map_dpi)
-        renderer = "matplotlib fallback (QGIS not installed; no project stored in the GeoPackage)"
+        renderer = renderer or ("matplotlib fallback (QGIS not installed or export.map_renderer 'matplotlib'; no "
+                                "project stored in the GeoPackage)")
     tag_png(png, renderer)
     log.info("export: map drawn by %s", renderer)
     return {"map_pdf": pdf, "map_png": png}
