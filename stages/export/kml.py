@@ -332,6 +332,7 @@ class KmzExporter:
             for name, data in members:
                 info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
                 info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16  # rw-r--r-- when unpacked
                 zf.writestr(info, data)
         log.info("export: wrote %s (%d members)", Path(path).name, len(members))
         return Path(path)
