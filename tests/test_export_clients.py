@@ -236,8 +236,12 @@ def test_gdal_validate_gpkg_accepts_the_geopackage_with_its_project(deliverables
     con = sqlite3.connect(files["gpkg"])
     try:
         assert con.execute("SELECT name FROM qgis_projects").fetchall() == [("yield_map",)]
+        # the schema extension documents every attribute (GDAL >= 3.7 reads title/description as alias/comment)
+        title, doc = con.execute("SELECT title, description FROM gpkg_data_columns WHERE table_name = 'rows' AND "
+                                 "column_name = 'length_m'").fetchone()
     finally:
         con.close()
+    assert title == "length_m [m]" and doc.startswith("row line length")
 
 
 def test_gdalinfo_shows_the_raster_units_and_statistics_without_no_data(deliverables):
@@ -331,7 +335,8 @@ rep["order"] = tree
 for lyr in p.mapLayers().values():
     table = lyr.source().split("layername=")[-1]
     info = {"valid": lyr.isValid(), "source_in_copy": lyr.source().startswith(gpkg), "features": lyr.featureCount(),
-            "labels": bool(lyr.labelsEnabled()) and lyr.labeling() is not None}
+            "labels": bool(lyr.labelsEnabled()) and lyr.labeling() is not None,
+            "aliases": {f.name(): lyr.attributeDisplayName(i) for i, f in enumerate(lyr.fields())}}
     if table in ("trees", "grid", "rows"):
         ctx = QgsRenderContext()
         r = lyr.renderer().clone()
@@ -374,6 +379,9 @@ def test_qgis_opens_the_project_stored_in_a_copied_geopackage_and_draws_zero_fru
     L = rep["layers"]
     assert all(v["valid"] and v["source_in_copy"] for v in L.values()), L
     assert L["rows"]["labels"] and L["trees"]["labels"]
+    # units visible in the client: the attribute table's headers carry them (field aliases from the style)
+    assert L["trees"]["aliases"]["mass_kg"] == "mass_kg [kg]" and L["apples"]["aliases"]["radius_mm"] == "radius_mm [mm]"
+    assert L["grid"]["aliases"]["kg_per_m2"] == "kg_per_m2 [kg/m^2]" and L["trees"]["aliases"]["count"] == "count"
     for name in ("trees", "grid", "rows"):
         table = y[name]
         # every feature is drawn, the zero-fruit ones included (the first class of the legend is 0 kg)

@@ -38,6 +38,7 @@ from stages.export.styles import (
     graduated_sld,
     single_qml,
     single_sld,
+    with_aliases,
 )
 
 log = logging.getLogger(__name__)
@@ -152,10 +153,17 @@ def _styles(b: ExportBundle) -> list[dict]:
                           "fused GNSS-VIO camera trajectory (dashed grey)"))
     out.append(_style_row("trajectory_refined", single_qml(refined), single_sld("trajectory_refined", refined),
                           "refined camera trajectory (blue)"))
+    out = [(layer, _aliased(layer, qml), *rest) for layer, qml, *rest in out]
     now = datetime.now(UTC).replace(microsecond=0)
     return [{"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer, "f_geometry_column": GEOM,
              "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": default, "description": desc,
              "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc, default in out]
+
+
+def _aliased(layer: str, qml: str) -> str:
+    """The style with the layer's field aliases (name and unit, ``mass_kg [kg]``): units visible in QGIS."""
+    aliases = {name: title for name, (title, _) in column_docs(layer).items() if title != name}
+    return with_aliases(qml, aliases) if aliases else qml
 
 
 def _layers_present(b: ExportBundle) -> set[str]:
@@ -195,6 +203,65 @@ def _coverage_metadata(path: Path, band: np.ndarray, nodata: float) -> None:
                          if valid.size else (None, None, None, None))
                 con.execute("UPDATE gpkg_2d_gridded_tile_ancillary SET min = ?, max = ?, mean = ?, std_dev = ? "
                             "WHERE tpudt_name = ? AND tpudt_id = ?", (*stats, RASTER, tid))
+    finally:
+        con.close()
+
+
+_LAYER_SCHEMA = {"apples": "APPLES", "grid": "GRID", "rows": "ROWS", "trees": "TREES", ZONES: "GRID",
+                 CROP_LOAD: "TREES"}
+"""the yield schema whose Column definitions document each layer's attributes"""
+
+
+def column_docs(layer: str) -> dict[str, tuple[str, str]]:
+    """Column -> (title with unit, description with frame) of a layer, from its yield schema (empty if none)."""
+    from schemas import yieldmap as ys
+
+    schema = getattr(ys, _LAYER_SCHEMA.get(layer, ""), None)
+    if schema is None:
+        return {}
+    return {c.name: (f"{c.name} [{c.unit}]" if c.unit else c.name, c.doc + (f" (frame {c.frame})" if c.frame else ""))
+            for c in schema.columns}
+
+
+_DATA_COLUMNS_DDL = (
+    ("CREATE TABLE IF NOT EXISTS gpkg_data_columns (table_name TEXT NOT NULL, column_name TEXT NOT NULL, name TEXT, "
+     "title TEXT, description TEXT, mime_type TEXT, constraint_name TEXT, CONSTRAINT pk_gdc PRIMARY KEY "
+     "(table_name, column_name), CONSTRAINT gdc_tn UNIQUE (table_name, name))"),
+    ("CREATE TABLE IF NOT EXISTS gpkg_data_column_constraints (constraint_name TEXT NOT NULL, constraint_type TEXT "
+     "NOT NULL, value TEXT, min NUMERIC, min_is_inclusive BOOLEAN, max NUMERIC, max_is_inclusive BOOLEAN, "
+     "description TEXT, CONSTRAINT gdcc_ntv UNIQUE (constraint_name, constraint_type, value))"),
+)
+_SCHEMA_EXTENSION = "http://www.geopackage.org/spec/#extension_schema"
+
+
+def _column_docs(path: Path, layers: list[tuple[str, pa.Table, str | None]]) -> None:
+    """Column titles with units and descriptions in ``gpkg_data_columns`` (the GeoPackage schema extension).
+
+    GDAL reads the title as the field's alternative name and QGIS shows it as the column alias, so the unit of
+    every attribute is visible in the client (``mass_kg [kg]``). Docs come from the yield schemas; columns the
+    schemas do not declare (zones, crop load before their schema lands) get their name as title.
+    """
+    import sqlite3
+
+    rows = []
+    for table, data, _ in layers:
+        docs = column_docs(table)
+        for name in data.column_names:
+            if name != GEOM:
+                title, doc = docs.get(name, (name, ""))
+                rows.append((table, name, name, title, doc))
+    con = sqlite3.connect(path)
+    try:
+        with con:
+            for ddl in _DATA_COLUMNS_DDL:
+                con.execute(ddl)
+            for t in ("gpkg_data_columns", "gpkg_data_column_constraints"):
+                con.execute("INSERT INTO gpkg_extensions (table_name, column_name, extension_name, definition, scope) "
+                            "SELECT ?, NULL, 'gpkg_schema', ?, 'read-write' WHERE NOT EXISTS (SELECT 1 FROM "
+                            "gpkg_extensions WHERE table_name = ? AND extension_name = 'gpkg_schema')",
+                            (t, _SCHEMA_EXTENSION, t))
+            con.executemany("INSERT OR REPLACE INTO gpkg_data_columns (table_name, column_name, name, title, "
+                            "description) VALUES (?, ?, ?, ?, ?)", rows)
     finally:
         con.close()
 
@@ -263,6 +330,7 @@ class GeoPackageExporter:
             layers.append((name, _with_geometry(t, g), "LineString"))
         for i, (name, table, gtype) in enumerate(layers):
             _write_layer(path, name, table, gtype, crs, first=i == 0, version=v)
+        _column_docs(path, layers)
         styles = pa.Table.from_pylist(_styles(b))
         _write_layer(path, "layer_styles", styles, None, None, first=False, version=v)
         _write_rasters(b, path, v)

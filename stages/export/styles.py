@@ -187,6 +187,17 @@ def categorized_sld(layer: str, attr: str, categories: list[tuple[str, str, tupl
     return ET.tostring(root, encoding="unicode", xml_declaration=True)
 
 
+def with_aliases(qml: str, aliases: dict[str, str]) -> str:
+    """``qml`` with field aliases (QGIS shows them as the attribute table's headers and in forms)."""
+    doctype, body = qml.split("\n", 1)
+    root = ET.fromstring(body)
+    el = ET.SubElement(root, "aliases")
+    for i, (field, alias) in enumerate(aliases.items()):
+        ET.SubElement(el, "alias", field=field, index=str(i), name=alias)
+    ET.indent(root)
+    return doctype + "\n" + ET.tostring(root, encoding="unicode")
+
+
 _SLD = "http://www.opengis.net/sld"
 _SE = "http://www.opengis.net/se"
 _OGC = "http://www.opengis.net/ogc"
