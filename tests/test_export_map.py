@@ -128,3 +128,19 @@ def test_a_failing_qgis_falls_back_in_auto_mode_and_fails_in_qgis_mode(tmp_path,
         return
     files = export(*args, config=ExportConfig(), workdir=tmp_path)
     assert png_renderer(files["map_png"]).startswith("matplotlib fallback (QGIS failed: export x.gpkg")
+
+
+def test_a_size_grade_table_goes_into_the_geopackage_as_an_attribute_table(tmp_path):
+    import pyarrow as pa
+    import pyogrio
+
+    w = make_world(rows=1, trees_per_row=3, seed=23)
+    y = yield_map(w.landmarks_refined, w.observations, w.poses_refined, w.camera, w.georef, config=YieldConfig())
+    grades = pa.table({"scope": ["block", "block", "row"], "row_id": pa.array([None, None, 1], pa.int32()),
+                       "grade": ["<65", ">=65", "<65"], "lo_mm": [None, 65.0, None], "hi_mm": [65.0, None, 65.0],
+                       "count": pa.array([3, 4, 3], pa.int64()), "mass_kg": [0.3, 0.6, 0.3]})
+    files = export(y["apples"], y["grid"], y["rows"], y["trees"], w.poses_refined, w.frame_poses, w.tracks, w.georef,
+                   y["yield_summary"], w.camera, grades, config=ExportConfig(map_renderer="matplotlib"),
+                   workdir=tmp_path)
+    back = pyogrio.read_dataframe(files["gpkg"], layer="size_grades", read_geometry=False)
+    assert back["count"].tolist() == [3, 4, 3] and back["grade"].tolist() == ["<65", ">=65", "<65"]

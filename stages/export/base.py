@@ -46,6 +46,8 @@ class ExportBundle:
     poses_refined: pa.Table
     camera: pa.Table | None = None
     run_name: str = ""
+    size_grades: pa.Table | None = None
+    """the yield stage's size-grade distribution (block and per row), when it provides one"""
 
 
 class Exporter(Protocol):

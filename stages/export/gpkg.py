@@ -7,7 +7,7 @@ graduated by ``mass_kg``, labelled with name and kg), ``yield_zones`` (the grid
 cells by ``zone``, categorised) and ``crop_load`` (trees by
 ``fruit_per_tcsa_cm2``) when the yield tables carry those columns,
 ``trajectory_fused`` and ``trajectory_refined`` (one line each), the attribute
-table ``layer_styles`` (QGIS reads each layer's default style from it), and two
+tables ``size_grades`` (when the yield stage provides it) and ``layer_styles`` (QGIS reads each layer's default style from it), and two
 rasters: ``mass_kg`` (Float32 gridded coverage, unit kg, no-data outside the
 surveyed cells, tile statistics over the valid cells) and ``mass_kg_rendered``
 (RGBA picture of it, so viewers that do not read raster styles from the
@@ -47,6 +47,7 @@ GEOM = "geom"
 RASTER = "mass_kg"
 RASTER_RENDERED = "mass_kg_rendered"
 ZONES = "yield_zones"
+GRADES = "size_grades"
 CROP_LOAD = "crop_load"
 
 
@@ -208,7 +209,7 @@ def _coverage_metadata(path: Path, band: np.ndarray, nodata: float) -> None:
 
 
 _LAYER_SCHEMA = {"apples": "APPLES", "grid": "GRID", "rows": "ROWS", "trees": "TREES", ZONES: "GRID",
-                 CROP_LOAD: "TREES"}
+                 CROP_LOAD: "TREES", GRADES: "SIZE_GRADES"}
 """the yield schema whose Column definitions document each layer's attributes"""
 
 
@@ -330,6 +331,9 @@ class GeoPackageExporter:
             layers.append((name, _with_geometry(t, g), "LineString"))
         for i, (name, table, gtype) in enumerate(layers):
             _write_layer(path, name, table, gtype, crs, first=i == 0, version=v)
+        if b.size_grades is not None:  # an attribute table: the block's and each row's grade counts and kg
+            _write_layer(path, GRADES, b.size_grades, None, None, first=False, version=v)
+            layers.append((GRADES, b.size_grades, None))
         _column_docs(path, layers)
         styles = pa.Table.from_pylist(_styles(b))
         _write_layer(path, "layer_styles", styles, None, None, first=False, version=v)

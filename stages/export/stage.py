@@ -26,14 +26,15 @@ def _centres(poses: pa.Table) -> np.ndarray:
 
 def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
            frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary,
-           camera: pa.Table | None = None, *, config: ExportConfig, workdir: Path,
-           run_name: str = "") -> dict[str, Path]:
+           camera: pa.Table | None = None, size_grades: pa.Table | None = None, *, config: ExportConfig,
+           workdir: Path, run_name: str = "") -> dict[str, Path]:
     """Write every deliverable into ``workdir``.
 
     Inputs: the yield stage's ``apples``, ``grid``, ``rows``, ``trees`` and
     ``yield_summary``; ``poses_refined`` and ``frame_poses`` (the refined and
     the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
-    (origin and projected CRS); ``camera`` (image size for ``seqinfo.ini``). Returns output name -> file:
+    (origin and projected CRS); ``camera`` (image size for ``seqinfo.ini``); the optional ``size_grades``
+    (written into the GeoPackage as the attribute table ``size_grades``). Returns output name -> file:
     ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
     ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt, ``trees_csv``
     trees.csv, ``seqinfo``
@@ -48,7 +49,7 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
     workdir.mkdir(parents=True, exist_ok=True)
     bundle = ExportBundle(apples, grid, rows, trees, _centres(frame_poses), _centres(poses_refined), tracks,
                           yield_summary, RunFrames.from_origin(georef.origin, georef.crs_epsg), config,
-                          frame_poses, poses_refined, camera, run_name)
+                          frame_poses, poses_refined, camera, run_name, size_grades)
     files = {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
     files.update(render_map(bundle, files["gpkg"], workdir, run_name))
     return files
