@@ -142,7 +142,7 @@ STAGES = [
                 Input("yieldmap.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
                 Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
                 Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary"),
-                Input("ingest.camera", "camera")),
+                Input("ingest.camera", "camera"), Input("yieldmap.size_grades", "size_grades")),
         outputs=tuple(Output(n, "file", publish=True) for n in (
             "gpkg", "kml", "kmz", "geotiff", "ply", "summary_csv", "mot", "seqinfo", "tum_fused", "tum_refined",
             "trees_csv", "map_pdf", "map_png")),

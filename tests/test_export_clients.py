@@ -81,7 +81,8 @@ def test_ogrinfo_lists_every_geopackage_layer_with_counts_and_crs(deliverables):
     counts, crs, text = _ogrinfo(files["gpkg"])
     assert not re.search(r"warning|error", text, re.I), text
     expected = {"apples": y["apples"].num_rows, "grid": y["grid"].num_rows, "rows": y["rows"].num_rows,
-                "trees": y["trees"].num_rows, "trajectory_fused": 1, "trajectory_refined": 1, "layer_styles": 6}
+                "trees": y["trees"].num_rows, "trajectory_fused": 1, "trajectory_refined": 1, "layer_styles": 8,
+                "yield_zones": y["grid"].num_rows, "crop_load": y["trees"].num_rows}
     assert counts == expected
     epsg = str(w.georef.crs_epsg)
     assert {k: v for k, v in crs.items() if k != "layer_styles"} == {k: epsg for k in expected if k != "layer_styles"}

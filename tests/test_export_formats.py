@@ -52,7 +52,8 @@ def test_geopackage_layers_carry_every_apple_and_the_totals(out):
         styles = dict(con.execute("SELECT f_table_name, styleQML FROM layer_styles WHERE useAsDefault").fetchall())
     finally:
         con.close()
-    assert set(styles) == {"apples", "grid", "rows", "trees", "trajectory_fused", "trajectory_refined"}
+    assert set(styles) == {"apples", "grid", "rows", "trees", "trajectory_fused", "trajectory_refined", "yield_zones",
+                           "crop_load"}
     for qml in styles.values():
         ET.fromstring(qml.split("\n", 1)[1])  # well-formed after the DOCTYPE line
     assert 'attr="mass_kg"' in styles["grid"] and "radius_mm" in styles["apples"]

@@ -86,10 +86,16 @@ def test_zone_and_crop_load_layers_are_written_and_styled_when_the_yield_tables_
     grid, trees = y["grid"], y["trees"]
     kg = grid.column("mass_kg").to_numpy()
     zone = np.where(kg <= 0, None, np.where(kg < np.median(kg[kg > 0]), "low", "high"))
-    grid = grid.append_column("zone", pa.array(zone.tolist(), pa.string()))
     load = trees.column("count").to_numpy() / 12.0  # a trunk of 12 cm^2 TCSA for every tree
-    trees = trees.append_column("tcsa_cm2", pa.array(np.full(trees.num_rows, 12.0)))
-    trees = trees.append_column("fruit_per_tcsa_cm2", pa.array(load))
+
+    def put(t, name, values):  # replace the yield stage's column, or add it where the stage has none
+        arr = pa.array(values)
+        return (t.set_column(t.column_names.index(name), name, arr) if name in t.column_names
+                else t.append_column(name, arr))
+
+    grid = put(grid, "zone", pa.array(zone.tolist(), pa.string()))
+    trees = put(trees, "tcsa_cm2", np.full(trees.num_rows, 12.0))
+    trees = put(trees, "fruit_per_tcsa_cm2", load)
     files = export(y["apples"], grid, y["rows"], trees, w.poses_refined, w.frame_poses, w.tracks, w.georef,
                    y["yield_summary"], w.camera, config=ExportConfig(map_renderer="matplotlib"), workdir=tmp_path)
     zones = pyogrio.read_dataframe(files["gpkg"], layer="yield_zones")

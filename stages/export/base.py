@@ -42,8 +42,8 @@ class ExportBundle:
     summary: YieldSummary
     frames: RunFrames
     config: ExportConfig
-    frame_poses: pa.Table
-    poses_refined: pa.Table
+    frame_poses: pa.Table | None = None
+    poses_refined: pa.Table | None = None
     camera: pa.Table | None = None
     run_name: str = ""
     size_grades: pa.Table | None = None

@@ -32,8 +32,9 @@ def seqinfo_text(bundle: ExportBundle) -> str:
     ``orchard`` tools that need them; the box file is ``tracks_mot.txt`` beside this file.
     """
     fp = bundle.frame_poses
-    ids = fp.column("frame_id").to_numpy() if fp.num_rows else np.zeros(0, np.int64)
-    stamps = np.sort(fp.column("stamp_ns").to_numpy()) if fp.num_rows else np.zeros(0, np.int64)
+    has = fp is not None and fp.num_rows > 0
+    ids = fp.column("frame_id").to_numpy() if has else np.zeros(0, np.int64)
+    stamps = np.sort(fp.column("stamp_ns").to_numpy()) if has else np.zeros(0, np.int64)
     dt = np.diff(stamps)
     dt = dt[dt > 0]
     rate = 1e9 / float(np.median(dt)) if len(dt) else 0.0

@@ -20,8 +20,13 @@ log = logging.getLogger(__name__)
 COLUMNS = ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")
 
 
-def write_tum(poses: pa.Table, path: Path) -> int:
-    """Write ``poses`` (stamp_ns, ENU position, quaternion) in stamp order, finite rows only; the line count."""
+def write_tum(poses: pa.Table | None, path: Path) -> int:
+    """Write ``poses`` (stamp_ns, ENU position, quaternion) in stamp order, finite rows only; the line count.
+
+    ``None`` (a bundle built without pose tables) writes the header only."""
+    if poses is None:
+        poses = pa.table({c: pa.array([], pa.float64()) for c in COLUMNS}).append_column(
+            "stamp_ns", pa.array([], pa.int64()))
     p = poses.sort_by("stamp_ns")
     t = p.column("stamp_ns").to_numpy().astype(np.int64)
     v = np.stack([p.column(c).to_numpy().astype(float) for c in COLUMNS], axis=1) if p.num_rows else np.zeros((0, 7))
