@@ -16,6 +16,14 @@ _PRIOR = (
            nullable=True),
     Column("prior_y_m", pa.float64(), "ENU translation prior north", unit="m", frame="enu", nullable=True),
     Column("prior_z_m", pa.float64(), "ENU translation prior up", unit="m", frame="enu", nullable=True),
+    Column("prior_sigma_h_m", pa.float64(),
+           "horizontal standard deviation the receiver reported for the prior's fixes: the larger of the two "
+           "bracketing fixes' sqrt((var_e + var_n) / 2) (null: no prior or covariance type 0, unknown)",
+           unit="m", frame="enu", nullable=True),
+    Column("prior_sigma_u_m", pa.float64(), "vertical standard deviation reported likewise (null: unknown)",
+           unit="m", frame="enu", nullable=True),
+    Column("prior_status", pa.int8(), "the lower NavSatStatus.status of the two bracketing fixes (null: no prior)",
+           nullable=True),
 )
 
 GNSS_ENU = TableSchema(

@@ -266,6 +266,35 @@ class GradeEvaluation(Section):
                                                                   "truth_visible [%]")
 
 
+class Identity(Section):
+    """Each landmark given the true apple whose labelled boxes hold most of its observations (the twin's MOT
+    truth, matched per frame by box overlap): recall, second landmarks of an apple by cause, spurious ones."""
+
+    box_iou: float = Field(description="an observation's box is on a true apple at IoU >= this with its box [1]")
+    landmarks: int = Field(description="landmarks evaluated")
+    visible_apples: int = Field(description="true apples labelled in >= min_visible_frames frames")
+    apples_found: int = Field(description="visible apples with at least one landmark")
+    recall: OptFloat = Field(description="apples_found / visible_apples [1]")
+    landmarks_on_apples: int = Field(description="landmarks whose majority is a true apple (visible or not)")
+    landmarks_on_rarely_seen: int = Field(description="landmarks on true apples labelled in fewer frames than "
+                                                      "min_visible_frames (first landmark of such an apple)")
+    duplicates: int = Field(description="landmarks that are a second (third, ...) landmark of an apple")
+    duplicates_share: OptFloat = Field(description="duplicates / landmarks [1]")
+    duplicates_same_pass: int = Field(description="duplicates seen from the same row side as the apple's first "
+                                                  "landmark (the same pass: a broken or doubled track)")
+    duplicates_other_side: int = Field(description="duplicates seen from the row's other side (the other pass)")
+    spurious: int = Field(description="landmarks whose observations are mostly on no labelled apple")
+    spurious_share: OptFloat = Field(description="spurious / landmarks [1]")
+    majority_share_median: OptFloat = Field(description="median share of a landmark's observations on its "
+                                                        "majority apple [1]")
+    position_error_median_m: OptFloat = Field(description="per apple: its first landmark (most observations) "
+                                                          "to the true centre, median [m]")
+    position_error_p90_m: OptFloat = Field(description="... 90th percentile [m]")
+    cross_side_apples: int = Field(description="apples with landmarks from both row sides")
+    cross_side_distance_median_m: OptFloat = Field(description="distance between the two sides' first landmarks "
+                                                               "of those apples, median [m]")
+
+
 class Evaluation(Section):
     """The yield map against the synthetic twin's truth (synthetic runs only)."""
 
@@ -280,6 +309,7 @@ class Evaluation(Section):
     grades: list[GradeEvaluation] | None = None
     diameter_robust_cv_truth: OptFloat = Field(None, description="robust CV of the visible true apples' diameters "
                                                "(1.4826 MAD of ln d), beside the map's diameter_robust_cv")
+    identity: Identity | None = Field(None, description="null when the truth has no MOT boxes")
 
 
 class YieldSummary(Report):

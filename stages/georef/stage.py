@@ -14,7 +14,7 @@ from schemas.reports.common import GeodeticOrigin
 from schemas.reports.georef import Alignment, FixCounts, GeorefReport, PriorCounts
 from schemas.types import matrix_to_quat, quat_to_matrix
 from stages.common.frames import geodetic_to_enu, utm_epsg
-from stages.common.interp import interp_poses, interp_positions
+from stages.common.interp import bracket, interp_poses, interp_positions
 from stages.common.poses import Poses
 from stages.georef.align import Similarity, align
 from stages.georef.bound import check_residual, reported_sigma_h, residual_bound
@@ -38,6 +38,9 @@ class Fixes:
     """``(M, 3)`` ENU [m] (NaN for non-finite fixes)"""
     sigma_h: np.ndarray
     """``(M,)`` reported horizontal sigma, radial [m] (NaN where the fix reports none)"""
+    var: np.ndarray
+    """``(M, 2)`` reported horizontal (mean of east and north) and vertical variance [m^2]; NaN where the
+    covariance type is 0 (unknown) or the value is not a finite non-negative number"""
 
 
 def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, config: GeorefConfig) -> dict:
@@ -59,16 +62,17 @@ def georef(gnss: pa.Table, poses_fused: pa.Table, frame_index: pa.Table, *, conf
     a_R = np.einsum("ij,njk->nik", sim.R, p_R) if len(p_R) else np.zeros((0, 3, 3))
     a_q = matrix_to_quat(a_R) if len(a_R) else np.zeros((0, 4))
     used = fixes.used
-    prior, prior_ok = _priors(config, p_stamp, a_xyz, a_R, fixes.stamp_ns[used], fixes.enu[used])
+    g = _UsedFixes(fixes.stamp_ns[used], fixes.enu[used], fixes.var[used], fixes.status[used])
+    prior = _priors(config, p_stamp, a_xyz, a_R, g)
 
     enu = fixes.enu
     gnss_enu = gs.GNSS_ENU.table({
         "stamp_ns": fixes.stamp_ns, "e_m": enu[:, 0], "n_m": enu[:, 1], "u_m": enu[:, 2], "status": fixes.status,
         "used": used, "reject_reason": fixes.reason.tolist()}, where="georef gnss_enu")
-    poses_enu = gs.POSES_ENU.table(_pose_cols(p_stamp, a_xyz, a_q, prior, prior_ok), where="georef poses_enu")
-    frame_poses = _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, fixes.stamp_ns[used], enu[used])
+    poses_enu = gs.POSES_ENU.table(_pose_cols(p_stamp, a_xyz, a_q, prior), where="georef poses_enu")
+    frame_poses = _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g)
     report = _report(config, fixes, alignment, PriorCounts(source=config.prior, poses=int(len(p_stamp)),
-                                                           with_prior=int(prior_ok.sum())), frame_poses.num_rows)
+                                                           with_prior=int(prior.ok.sum())), frame_poses.num_rows)
     return {"gnss_enu": gnss_enu, "poses_enu": poses_enu, "frame_poses": frame_poses, "georef": report}
 
 
@@ -102,7 +106,16 @@ def _fixes(config: GeorefConfig, gnss: pa.Table) -> Fixes:
     if finite.any():
         enu[finite] = geodetic_to_enu(lat[finite], lon[finite], alt[finite], origin)
     sigma_h = reported_sigma_h(cov, gnss.column("covariance_type").to_numpy())
-    return Fixes(gnss.column("stamp_ns").to_numpy(), status, reason, used, origin, enu, sigma_h)
+    return Fixes(gnss.column("stamp_ns").to_numpy(), status, reason, used, origin, enu, sigma_h,
+                 _reported_variance(cov, gnss.column("covariance_type").to_numpy()))
+
+
+def _reported_variance(cov: np.ndarray, cov_type: np.ndarray) -> np.ndarray:
+    """``(M, 2)`` horizontal (mean of east and north) and vertical variance of each fix [m^2] from its
+    row-major ENU covariance; NaN for covariance type 0 (unknown) and for negative or non-finite values."""
+    var = np.stack([0.5 * (cov[:, 0] + cov[:, 4]), cov[:, 8]], 1) if len(cov) else np.zeros((0, 2))
+    bad = ~np.isfinite(var) | (var < 0) | (cov_type[:, None] == 0)
+    return np.where(bad, np.nan, var)
 
 
 def _align(config: GeorefConfig, fixes: Fixes, p_stamp: np.ndarray, p_xyz: np.ndarray,
@@ -170,26 +183,63 @@ def _origin(config: GeorefConfig, lat, lon, alt, used) -> tuple[float, float, fl
     return float(lat[i]), float(lon[i]), float(alt[i])
 
 
-def _priors(config, p_stamp, a_xyz, a_R, g_stamp, g_enu) -> tuple[np.ndarray, np.ndarray]:
+_NO_STATUS = -128
+"""status of a prior that comes from no fix (``prior: aligned``): written as null"""
+
+
+@dataclass(frozen=True)
+class _UsedFixes:
+    """The used fixes ``(K,)``: stamps [ns], ENU [m], reported variance ``(K, 2)`` [m^2] and status."""
+
+    stamp_ns: np.ndarray
+    enu: np.ndarray
+    var: np.ndarray
+    status: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Priors:
+    """ENU translation priors ``(N, 3)`` [m] at N stamps, whether each has one, the reported standard deviation
+    ``(N, 2)`` (horizontal, vertical) [m] and status of its fixes (the worse of the two bracketing fixes)."""
+
+    xyz: np.ndarray
+    ok: np.ndarray
+    sigma: np.ndarray
+    status: np.ndarray
+
+
+def _priors(config, p_stamp, a_xyz, a_R, g: _UsedFixes) -> _Priors:
+    n = len(p_stamp)
     if config.prior == "aligned":
-        return a_xyz.copy(), np.ones(len(a_xyz), bool)
-    if len(g_stamp) == 0 or len(p_stamp) == 0:
-        return np.full((len(p_stamp), 3), np.nan), np.zeros(len(p_stamp), bool)
-    ant, ok = interp_positions(g_stamp, g_enu, p_stamp, int(config.max_prior_gap_s * 1e9))
+        return _Priors(a_xyz.copy(), np.ones(n, bool), np.full((n, 2), np.nan), np.full(n, _NO_STATUS, np.int8))
+    if len(g.stamp_ns) == 0 or n == 0:
+        return _Priors(np.full((n, 3), np.nan), np.zeros(n, bool), np.full((n, 2), np.nan), np.full(n, _NO_STATUS, np.int8))
+    gap = int(config.max_prior_gap_s * 1e9)
+    ant, ok = interp_positions(g.stamp_ns, g.enu, p_stamp, gap)
     lever = np.asarray(config.lever_arm_m, float)
     cam = ant - np.einsum("nij,j->ni", a_R, lever)
-    return cam, ok
+    # a prior between two fixes is as uncertain as the worse of them (the weight of an interpolation is no
+    # measure of independence: both fixes share the episode's bias)
+    lo, w, _ = bracket(g.stamp_ns, p_stamp, gap)
+    hi = np.where(w > 0, np.minimum(lo + 1, len(g.stamp_ns) - 1), lo)
+    sigma = np.sqrt(np.fmax(g.var[lo], g.var[hi]))
+    status = np.minimum(g.status[lo], g.status[hi]).astype(np.int8)
+    return _Priors(cam, ok, sigma, status)
 
 
-def _pose_cols(stamp, xyz, q, prior, prior_ok) -> dict:
+def _pose_cols(stamp, xyz, q, prior: _Priors) -> dict:
     cols = {"stamp_ns": stamp, "x_m": xyz[:, 0], "y_m": xyz[:, 1], "z_m": xyz[:, 2],
             "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]}
     for k, c in enumerate(("prior_x_m", "prior_y_m", "prior_z_m")):
-        cols[c] = pa.array(prior[:, k], mask=~prior_ok)
+        cols[c] = pa.array(prior.xyz[:, k], mask=~prior.ok)
+    for k, c in enumerate(("prior_sigma_h_m", "prior_sigma_u_m")):
+        s = prior.sigma[:, k]
+        cols[c] = pa.array(s, mask=~prior.ok | ~np.isfinite(s))
+    cols["prior_status"] = pa.array(prior.status, type=pa.int8(), mask=~prior.ok | (prior.status == _NO_STATUS))
     return cols
 
 
-def _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g_stamp, g_enu) -> pa.Table:
+def _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g: _UsedFixes) -> pa.Table:
     has = frame_index.column("has_pose").to_numpy(zero_copy_only=False)
     fid = frame_index.column("frame_id").to_numpy()[has]
     fst = frame_index.column("stamp_ns").to_numpy()[has]
@@ -201,8 +251,7 @@ def _frame_poses(config, frame_index, p_stamp, a_xyz, a_q, g_stamp, g_enu) -> pa
         ixyz, iq, ok = interp_poses(p_stamp, a_xyz, a_q, fst, int(config.max_pair_gap_s * 1e9))
         xyz = np.where(ok[:, None], ixyz, xyz)
         q = np.where(ok[:, None], iq, q)
-    pr, pr_ok = _priors(config, fst, xyz, quat_to_matrix(q), g_stamp, g_enu)
-    cols = _pose_cols(fst, xyz, q, pr, pr_ok)
+    cols = _pose_cols(fst, xyz, q, _priors(config, fst, xyz, quat_to_matrix(q), g))
     return gs.FRAME_POSES.table({"frame_id": fid, **cols}, where="georef frame_poses")
 
 

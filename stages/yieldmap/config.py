@@ -209,6 +209,12 @@ class EvaluationConfig(StageConfig):
     """a landmark matches a true apple closer than this [m] (about one fruit diameter)"""
     tree_tolerance_m: float = Field(0.2, gt=0)
     """a true tree counts as found when a map tree lies within this distance [m] (issue 16: 0.2 m)"""
+    identity_min_iou: float = Field(0.1, gt=0, le=1)
+    """identity evaluation: an observation's box is on the true apple whose labelled box in that frame it
+    overlaps most, if at least at this IoU [1]. The twin's apple boxes are ~13 px: a tracked box shifted by
+    half its width from the labelled one still has IoU 1/3, one by 0.8 widths about 0.1, and the majority
+    over a landmark's observations (median ~18) decides; the MOT convention's 0.5 would call a landmark
+    whose boxes trail its apple by 4 px (a third of a box) spurious"""
 
 
 class YieldConfig(StageConfig):

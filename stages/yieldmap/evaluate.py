@@ -13,7 +13,10 @@ References (issue 6, acceptance 2):
   (:func:`stages.yieldmap.harvest.calibrate`, leave-one-row-out error);
 - *matched apples*: each landmark is matched to its nearest true apple within
   ``match_radius_m``, one to one (closest pairs first), for the position,
-  radius and mass errors.
+  radius and mass errors;
+- *identity*: each landmark is the true apple whose labelled boxes hold most
+  of its observations (:mod:`stages.yieldmap.identity`): recall, duplicates by
+  cause, spurious landmarks and the per-apple position error.
 
 Truth positions are ENU at the scene's own origin (``scene.json``); they are
 moved into the run's ENU frame through WGS84.
@@ -26,9 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from stages.common.frames import RunFrames, parse_origin, reframe
 from stages.common.matching import greedy_match
+from stages.yieldmap import identity
 from stages.yieldmap.harvest import calibrate
 from stages.yieldmap.plausibility import robust_cv
 from stages.yieldmap.polyline import project
@@ -44,6 +49,7 @@ def _pct(pred: float, ref: float) -> float | None:
 class Truth:
     """The twin's apples ``(T,)`` and rows ``(R,)`` in the run's ENU frame."""
 
+    apple_id: np.ndarray
     xyz: np.ndarray
     """``(T, 3)`` apple centres [m, run ENU]"""
     mass_kg: np.ndarray
@@ -69,11 +75,23 @@ class MapApples:
     mass_hi_kg: float
 
 
-def evaluate(truth: Path, frames: RunFrames, apples: MapApples, *, min_visible_frames: int,
-             match_radius_m: float, trees=None, grades=None, tree_spacing_m: float = 1.0,
-             tree_tolerance_m: float = 0.2, corrected_grades: dict[str, float] | None = None) -> dict:
+@dataclass(frozen=True)
+class MapViews:
+    """What the identity evaluation reads besides the positions: the landmark ids ``(N,)`` (the apples'
+    order), their observations (schemas.landmarks.OBSERVATIONS) and the refined camera centres per frame id."""
+
+    landmark_id: np.ndarray
+    observations: pa.Table
+    camera_centre: dict[int, np.ndarray]
+
+
+def evaluate(truth: Path, frames: RunFrames, apples: MapApples, views: MapViews | None = None, *,
+             min_visible_frames: int, match_radius_m: float, trees=None, grades=None, tree_spacing_m: float = 1.0,
+             tree_tolerance_m: float = 0.2, corrected_grades: dict[str, float] | None = None,
+             identity_min_iou: float = 0.1) -> dict:
     """The evaluation dict (see the module docstring); with ``trees`` (a
-    :class:`stages.yieldmap.evaluate_trees.MapTrees`) and ``grades`` also the tree and size-grade comparisons."""
+    :class:`stages.yieldmap.evaluate_trees.MapTrees`) and ``grades`` also the tree and size-grade comparisons;
+    ``identity`` only with ``views`` and MOT truth boxes."""
     from stages.yieldmap.evaluate_trees import evaluate_grades, evaluate_trees
 
     t = read_truth_in_run_frame(truth, frames, min_visible_frames)
@@ -93,6 +111,8 @@ def evaluate(truth: Path, frames: RunFrames, apples: MapApples, *, min_visible_f
         out["grades"] = evaluate_grades(grades, 2000.0 * apples.radius_m, 2.0 * t.radius_mm, t.visible,
                                         corrected_grades)
         out["diameter_robust_cv_truth"] = robust_cv(t.radius_mm[t.visible])
+    if views is not None:
+        out["identity"] = _identity(truth, t, apples, views, identity_min_iou)
     log.info("truth: %d landmarks vs %d visible (>= %d frames) apples (%s %%), %d on the trees",
              len(apples.xyz), int(t.visible.sum()), min_visible_frames, out["visible"]["count_error_pct"],
              len(t.mass_kg))
@@ -114,7 +134,7 @@ def read_truth_in_run_frame(truth: Path, frames: RunFrames, min_visible_frames: 
     starts = to_run(t_rows, [f"start_{a}_m" for a in "xyz"])[:, :2]
     ends = to_run(t_rows, [f"end_{a}_m" for a in "xyz"])[:, :2]
     idx = {int(r): i for i, r in enumerate(row_id)}
-    return Truth(xyz=to_run(t_apples, ("x_m", "y_m", "z_m")), mass_kg=t_apples.column("mass_kg").to_numpy(),
+    return Truth(apple_id=t_apples.column("apple_id").to_numpy(), xyz=to_run(t_apples, ("x_m", "y_m", "z_m")), mass_kg=t_apples.column("mass_kg").to_numpy(),
                  radius_mm=t_apples.column("radius_mm").to_numpy(),
                  row=np.array([idx[int(r)] for r in t_apples.column("row_id").to_numpy()], np.int64),
                  visible=t_apples.column("n_frames_visible").to_numpy() >= min_visible_frames, row_id=row_id,
@@ -197,3 +217,21 @@ def _matched(t: Truth, apples: MapApples, match_radius_m: float) -> dict | None:
         "mass_bias_g": float(np.mean(dm)), "mass_mae_g": float(np.mean(np.abs(dm))),
         "matched_truth_visible_share": float(t.visible[jt].mean()),
     }
+
+
+def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews, min_iou: float) -> dict:
+    """Recall, duplicates by cause, spurious landmarks and per-apple position error by box identity."""
+    boxes = identity.read_boxes(truth, t.apple_id)
+    lab = identity.label_landmarks(boxes, views.observations, views.landmark_id, views.camera_centre, t.row,
+                                   t.lines, min_iou)
+    out = identity.summarise(lab, apples.xyz, t.xyz, t.visible, min_iou)
+    pct = lambda v: float("nan") if v is None else 100.0 * v
+    log.info("truth by identity: recall %.1f %% (%d of %d visible apples); %d landmarks: %d duplicates (%.1f %%: "
+             "%d same pass, %d other side), %d spurious (%.1f %%); position error median %.3f m, p90 %.3f m; "
+             "cross-side distance median %s m over %d apples",
+             pct(out["recall"]), out["apples_found"], out["visible_apples"], out["landmarks"], out["duplicates"],
+             pct(out["duplicates_share"]), out["duplicates_same_pass"], out["duplicates_other_side"],
+             out["spurious"], pct(out["spurious_share"]), out["position_error_median_m"] or float("nan"),
+             out["position_error_p90_m"] or float("nan"), out["cross_side_distance_median_m"],
+             out["cross_side_apples"])
+    return out

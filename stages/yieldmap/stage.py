@@ -52,6 +52,16 @@ def _positions(table: pa.Table) -> np.ndarray:
     return np.stack([table.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
 
 
+@dataclass(frozen=True)
+class MapInputs:
+    """What the identity evaluation reads of the map: landmark ids ``(N,)`` (the apples' order), their
+    observations (schemas.landmarks.OBSERVATIONS) and the refined poses (schemas.landmarks.POSES_REFINED)."""
+
+    landmark_id: np.ndarray
+    observations: pa.Table
+    poses_refined: pa.Table
+
+
 def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined: pa.Table, camera: pa.Table,
               georef: GeorefReport, layout: Path | Sequence[Path] | None = None,
               harvest: Path | Sequence[Path] | None = None, truth: Path | None = None, *,
@@ -105,7 +115,7 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     corrected = None if config.grades.fruit_cv is None else dict(zip(grades.labels, noise_corrected_counts(
         grades, cols.diameter_mm, sizing.measured, config.grades.fruit_cv).tolist()))
     evaluation = _evaluate(config, truth, frames, xyz, sizing, per_apple, total, place.trees, trees, grades,
-                           corrected)
+                           corrected, MapInputs(ids, observations, poses_refined))
     summary = build_summary(config, frames, sizing, rho, total, grid_summary(config, frames, grid, cell_count),
                             rows_summary(place.rows, place.apple_row),
                             trees_summary(place.trees, place.apple_tree, trees),
@@ -190,20 +200,27 @@ def _harvest(config: YieldConfig, path: Path | None, place: Placement, row_count
 
 def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: np.ndarray, sizing: ApplesSizing,
               per_apple: Interval, total: Interval, tree_set: TreeSet, trees: pa.Table,
-              grades: Grades, corrected: dict[str, float] | None) -> dict | None:
-    """The map against the twin's truth folder (None without one)."""
+              grades: Grades, corrected: dict[str, float] | None, inputs: MapInputs) -> dict | None:
+    """The map against the twin's truth folder (None without one); the identity table when it has MOT boxes."""
     if truth is None:
         return None
-    from stages.yieldmap.evaluate import MapApples, evaluate
+    from schemas.ground_truth import truth_path
+    from stages.yieldmap.evaluate import MapApples, MapViews, evaluate
     from stages.yieldmap.evaluate_trees import MapTrees
 
     ec = config.evaluation
     apples = MapApples(xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]), float(total.hi_kg[0]))
     tcsa = trees.column("tcsa_cm2").to_numpy(zero_copy_only=False).astype(float)
     map_trees = MapTrees(tree_set.xy, tree_set.tree_id, trees.column("count").to_numpy(), tcsa)
-    return evaluate(Path(truth), frames, apples, min_visible_frames=ec.min_visible_frames,
+    views = None
+    if truth_path(truth, "mot_gt").is_file():
+        poses = inputs.poses_refined
+        fid = poses.column("frame_id").to_numpy() if poses.num_rows else np.zeros(0, np.int64)
+        views = MapViews(inputs.landmark_id, inputs.observations, dict(zip(fid.tolist(), _positions(poses))))
+    return evaluate(Path(truth), frames, apples, views, min_visible_frames=ec.min_visible_frames,
                     match_radius_m=ec.match_radius_m, trees=map_trees, grades=grades, corrected_grades=corrected,
-                    tree_spacing_m=config.rows.tree_spacing_m, tree_tolerance_m=ec.tree_tolerance_m)
+                    tree_spacing_m=config.rows.tree_spacing_m, tree_tolerance_m=ec.tree_tolerance_m,
+                    identity_min_iou=ec.identity_min_iou)
 
 
 def _rows_and_trees(config: YieldConfig, frames: RunFrames, layout: Path | None,

@@ -1,0 +1,210 @@
+"""Identity-based evaluation: which true apple each landmark is, from the twin's labelled boxes (evaluation only).
+
+Every observation (a tracked box in one frame) is given the true apple whose MOTChallenge truth box in that
+frame overlaps it most, at an IoU of at least ``min_iou`` (else no apple). A landmark is the apple that most
+of its observations are on ("none" counts as a candidate: a landmark whose observations are mostly on no
+labelled apple is *spurious*). Then, per true apple:
+
+- *recall*: the share of visible apples (labelled in at least ``min_visible_frames`` frames) with at least
+  one landmark;
+- *duplicates*: every landmark of an apple after its first (the one with most observations on it), split by
+  the row side it was seen from: the *same pass* (the first landmark's side: a broken or a doubled track) or
+  the row's *other side* (the pass along the next corridor). A landmark's side is the majority side of the
+  camera centres of its observations against the apple's true row centre line;
+- *position error*: the first landmark of each apple to the apple's true centre;
+- *cross-side distance*: for apples with landmarks from both sides, the distance between each side's first
+  landmark (what the two passes disagree by).
+
+Unlike the nearest-neighbour matching of :func:`stages.yieldmap.evaluate._matched`, no landmark is given an
+apple for being close to it: a second landmark of an apple is counted as such however far it lies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+NONE = -1
+"""apple index of an observation or landmark on no labelled apple"""
+
+
+@dataclass(frozen=True)
+class Boxes:
+    """Labelled truth boxes ``(B,)`` sorted by frame: frame id, apple index into the truth apples, corners [px]."""
+
+    frame_id: np.ndarray
+    apple: np.ndarray
+    xyxy: np.ndarray
+
+
+def read_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
+    """The considered rows of the truth folder's MOT file, apples indexed like ``apple_ids``."""
+    from schemas.ground_truth import truth_path
+    from stages.common.mot import read_mot_truth
+
+    a = read_mot_truth(truth_path(truth, "mot_gt"))
+    order = np.argsort(apple_ids)
+    aid = a[:, 1].astype(np.int64) - 1  # MOT id = apple_id + 1
+    pos = np.clip(np.searchsorted(apple_ids[order], aid), 0, max(len(apple_ids) - 1, 0))
+    known = apple_ids[order][pos] == aid if len(apple_ids) else np.zeros(len(aid), bool)
+    a, idx = a[known], order[pos[known]]
+    fid = a[:, 0].astype(np.int64) - 1  # MOT frame = frame_id + 1
+    s = np.argsort(fid, kind="stable")
+    xyxy = np.column_stack([a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5]])
+    return Boxes(fid[s], idx[s], xyxy[s])
+
+
+def observation_apples(boxes: Boxes, frame_id: np.ndarray, xyxy: np.ndarray, min_iou: float) -> np.ndarray:
+    """Apple index ``(M,)`` of each observation box ``xyxy (M, 4)`` [px] in frame ``frame_id (M,)``: the truth
+    box of its frame with the largest IoU, if at least ``min_iou``; else :data:`NONE`."""
+    lo = np.searchsorted(boxes.frame_id, frame_id, "left")
+    n = np.searchsorted(boxes.frame_id, frame_id, "right") - lo
+    obs = np.repeat(np.arange(len(frame_id)), n)
+    cand = np.repeat(lo - np.r_[0, np.cumsum(n)[:-1]], n) + np.arange(int(n.sum()))
+    a, b = xyxy[obs], boxes.xyxy[cand]
+    iw = np.clip(np.minimum(a[:, 2], b[:, 2]) - np.maximum(a[:, 0], b[:, 0]), 0, None)
+    ih = np.clip(np.minimum(a[:, 3], b[:, 3]) - np.maximum(a[:, 1], b[:, 1]), 0, None)
+    inter = iw * ih
+    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.nan_to_num(inter / (area(a) + area(b) - inter))
+    out = np.full(len(frame_id), NONE, np.int64)
+    best = np.full(len(frame_id), -1.0)
+    # the best candidate per observation: sort by (observation, iou) and keep each observation's last
+    order = np.lexsort((iou, obs))
+    last = np.r_[obs[order][1:] != obs[order][:-1], True] if len(order) else np.zeros(0, bool)
+    sel = order[last]
+    best[obs[sel]] = iou[sel]
+    ok = best >= min_iou
+    out[obs[sel][ok[obs[sel]]]] = boxes.apple[cand[sel]][ok[obs[sel]]]
+    return out
+
+
+def majority(labels: np.ndarray, seg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The most frequent label ``(n,)`` of each segment ``seg (M,)`` (ties: the smaller label; empty segments:
+    :data:`NONE`) and the share of the segment's entries that carry it."""
+    out, share = np.full(n, NONE, np.int64), np.full(n, np.nan)
+    if not len(labels):
+        return out, share
+    pairs, count = np.unique(np.stack([seg, labels], 1), axis=0, return_counts=True)
+    order = np.lexsort((pairs[:, 1], -count, pairs[:, 0]))  # per segment: most votes first, then smaller label
+    first = np.r_[True, pairs[order][1:, 0] != pairs[order][:-1, 0]]
+    win = order[first]
+    total = np.bincount(seg, minlength=n)
+    out[pairs[win, 0]] = pairs[win, 1]
+    share[pairs[win, 0]] = count[win] / total[pairs[win, 0]]
+    return out, share
+
+
+def row_side(cam_xy: np.ndarray, lines: list[np.ndarray], row: np.ndarray) -> np.ndarray:
+    """+1 / -1 ``(M,)``: on which side of row ``row (M,)``'s centre line (``(2, 2)`` start, end [m]) each camera
+    centre ``cam_xy (M, 2)`` lies (0 on the line)."""
+    s = np.array([ln[0] for ln in lines])[row]
+    d = np.array([ln[1] - ln[0] for ln in lines])[row]
+    r = cam_xy - s
+    return np.sign(d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0]).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Labelled:
+    """Landmarks ``(N,)``: their true apple (:data:`NONE`: spurious), its share of their observations, their
+    observation count on it and the row side they were seen from (0: no observation with a pose)."""
+
+    apple: np.ndarray
+    share: np.ndarray
+    votes: np.ndarray
+    side: np.ndarray
+
+
+def label_landmarks(boxes: Boxes, observations: pa.Table, landmark_ids: np.ndarray, cam: dict[int, np.ndarray],
+                    truth_row: np.ndarray, lines: list[np.ndarray], min_iou: float) -> Labelled:
+    """Each landmark's true apple by majority over its observations, and its row side.
+
+    ``observations``: schemas.landmarks.OBSERVATIONS with ``track_id`` the landmark id; ``cam``: frame id ->
+    camera centre ``(3,)`` [m, run ENU]; ``truth_row``: each true apple's index into ``lines``.
+    """
+    col = {c: observations.column(c).to_numpy(zero_copy_only=False) for c in
+           ("track_id", "frame_id", "u_px", "v_px", "w_px", "h_px")}
+    n = len(landmark_ids)
+    order = np.argsort(landmark_ids)
+    pos = np.clip(np.searchsorted(landmark_ids[order], col["track_id"]), 0, max(n - 1, 0))
+    known = (landmark_ids[order][pos] == col["track_id"]) if n else np.zeros(len(pos), bool)
+    seg = order[pos[known]]
+    c = {k: v[known].astype(np.float64) for k, v in col.items() if k != "track_id"}
+    fid = c["frame_id"].astype(np.int64)
+    xyxy = np.column_stack([c["u_px"] - c["w_px"] / 2, c["v_px"] - c["h_px"] / 2,
+                            c["u_px"] + c["w_px"] / 2, c["v_px"] + c["h_px"] / 2])
+    obs_apple = observation_apples(boxes, fid, xyxy, min_iou)
+    apple, share = majority(obs_apple, seg, n)
+    votes = np.zeros(n, np.int64)
+    on = apple[seg] == obs_apple
+    np.add.at(votes, seg[on], 1)
+    side = np.zeros(n, np.int64)
+    has_cam = np.array([f in cam for f in fid.tolist()], bool)
+    lab = apple[seg] != NONE
+    use = has_cam & lab
+    if use.any():
+        xy = np.stack([cam[f][:2] for f in fid[use].tolist()])
+        s = row_side(xy, lines, truth_row[apple[seg[use]]])
+        # majority labels are >= 0 (NONE marks an empty segment): vote on s + 1 in {0, 1, 2}
+        vote, _ = majority(s + 1, seg[use], n)
+        side = np.where(vote == NONE, 0, vote - 1)
+    return Labelled(apple, share, votes, side)
+
+
+def _first_per_apple(lab: Labelled) -> np.ndarray:
+    """Landmark rows ``(N,)``: True for the first landmark of its apple (most votes, then lowest row)."""
+    rows = np.flatnonzero(lab.apple != NONE)
+    order = rows[np.lexsort((rows, -lab.votes[rows], lab.apple[rows]))]
+    first = np.zeros(len(lab.apple), bool)
+    if len(order):
+        a = lab.apple[order]
+        first[order[np.r_[True, a[1:] != a[:-1]]]] = True
+    return first
+
+
+def summarise(lab: Labelled, xyz: np.ndarray, truth_xyz: np.ndarray, visible: np.ndarray, min_iou: float) -> dict:
+    """The ``identity`` section of the evaluation (schemas.reports.yield_summary.Identity)."""
+    n = len(lab.apple)
+    first = _first_per_apple(lab)
+    on = lab.apple != NONE
+    dup = on & ~first
+    first_of = np.full(len(truth_xyz), -1, np.int64)
+    first_of[lab.apple[first]] = np.flatnonzero(first)
+    same = dup & (lab.side == lab.side[first_of[np.where(on, lab.apple, 0)]])
+    found = np.zeros(len(truth_xyz), bool)
+    found[lab.apple[on]] = True
+    err = np.linalg.norm(xyz[first] - truth_xyz[lab.apple[first]], axis=1)
+    cross = _cross_side(lab, xyz)
+    share = lambda k: float(k / n) if n else None
+    q = lambda v, p: float(np.percentile(v, p)) if len(v) else None
+    n_vis = int(visible.sum())
+    return {
+        "box_iou": min_iou, "landmarks": n, "visible_apples": n_vis, "apples_found": int((found & visible).sum()),
+        "recall": float((found & visible).sum() / n_vis) if n_vis else None,
+        "landmarks_on_apples": int(on.sum()), "landmarks_on_rarely_seen": int((first & ~visible[lab.apple]).sum()),
+        "duplicates": int(dup.sum()), "duplicates_share": share(int(dup.sum())),
+        "duplicates_same_pass": int(same.sum()), "duplicates_other_side": int((dup & ~same).sum()),
+        "spurious": int((~on).sum()), "spurious_share": share(int((~on).sum())),
+        "majority_share_median": q(lab.share[np.isfinite(lab.share)], 50),
+        "position_error_median_m": q(err, 50), "position_error_p90_m": q(err, 90),
+        "cross_side_apples": len(cross), "cross_side_distance_median_m": q(cross, 50),
+    }
+
+
+def _cross_side(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
+    """For apples with landmarks from both row sides: the distance between each side's first landmark [m]."""
+    rows = np.flatnonzero((lab.apple != NONE) & (lab.side != 0))
+    order = rows[np.lexsort((rows, -lab.votes[rows], lab.side[rows], lab.apple[rows]))]
+    key = np.stack([lab.apple[order], lab.side[order]], 1)
+    head = order[np.r_[True, (key[1:] != key[:-1]).any(1)]] if len(order) else order
+    a = lab.apple[head]
+    both = np.flatnonzero(np.r_[a[1:] == a[:-1], False])
+    return np.linalg.norm(xyz[head[both]] - xyz[head[both + 1]], axis=1)
+
+
+__all__ = ["NONE", "Boxes", "Labelled", "label_landmarks", "majority", "observation_apples", "read_boxes",
+           "row_side", "summarise"]
