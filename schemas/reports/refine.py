@@ -52,6 +52,21 @@ class Association(Section):
     landmarks_out: int
 
 
+class GnssPriors(Section):
+    """How each ENU translation prior was weighted (refine.gnss) and how the robust loss treated it."""
+
+    weighting: str = Field(description="refine.gnss.weighting: 'reported' (fix status and covariance) or 'fixed'")
+    loss: str = Field(description="refine.gnss.loss on the prior factors")
+    priors: int = Field(description="frames with an ENU prior")
+    with_reported_sigma: int = Field(description="priors whose fixes reported a covariance")
+    by_status: dict[str, int] = Field(description="priors per NavSatStatus.status of their fixes ('none': unknown)")
+    sigma_h_m: Distribution = Field(description="horizontal sigma of each prior factor [m]")
+    sigma_u_m: Distribution = Field(description="vertical sigma of each prior factor [m]")
+    whitened_residual: Distribution = Field(description="prior residual / its sigma at the solution (Mahalanobis)")
+    downweighted: int = Field(description="priors the robust loss weights below 0.5 at the solution")
+    downweighted_frame_ids: list[int] = Field(description="the first 20 of them")
+
+
 class Timing(Section):
     """Wall time per phase [s]."""
 
@@ -174,6 +189,7 @@ class RefineReport(Report):
     problem: Problem
     status: str = Field(description="'refined' or why nothing was refined")
     association: Association | None = None
+    gnss_priors: GnssPriors | None = None
     converged: bool | None = None
     iterations: int | None = None
     error_initial: float | None = Field(None, description="graph error before the solve")
