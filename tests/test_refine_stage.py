@@ -195,7 +195,8 @@ def _write_truth(folder, world):
 
 def test_evaluation_against_truth(refine_world, tmp_path):
     _write_truth(tmp_path, refine_world)
-    cfg = RefineConfig(enu_translation_sigma_m=0.02)  # priors weighted by their noise: poses improve (see above)
+    # priors weighted by their noise, no robust loss (the paper's graph): poses improve (see above)
+    cfg = RefineConfig(enu_translation_sigma_m=0.02, gnss={"loss": "gaussian"})
     out = refine(refine_world.frame_poses, refine_world.camera, refine_world.landmarks_init, refine_world.observations,
                  tmp_path, config=cfg)
     ev = out["refine_report"]["evaluation"]

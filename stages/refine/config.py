@@ -33,6 +33,36 @@ class DuplicatesConfig(StageConfig):
     """views of a union used for its DLT point, spread over time [views]"""
 
 
+class GnssPriorsConfig(StageConfig):
+    """Weighting the ENU translation priors by what the receiver says of each fix, and a robust loss for
+    the episodes where it says too little (multipath under the canopy with an RTK-like covariance).
+
+    Not in the paper, which gives every prior 0.50 m and no robust loss (Table A2: --robust-enu=False): its
+    priors come from one RTK receiver with few outages. A twin or a field bag with degraded episodes gets
+    priors that are metres off for seconds; at 0.50 m they pull the poses sideways and the fused rotation
+    with them (demo: refined rotation APE 3.17 -> 3.32 deg with the detector's tracks)."""
+
+    weighting: Literal["reported", "fixed"] = "reported"
+    """'reported': a prior's sigma is the larger of its fixes' reported standard deviation and the
+    status's least sigma (``status_min_sigma_m``), combined in quadrature with ``floor_m``; 'fixed': every
+    prior gets ``enu_translation_sigma_m`` (the paper)"""
+    floor_m: float = Field(0.05, ge=0)
+    """added in quadrature to the reported sigma [m]: the prior is the antenna's fix moved to the camera
+    through the fused rotation (georef's lever arm), so a fused rotation error of a few degrees moves it by
+    the lever arm times that angle (the twin's 0.63 m mast at 3 deg: 3.3 cm), which no receiver reports"""
+    status_min_sigma_m: dict[int, float] = {0: 1.5, 1: 0.5, 2: 0.0}
+    """least sigma of a prior per NavSatStatus.status of its worse fix [m]: 0 (a plain GNSS fix, no
+    correction: GPS SPS horizontal accuracy is about 3.6 m at 95 %, i.e. sigma ~1.5 m), 1 (SBAS: ~1 m at 95 %,
+    sigma 0.5 m), 2 (GBAS/RTK: the receiver's own covariance); a status not listed uses its covariance alone"""
+    loss: Literal["gaussian", "huber", "cauchy"] = "cauchy"
+    """robust loss on every prior factor: a prior far outside its sigma (a multipath episode whose receiver
+    still reports centimetres) keeps a bounded (Huber) or vanishing (Cauchy) pull; 'gaussian': none"""
+    loss_k: float = Field(2.3849, gt=0)
+    """threshold of the loss in sigmas [sigma]: Cauchy's 2.3849 (and Huber's 1.345) give 95 % efficiency on
+    Gaussian residuals; the fused poses start within a few sigma of honest priors, so the non-convex Cauchy
+    loss does not lose them"""
+
+
 class RefineConfig(StageConfig):
     """Factor-graph refinement of frame poses and apple landmarks (GTSAM), diagnostics and evaluation."""
 
@@ -60,13 +90,13 @@ class RefineConfig(StageConfig):
     between_rotation_sigma_deg: float = Field(0.3, gt=0)
     """rotation sigma of the between factor of consecutive frames (Table 2: 0.3 deg), widened likewise [deg]"""
     enu_translation_sigma_m: float = Field(0.5, gt=0)
-    """translation sigma of the per-pose ENU prior (Table 2: 0.50 m) [m]"""
+    """translation sigma of the per-pose ENU prior (Table 2: 0.50 m): every prior's with ``gnss.weighting:
+    fixed``, and that of a prior whose fixes reported no covariance otherwise [m]"""
     enu_rotation_sigma_deg: float = Field(180.0, gt=0)
     """rotation sigma of the per-pose ENU prior (Table 2: 180 deg, i.e. translation only) [deg]"""
-    robust_enu: bool = False
-    """Huber loss on the ENU priors (Table A2: --robust-enu=False)"""
-    enu_huber_k: float = Field(1.345, gt=0)
-    """Huber threshold of the ENU priors when robust_enu (Table A2: 1.345) [sigma]"""
+    gnss: GnssPriorsConfig = GnssPriorsConfig()
+    """how each ENU prior is weighted by its fix's status and reported covariance, and the robust loss on
+    the priors (:mod:`stages.refine.gnss`)"""
     first_pose_translation_sigma_m: float = Field(1e-4, gt=0)
     """translation sigma of the gauge prior on the first pose (Table 2: 1e-4 m) [m]"""
     first_pose_rotation_sigma_deg: float = Field(1e-3, gt=0)

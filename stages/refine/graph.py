@@ -13,6 +13,8 @@ import gtsam
 import numpy as np
 
 from stages.refine.config import RefineConfig
+from stages.refine.gnss import PriorSigmas, prior_sigmas
+from stages.refine.gnss import loss as gnss_loss
 from stages.refine.problem import Problem
 
 
@@ -76,12 +78,24 @@ def between_factors(p: Problem, sigma_t: float, sigma_r_deg: float) -> tuple[lis
     return f, np.arange(1, p.n_frames)
 
 
-def enu_priors(p: Problem, sigma_t: float, sigma_r_deg: float, huber_k: float | None) -> tuple[list, np.ndarray]:
-    """``PriorFactorPose3`` at (fused rotation, ENU prior translation) for every frame with a prior; with a
-    rotation sigma of 180 deg it acts on the translation only (paper eq. 23)."""
-    rows = np.flatnonzero(np.isfinite(p.prior).all(1))
-    noise = _noise(_pose_sigmas(sigma_r_deg, sigma_t), huber_k)
-    return [gtsam.PriorFactorPose3(pose_key(i), _pose(p.R[i], p.prior[i]), noise) for i in rows.tolist()], rows
+def enu_priors(p: Problem, sigmas: PriorSigmas, sigma_r_deg: float,
+               loss: gtsam.noiseModel.mEstimator.Base | None) -> tuple[list, np.ndarray]:
+    """``PriorFactorPose3`` at (fused rotation, ENU prior translation) for every frame row of ``sigmas``, with
+    its ENU translation sigmas (:mod:`stages.refine.gnss`) and rotation sigma ``sigma_r_deg`` (180 deg: the
+    translation only, paper eq. 23), under ``loss``. GTSAM measures a Pose3 prior's translation error in the
+    pose's frame, so the ENU covariance enters rotated, ``R^T diag(sh^2, sh^2, su^2) R``."""
+    var_rot = np.radians(sigma_r_deg) ** 2
+    factors = []
+    for i, s in zip(sigmas.rows.tolist(), sigmas.sigma):
+        R = p.R[i]
+        cov = np.zeros((6, 6))
+        cov[:3, :3] = var_rot * np.eye(3)
+        cov[3:, 3:] = R.T @ np.diag([s[0] ** 2, s[0] ** 2, s[1] ** 2]) @ R
+        noise = gtsam.noiseModel.Gaussian.Covariance(cov)
+        if loss is not None:
+            noise = gtsam.noiseModel.Robust.Create(loss, noise)
+        factors.append(gtsam.PriorFactorPose3(pose_key(i), _pose(R, p.prior[i]), noise))
+    return factors, sigmas.rows
 
 
 def translation_priors(p: Problem, sigma_t: float) -> tuple[list, np.ndarray]:
@@ -131,8 +145,7 @@ def paper_graph(p: Problem, config: RefineConfig) -> Graph:
         "projection": projection_factors(p, config.reprojection_sigma_px,
                                          config.huber_k if config.robust_reprojection else None),
         "between": between_factors(p, config.between_translation_sigma_m, config.between_rotation_sigma_deg),
-        "enu_prior": enu_priors(p, config.enu_translation_sigma_m, config.enu_rotation_sigma_deg,
-                                config.enu_huber_k if config.robust_enu else None),
+        "enu_prior": enu_priors(p, prior_sigmas(p, config), config.enu_rotation_sigma_deg, gnss_loss(config.gnss)),
     }
     if p.n_frames:
         gauge = _noise(_pose_sigmas(config.first_pose_rotation_sigma_deg, config.first_pose_translation_sigma_m), None)

@@ -12,6 +12,10 @@ from schemas.types import Intrinsics
 from stages.common.poses import Poses
 
 
+UNKNOWN_STATUS = -128
+"""``prior_status`` of a prior whose fixes' status is unknown"""
+
+
 @dataclass(frozen=True)
 class Problem:
     """Everything the factor graph is built from, in the ENU frame.
@@ -20,6 +24,9 @@ class Problem:
     and ``t`` ``(F, 3)`` [m], ENU translation prior ``prior`` ``(F, 3)`` [m] (NaN rows: no prior).
     Landmarks ``(L,)``: ``landmark_id`` (track id) and DLT point ``point`` ``(L, 3)`` [m].
     Observations ``(M,)``: ``obs_frame`` and ``obs_landmark`` (row indices) and ``uv`` ``(M, 2)`` [px].
+    What the receiver said of each prior: ``prior_sigma`` ``(F, 2)`` horizontal and vertical standard
+    deviation [m] (NaN: not reported) and ``prior_status`` ``(F,)`` NavSatStatus.status (-128: unknown);
+    None when the poses table says nothing of them.
     """
 
     intrinsics: Intrinsics
@@ -33,6 +40,8 @@ class Problem:
     obs_frame: np.ndarray
     obs_landmark: np.ndarray
     uv: np.ndarray
+    prior_sigma: np.ndarray | None = None
+    prior_status: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -63,6 +72,8 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     prior = np.stack([_col(frame_poses, c) for c in ("prior_x_m", "prior_y_m", "prior_z_m")], 1).reshape(-1, 3)
     prior = prior[poses.table_row]
     prior[~np.isfinite(prior).all(1)] = np.nan
+    sigma = np.stack([_col(frame_poses, c) for c in ("prior_sigma_h_m", "prior_sigma_u_m")], 1).reshape(-1, 2)
+    prior_status = frame_poses.column("prior_status").fill_null(UNKNOWN_STATUS).to_numpy().astype(np.int64)
 
     status = np.asarray(landmarks_init.column("status").to_pylist(), dtype=object)
     lm_all = _col(landmarks_init, "track_id", np.int64)
@@ -88,4 +99,5 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
         "observations_non_finite": int((has_l & has_f & ~np.isfinite(uv).all(1)).sum()),
     }
     return Problem(Intrinsics.from_camera_table(camera), poses.frame_id, poses.stamp_ns, poses.R_wc, poses.centre,
-                   prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use]), dropped
+                   prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use],
+                   sigma[poses.table_row], prior_status[poses.table_row]), dropped

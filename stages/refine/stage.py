@@ -16,6 +16,7 @@ from stages.refine.config import RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import observation_errors_px, summarise
 from stages.refine.evaluate import evaluate
+from stages.refine.gnss import prior_report
 from stages.refine.graph import Graph, paper_graph
 from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
@@ -73,6 +74,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     after = extract(result.values, problem.n_frames, problem.n_landmarks)
     cov = landmark_covariances(graph, result.values)
     t3 = time.perf_counter()
+    report["gnss_priors"] = prior_report(problem, after.t, config)
     report.update({
         "status": "refined", "converged": result.converged, "iterations": result.iterations,
         "error_initial": result.initial_error, "error_final": result.final_error, "error_history": result.history,

@@ -132,10 +132,40 @@ def evaluation_section(s: YieldSummary, extra: str = "") -> str:
                                      None if c.get("unharvested_error_pct") is None
                                      else f"{c['unharvested_error_pct']:+.2f}%", c.get("loo_rmse"))
                                     for k, c in cal.items()])
+    if e.get("identity"):
+        out += identity_table(e["identity"])
     out += extra
     if "matched" in e:
         out += "<h3>Landmarks matched to true apples</h3>" + kv(sorted(e["matched"].items()))  # the file's order
     return out + "</section>"
+
+
+def _pct(v) -> str | None:
+    return None if v is None else f"{100 * v:.1f}%"
+
+
+def identity_table(i: dict) -> str:
+    """Recall, duplicates by cause, spurious landmarks and per-apple error, each landmark given the true apple
+    whose labelled boxes hold most of its observations: the count's two errors, which can cancel."""
+    n = i["landmarks"]
+    share = lambda k: _pct(k / n) if n else None
+    rows = [
+        ("visible apples with a landmark (recall)", f"{i['apples_found']:,} of {i['visible_apples']:,}",
+         _pct(i["recall"])),
+        ("landmarks", f"{n:,}", None),
+        ("second landmarks of an apple (duplicates)", f"{i['duplicates']:,}", _pct(i["duplicates_share"])),
+        ("&nbsp;&nbsp;same pass (same row side)", f"{i['duplicates_same_pass']:,}", share(i["duplicates_same_pass"])),
+        ("&nbsp;&nbsp;other row side", f"{i['duplicates_other_side']:,}", share(i["duplicates_other_side"])),
+        ("landmarks on no labelled apple (spurious)", f"{i['spurious']:,}", _pct(i["spurious_share"])),
+        ("position error per apple, median / p90 [m]",
+         f"{_f(i['position_error_median_m'], 3)} / {_f(i['position_error_p90_m'], 3)}", None),
+        ("apples mapped from both row sides: distance between the sides, median [m]",
+         f"{_f(i['cross_side_distance_median_m'], 3)}", f"{i['cross_side_apples']:,} apples"),
+    ]
+    return ("<h3>Apples by identity (observation boxes matched to the labelled boxes, IoU &ge; "
+            f"{i['box_iou']:g}; majority per landmark)</h3>"
+            + table(("quantity", "value", "share"), [[v if v is not None else "&mdash;" for v in r] for r in rows],
+                    left=1, raw=True))
 
 
 def diagnostics_section(s: YieldSummary, before: dict, after: dict, refine_report: RefineReport | None) -> str:

@@ -1,0 +1,65 @@
+"""GNSS prior weighting of the refine stage on twins with more degraded-GNSS episodes (issue 11, item 3).
+
+Generates a twin of the demo preset whose GNSS has ``--degraded-factor`` times the demo's multipath
+episodes per minute (``sim.params.GnssParams.degraded_per_min``), unless ``DIR`` already holds one, then
+runs ingest -> georef -> truth tracks -> triangulate -> refine (:func:`bench.refine.run_demo`) twice on it:
+with the paper's priors (0.50 m each, no robust loss) and with the stage's defaults (each prior weighted by
+its fix's status and reported covariance, Cauchy loss), and prints pose APE (evo, against the twin's true
+poses) of the fused and the refined trajectory for both, and the landmark error.
+
+    python -m bench.gnss_priors --dir /tmp/orchard-multipath --seed 2 --degraded-factor 2
+    python -m bench.gnss_priors --dir data/artifacts/demo/simulate/work     # an existing twin: the demo's
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+PAPER = {"gnss": {"weighting": "fixed", "loss": "gaussian"}}
+"""the paper's ENU priors: every prior at enu_translation_sigma_m (0.50 m), no robust loss (Table A2)"""
+
+
+def make_twin(folder: Path, seed: int, factor: float) -> None:
+    """The demo preset with ``factor`` times its degraded-GNSS episodes per minute, written to ``folder``."""
+    from sim import generate, preset
+
+    p = preset("demo")
+    gnss = p.gnss.model_copy(update={"degraded_per_min": factor * p.gnss.degraded_per_min})
+    generate(p.model_copy(update={"gnss": gnss}), folder, seed=seed)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dir", type=Path, required=True, help="twin folder (bag + truth/); generated when absent")
+    ap.add_argument("--seed", type=int, default=2, help="seed of a generated twin (not the demo's 0)")
+    ap.add_argument("--degraded-factor", type=float, default=2.0,
+                    help="degraded-GNSS episodes per minute of a generated twin, times the demo preset's")
+    ap.add_argument("--refine", default="{}", help="refine overrides of both variants (JSON), e.g. the run's")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname).1s %(name)s: %(message)s")
+    from bench.refine import _table, run_demo
+
+    if not (a.dir / "truth").is_dir():
+        make_twin(a.dir, a.seed, a.degraded_factor)
+    scene = json.loads((a.dir / "truth" / "scene.json").read_text())
+    base = {"landmark_prior_sigma_m": 1.0, **json.loads(a.refine)}  # the demo run's value (data/runs/demo.yaml)
+    rows = []
+    for name, over in (("paper priors", PAPER), ("status + covariance, Cauchy", {})):
+        res = run_demo(a.dir, "lm", refine_overrides={**base, **over})
+        ev = res["evaluation"]["poses"]
+        lm = res["landmark_error_by_identity_m"]["refined"]
+        for which in ("fused", "refined"):
+            rows.append({"priors": name, "poses": which, "APE translation rmse [m]": ev[which]["translation_m"]["rmse"],
+                         "APE rotation rmse [deg]": ev[which]["rotation_deg"]["rmse"],
+                         "landmark error median [m]": lm["median"] if which == "refined" else None})
+    print(f"twin {a.dir} (seed {scene.get('seed')}): truth tracks, pose APE by evo against the true camera poses")
+    print(_table(rows, list(rows[0])))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
