@@ -34,7 +34,8 @@ def make_twin(folder: Path, seed: int, factor: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dir", type=Path, required=True, help="twin folder (bag + truth/); generated when absent")
+    ap.add_argument("--dir", type=Path, default=Path("/tmp/orchard-bench-gnss"),
+                    help="twin folder (bag + truth/); generated when absent (~1 min of rendering)")
     ap.add_argument("--seed", type=int, default=2, help="seed of a generated twin (not the demo's 0)")
     ap.add_argument("--degraded-factor", type=float, default=2.0,
                     help="degraded-GNSS episodes per minute of a generated twin, times the demo preset's")
