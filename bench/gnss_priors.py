@@ -7,8 +7,14 @@ with the paper's priors (0.50 m each, no robust loss) and with the stage's defau
 its fix's status and reported covariance, Cauchy loss), and prints pose APE (evo, against the twin's true
 poses) of the fused and the refined trajectory for both, and the landmark error.
 
+With ``--run NAME`` it instead takes a synthetic run's own artifacts (the detector's tracks, triangulated:
+``data/artifacts/NAME/``, after ``orchard run NAME``), refines them both ways with the run's refine config
+and prints pose APE and the yield stage's identity table (recall, duplicates, spurious, per-apple error)
+for both: the before -> after of the prior weighting on the product's path.
+
     python -m bench.gnss_priors --dir /tmp/orchard-multipath --seed 2 --degraded-factor 2
     python -m bench.gnss_priors --dir data/artifacts/demo/simulate/work     # an existing twin: the demo's
+    python -m bench.gnss_priors --run demo                                   # the demo run's detector tracks
 """
 
 from __future__ import annotations
@@ -32,6 +38,50 @@ def make_twin(folder: Path, seed: int, factor: float) -> None:
     generate(p.model_copy(update={"gnss": gnss}), folder, seed=seed)
 
 
+def run_artifacts(name: str) -> int:
+    """Paper priors vs the stage's defaults on run ``name``'s triangulated detector tracks (see the docstring)."""
+    import pyarrow.parquet as pq
+
+    from bench.refine import _table
+    from pipeline.config import load_run_config
+    from pipeline.runs import RunPaths
+    from schemas.reports.georef import GeorefReport
+    from stages.refine import RefineConfig, refine
+    from stages.yieldmap import yield_map
+
+    paths = RunPaths(Path.cwd(), name)
+    cfg = load_run_config(paths)
+    art = paths.artifacts
+    truth = art / "simulate" / "work" / "truth"
+
+    def table(stage: str, t: str):
+        return pq.read_table(art / stage / f"{t}.parquet")
+
+    geo = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text())
+    rows = []
+    for label, over in (("paper priors", PAPER), ("status + covariance, Cauchy", {})):
+        rc = RefineConfig.model_validate({**cfg.refine.model_dump(), **over})
+        ref = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
+                     table("triangulate", "observations_init"), truth, config=rc, georef=geo)
+        y = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"],
+                      table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
+        ev, ident = ref["refine_report"]["evaluation"]["poses"], y["yield_summary"].evaluation.identity
+        rows.append({"priors": label,
+                     "APE t fused [m]": ev["fused"]["translation_m"]["rmse"],
+                     "APE t refined [m]": ev["refined"]["translation_m"]["rmse"],
+                     "APE R fused [deg]": ev["fused"]["rotation_deg"]["rmse"],
+                     "APE R refined [deg]": ev["refined"]["rotation_deg"]["rmse"],
+                     "landmarks": ident.landmarks, "recall": ident.recall,
+                     "duplicates": ident.duplicates_share, "same pass": ident.duplicates_same_pass,
+                     "other side": ident.duplicates_other_side, "spurious": ident.spurious_share,
+                     "position err median [m]": ident.position_error_median_m,
+                     "p90 [m]": ident.position_error_p90_m,
+                     "cross-side median [m]": ident.cross_side_distance_median_m})
+    print(f"run {name}: the detector's tracks (data/artifacts/{name}/triangulate), refined with the run's config")
+    print(_table(rows, list(rows[0])))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dir", type=Path, default=Path("/tmp/orchard-bench-gnss"),
@@ -40,8 +90,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--degraded-factor", type=float, default=2.0,
                     help="degraded-GNSS episodes per minute of a generated twin, times the demo preset's")
     ap.add_argument("--refine", default="{}", help="refine overrides of both variants (JSON), e.g. the run's")
+    ap.add_argument("--run", help="instead: a synthetic run's artifacts (detector tracks), e.g. demo or calib")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname).1s %(name)s: %(message)s")
+    if a.run:
+        return run_artifacts(a.run)
     from bench.refine import _table, run_demo
 
     if not (a.dir / "truth").is_dir():

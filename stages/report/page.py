@@ -102,8 +102,9 @@ def harvest_section(s: YieldSummary) -> str:
     return out
 
 
-def evaluation_section(s: YieldSummary, extra: str = "") -> str:
-    """The truth comparison; ``extra``: more of it (trees, grades) before the matched landmarks."""
+def evaluation_section(s: YieldSummary, extra: str = "", refine_report: RefineReport | None = None) -> str:
+    """The truth comparison; ``extra``: more of it (trees, grades) before the matched landmarks; the pose
+    APE from ``refine_report``."""
     e = report_json(s.evaluation) if s.evaluation is not None else None
     if not e:
         return ""
@@ -134,6 +135,11 @@ def evaluation_section(s: YieldSummary, extra: str = "") -> str:
                                     for k, c in cal.items()])
     if e.get("identity"):
         out += identity_table(e["identity"])
+    poses = refine_report.evaluation.poses if refine_report and refine_report.evaluation else None
+    if poses is not None:
+        out += "<h3>Poses against the true camera poses (evo APE, RMSE)</h3>" + table(
+            ("trajectory", "translation [m]", "rotation [deg]"),
+            [(k, getattr(poses, k).translation_m.rmse, getattr(poses, k).rotation_deg.rmse) for k in ("fused", "refined")])
     out += extra
     if "matched" in e:
         out += "<h3>Landmarks matched to true apples</h3>" + kv(sorted(e["matched"].items()))  # the file's order

@@ -64,7 +64,7 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
         "method": s.mass_kg.method,
         "rows_table": page.rows_section(rows, config.worst_rows),
         "harvest": page.harvest_section(s),
-        "evaluation": page.evaluation_section(s, yt.evaluation_section(s)),
+        "evaluation": page.evaluation_section(s, yt.evaluation_section(s), refine_report),
         "grades": yt.grades_section(s, size_grades) if size_grades is not None else "",
         "trees_table": (yt.trees_section(trees, config.worst_rows) if trees is not None else "") + yt.zones_section(s),
         "fig_trajectory": figures.trajectory(_xyz(frame_poses, "frame_id"), _xyz(poses_refined, "frame_id"),
