@@ -83,11 +83,11 @@ def prior_report(p: Problem, t: np.ndarray, config: RefineConfig) -> dict:
     low = ps.rows[robust_weight(r, config.gnss) < 0.5]
     status = p.prior_status[ps.rows] if p.prior_status is not None else np.full(len(ps.rows), UNKNOWN_STATUS)
     values, counts = np.unique(status, return_counts=True)
-    return {"weighting": config.gnss.weighting, "loss": config.gnss.loss, "priors": int(len(ps.rows)),
+    return {"weighting": config.gnss.weighting, "loss": config.gnss.loss, "priors": len(ps.rows),
             "with_reported_sigma": int(ps.reported.sum()),
             "by_status": {("none" if v == UNKNOWN_STATUS else str(int(v))): int(c) for v, c in zip(values, counts)},
             "sigma_h_m": distribution(ps.sigma[:, 0]), "sigma_u_m": distribution(ps.sigma[:, 1]),
-            "whitened_residual": distribution(r), "downweighted": int(len(low)),
+            "whitened_residual": distribution(r), "downweighted": len(low),
             "downweighted_frame_ids": p.frame_id[low][:20].tolist()}
 
 
