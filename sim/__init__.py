@@ -16,7 +16,7 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 _EXPORTS = {"generate": "sim.recording", "SimResult": "sim.recording", "SimParams": "sim.params",
             "BagFormat": "sim.params", "PRESETS": "sim.presets", "preset": "sim.presets",
-            "with_overrides": "sim.presets"}
+            "with_overrides": "sim.presets", "with_recording": "sim.presets", "RecordingParams": "sim.params"}
 
 __all__ = sorted(_EXPORTS)
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sim.dates import on_date
 from sim.layout import OrchardFrame, RowLayout, make_rows
 from sim.params import OrchardParams, SimParams
 from sim.rng import stream
@@ -81,10 +82,17 @@ class Apples:
     mass: np.ndarray
     depth_m: np.ndarray
     """signed distance from the row's centre plane (+v) [m]"""
+    apple_id: np.ndarray | None = None
+    """each apple's id in the truth, stable across the dates of one block; None: its index (nothing dropped)"""
 
     @property
     def n(self) -> int:
         return len(self.tree)
+
+    @property
+    def ids(self) -> np.ndarray:
+        """Truth id of every apple (its index on the first date; the survivors keep theirs on later dates)."""
+        return np.arange(self.n) if self.apple_id is None else self.apple_id
 
 
 @dataclass(frozen=True)
@@ -208,6 +216,7 @@ def build_orchard(params: SimParams, seed: int) -> Orchard:
     trees = Trees(row_index=np.array(tr_row), index_in_row=np.array(tr_idx), base=np.array(tr_base),
                   height_m=np.array(tr_h), load_factor=(lam / np.maximum(p.apples_per_tree, 1e-9)).ravel(),
                   fruitless=fruitless.ravel())
+    leaves, apples = on_date(leaves, apples, params.recording, seed)
     log.info("orchard: %d rows x %d trees, %d branch cylinders, %d leaves, %d apples", rows.n, p.trees_per_row,
              len(branches.tree), len(leaves.tree), apples.n)
     return Orchard(frame, terrain, rows, trees, branches, leaves, apples)

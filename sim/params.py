@@ -305,6 +305,44 @@ class TruthParams(SimModel):
     """least width and height of the visible box [px]"""
 
 
+class RecordingParams(SimModel):
+    """Which recording of the block: its own random seed and its date relative to the orchard's first date.
+
+    The orchard seed (``generate(..., seed=)``) fixes the trees, wood, leaves and fruit; this recording seed fixes
+    the drive's wander and vibration and every sensor's noise. At the defaults (recording seed = orchard seed,
+    day 0, forward drive) a recording is the one the plain seed has always produced, byte for byte. A later date
+    of the same block (``days_after > 0``) keeps every apple's id: fruit has grown, some has dropped (and is
+    gone from the truth), the canopy has lost leaves, the sun stands elsewhere.
+    """
+
+    seed: int | None = Field(None, ge=0)
+    """recording seed: the drive (wander, vibration) and all sensor noise; None: the orchard seed"""
+    days_after: float = Field(0.0, ge=0)
+    """days between the orchard's first date and this recording; shifts the start time by as many days [days]"""
+    growth_mm_per_day: float = Field(0.3, ge=0)
+    """fruit diameter growth per day: Fuji fruit grows ~0.2-0.4 mm/day in the last weeks before harvest
+    (diameter grows linearly, density is kept, so mass follows the volume) [mm/day]"""
+    drop_per_day: float = Field(0.002, ge=0, le=1)
+    """chance per day that an apple drops (pre-harvest drop, ~0.1-0.3 %/day in late season); a dropped apple
+    has left the tree and the truth; an apple dropped by day d stays dropped on every later date [1/day]"""
+    leaf_loss_per_day: float = Field(0.01, ge=0, le=1)
+    """share of the remaining leaves lost per day (a sparser canopy on later dates; leaves kept on day d are
+    a subset of those of every earlier date) [1/day]"""
+    clock_shift_h: float = 0.0
+    """start later in the day by this much (moves the sun beyond what the date alone does) [h]"""
+    start_at_far_end: bool = False
+    """drive the corridors in the opposite order: the drive starts at the block's other end (each corridor is
+    still driven in its usual direction, so the camera sees the same row faces) [-]"""
+    reverse_rows: bool = False
+    """drive every corridor the other way (the LiDAR sees each corridor from the opposite heading; the camera,
+    which looks left, then faces the other neighbouring row) [-]"""
+
+    @property
+    def start_shift_ns(self) -> int:
+        """How much later than the site's start time the recording starts [ns]."""
+        return int(round(self.days_after * 86_400e9 + self.clock_shift_h * 3_600e9))
+
+
 class SimParams(SimModel):
     """Everything that defines one synthetic recording except the seed."""
 
@@ -332,6 +370,12 @@ class SimParams(SimModel):
     """drift of the raw VIO poses"""
     truth: TruthParams = TruthParams()
     """the annotation rule of the MOT truth"""
+    recording: RecordingParams = RecordingParams()
+    """the recording seed and date of this recording of the block (defaults: the orchard seed, day 0)"""
+
+    def recording_seed(self, orchard_seed: int) -> int:
+        """The seed of the drive and the sensor noise for a block generated from ``orchard_seed``."""
+        return orchard_seed if self.recording.seed is None else self.recording.seed
 
 
 BagFormat = Literal["ros1", "mcap", "sqlite3"]

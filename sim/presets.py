@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 from schemas.errors import ConfigError
-from sim.params import (CameraParams, LidarParams, OrchardParams, SimParams, TraversalParams)
+from sim.params import (CameraParams, LidarParams, OrchardParams, RecordingParams, SimParams, TraversalParams)
 
 
 def _tiny() -> SimParams:
@@ -71,3 +71,14 @@ def with_overrides(params: SimParams, *, width_px: int | None = None, height_px:
         trav = TraversalParams(**{**out.traversal.model_dump(), "max_duration_s": max_duration_s})
         out = out.model_copy(update={"traversal": trav})
     return out
+
+
+def with_recording(params: SimParams, **fields) -> SimParams:
+    """``params`` recorded with the given :class:`RecordingParams` fields (recording seed, date, drive order).
+
+    Fields given as None keep their value; with none given the parameters are returned unchanged.
+    """
+    given = {k: v for k, v in fields.items() if v is not None}
+    if not given:
+        return params
+    return params.model_copy(update={"recording": RecordingParams(**{**params.recording.model_dump(), **given})})

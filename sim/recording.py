@@ -20,12 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from schemas.errors import ConfigError
+from schemas.ground_truth import SceneClass
 from schemas.types import matrix_to_quat
 from sim import stats
 from sim.bag import FRAME_IDS, PRIORITY, TOPICS, BagWriter, Messages, bag_path
 from sim.gnss import SERVICE, simulate_gnss
 from sim.imu import simulate_imu
-from sim.params import BagFormat, SimParams
+from sim.params import BagFormat, RecordingParams, SimParams
 from sim.posenoise import fused_poses, vio_poses
 from sim.studio import ChunkRenderer, plan_chunks
 from sim.transforms import invert_T
@@ -139,6 +140,14 @@ class _Tally:
         return stats.dlt_reprojection(a, f, uv, T_fused, self.camera.K)
 
 
+def _truth_object_ids(scan, apple_ids: np.ndarray) -> np.ndarray:
+    """A scan's object ids with fruit returns named by the apple's truth id (its index until apples drop)."""
+    fruit = scan.cls == SceneClass.FRUIT
+    if not fruit.any():
+        return scan.obj
+    return np.where(fruit, apple_ids[np.where(fruit, scan.obj, 0)], scan.obj)
+
+
 def _scene_doc(world: World, bag: Path, fmt: BagFormat, T_enu_odom: np.ndarray, seed: int) -> dict:
     p = world.params
     cam = world.camera
@@ -165,7 +174,12 @@ def _scene_doc(world: World, bag: Path, fmt: BagFormat, T_enu_odom: np.ndarray, 
         "truth": {"rule": "labelled = visible_px >= min_visible_px and visibility >= min_visibility and the visible "
                           "box is at least min_box_side_px wide and high; boxes are the visible part's extent",
                   **p.truth.model_dump()},
-        "params": p.model_dump(mode="json"),
+        # a recording at the defaults (the orchard seed, day 0, forward drive) writes the scene it always wrote
+        "params": p.model_dump(mode="json", exclude={"recording"} if p.recording == RecordingParams() else None),
+        **({} if p.recording == RecordingParams() else
+           {"recording": {"orchard_seed": seed, "recording_seed": world.recording_seed,
+                          "days_after": p.recording.days_after,
+                          "start_shift_ns": p.recording.start_shift_ns}}),
     }
 
 
@@ -204,10 +218,11 @@ def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Pa
     o, tr = world.orchard, world.traj
     fs = world.frame_stamps
     T_cam = tr.camera(world.t(fs))
-    fused = fused_poses(tr, T_cam, fs, world.start_ns, params.fused, seed)
-    vio, T_enu_odom = vio_poses(tr, T_cam, fs, world.start_ns, params.vio, seed)
-    gnss = simulate_gnss(tr, world.lever_arm, params.gnss, params.site, world.start_ns, seed)
-    imu = simulate_imu(tr, params.imu, params.site, world.start_ns, seed)
+    rec_seed = world.recording_seed
+    fused = fused_poses(tr, T_cam, fs, world.start_ns, params.fused, rec_seed)
+    vio, T_enu_odom = vio_poses(tr, T_cam, fs, world.start_ns, params.vio, rec_seed)
+    gnss = simulate_gnss(tr, world.lever_arm, params.gnss, params.site, world.start_ns, rec_seed)
+    imu = simulate_imu(tr, params.imu, params.site, world.start_ns, rec_seed)
     log.info("sim %s seed %d: %d frames (%dx%d @ %g fps), %d scans, %d apples, %.0f s of driving",
              params.name, seed, len(fs), world.camera.width, world.camera.height, params.camera.fps,
              len(world.scan_stamps), o.apples.n, tr.duration_s)
@@ -215,7 +230,8 @@ def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Pa
     chunks = plan_chunks(world, frames_per_chunk)
     tally = _Tally(o.apples.centre, world.camera)
     scan_points = np.zeros(len(world.scan_stamps), np.int32)
-    boxes = BoxStream(truth)
+    ids = o.apples.ids
+    boxes = BoxStream(truth, ids)
     labels = TableStream(truth, "lidar_labels")
     # the rendering workers start (and build their scene) while the small streams are serialised
     with ChunkRenderer(world, chunks, workers) as renders, BagWriter(bag, fmt) as w:
@@ -241,7 +257,7 @@ def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Pa
                     "scan_id": np.concatenate([np.full(len(s.scan.xyz), s.scan_id, np.int32) for s in out.scans]),
                     "point_index": np.concatenate([np.arange(len(s.scan.xyz), dtype=np.int32) for s in out.scans]),
                     "class_id": np.concatenate([s.scan.cls for s in out.scans]),
-                    "object_id": np.concatenate([s.scan.obj for s in out.scans])})
+                    "object_id": np.concatenate([_truth_object_ids(s.scan, ids) for s in out.scans])})
             events.sort(key=lambda e: (e[0], e[1]))
             for st, _, role, data in events:
                 w.write(role, st, data)

@@ -55,7 +55,8 @@ class Renderer:
     """Renders frames of one scene for one camera."""
 
     def __init__(self, scene: Scene, orchard: Orchard, app: Appearance, light: CanopyLight, camera: CameraModel,
-                 params: CameraParams, seed: int):
+                 params: CameraParams, seed: int, noise_seed: int | None = None):
+        """``seed``: the orchard's (textures); ``noise_seed``: the recording's sensor noise (None: ``seed``)."""
         self.scene = scene
         self.o = orchard
         self.app = app
@@ -63,9 +64,10 @@ class Renderer:
         self.cam = camera
         self.p = params
         self.seed = seed
+        self.noise_seed = seed if noise_seed is None else noise_seed
         n = camera.width * camera.height * 3
         # a bank of sensor noise, sliced at a per-frame random offset (cheaper than fresh draws per frame)
-        self._noise = stream(seed, "render.noise_bank").standard_normal(n + 65_536, dtype=np.float32)
+        self._noise = stream(self.noise_seed, "render.noise_bank").standard_normal(n + 65_536, dtype=np.float32)
         self._noise *= np.float32(params.noise_dn)
         b = orchard.branches
         ax = b.p1 - b.p0
@@ -101,7 +103,7 @@ class Renderer:
         np.multiply(img, np.float32(gain * (GAMMA_STEPS - 1)), out=img)
         np.clip(img, 0, GAMMA_STEPS - 1, out=img)
         out = GAMMA_LUT[img.astype(np.int16)]
-        rng = stream(self.seed, "render.frame", frame_id)
+        rng = stream(self.noise_seed, "render.frame", frame_id)
         off = int(rng.integers(0, 65_536))
         out += self._noise[off:off + out.size].reshape(out.shape)
         np.clip(out, 0, 255, out=out)

@@ -89,8 +89,8 @@ class Studio:
         self.scene = Scene(o, nthreads=nthreads)
         light = CanopyLight(o.frame, o.rows, o.terrain, world.sun, world.seed)
         self.renderer = Renderer(self.scene, o, make_appearance(o, world.seed), light, world.camera,
-                                 world.params.camera, world.seed)
-        self.lidar = Lidar(self.scene, o, world.params.lidar, world.seed)
+                                 world.params.camera, world.seed, noise_seed=world.recording_seed)
+        self.lidar = Lidar(self.scene, o, world.params.lidar, world.recording_seed)
         self.apple_tree = cKDTree(o.apples.centre) if o.apples.n else None
 
     def _boxes(self, apple_buf: np.ndarray, T_wc: np.ndarray) -> FrameBoxes:

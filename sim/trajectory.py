@@ -17,7 +17,7 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
 from sim.layout import OrchardFrame, RowLayout
-from sim.params import RigParams, TraversalParams
+from sim.params import RecordingParams, RigParams, TraversalParams
 from sim.rng import stream
 from sim.smooth import SmoothSignal, smooth_signal
 from sim.terrain import Terrain
@@ -32,19 +32,30 @@ R_OPTICAL_IMU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 """IMU axes (x along the optical axis, y left, z up: the camera body frame) in the optical frame"""
 
 
-def corridor_plan(rows: RowLayout, trav: TraversalParams, rig: RigParams) -> list[tuple[float, int, int]]:
-    """Corridors in driving order: ``(v of the vehicle line, direction +1/-1 along u, scanned row index)``."""
+def corridor_plan(rows: RowLayout, trav: TraversalParams, rig: RigParams,
+                  rec: RecordingParams | None = None) -> list[tuple[float, int, int]]:
+    """Corridors in driving order: ``(v of the vehicle line, direction +1/-1 along u, scanned row index)``.
+
+    ``rec.start_at_far_end`` reverses the order, ``rec.reverse_rows`` every direction; either keeps the drive a
+    serpentine (consecutive corridors still alternate their direction).
+    """
+    rec = rec or RecordingParams()
     d = trav.camera_to_row_m + rig.camera_position_m[1]
     plan = []
     for r in np.flatnonzero(rows.fruit):
         plan.append((float(rows.v_m[r] - d), +1, int(r)))
         plan.append((float(rows.v_m[r] + d), -1, int(r)))
+    if rec.start_at_far_end:
+        plan = plan[::-1]
+    if rec.reverse_rows:
+        plan = [(v, -k, r) for v, k, r in plan]
     return plan
 
 
-def _path(rows: RowLayout, trav: TraversalParams, rig: RigParams, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _path(rows: RowLayout, trav: TraversalParams, rig: RigParams, rec: RecordingParams,
+          seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Polyline ``(N, 2)`` in the orchard frame at ``DS`` spacing and the scanned row index per sample (-1: none)."""
-    plan = corridor_plan(rows, trav, rig)
+    plan = corridor_plan(rows, trav, rig, rec)
     u_lo, u_hi = -trav.headland_m, rows.length_m + trav.headland_m
     pts: list[np.ndarray] = []
     lab: list[np.ndarray] = []
@@ -55,8 +66,11 @@ def _path(rows: RowLayout, trav: TraversalParams, rig: RigParams, seed: int) -> 
         pts.append(a + f * (b - a))
         lab.append(np.full(n, label))
 
-    v0 = plan[0][0]
-    line(np.array([u_lo - trav.lead_in_m, v0]), np.array([u_lo, v0]), -1)
+    v0, d0, _ = plan[0]
+    if d0 > 0:
+        line(np.array([u_lo - trav.lead_in_m, v0]), np.array([u_lo, v0]), -1)
+    else:
+        line(np.array([u_hi + trav.lead_in_m, v0]), np.array([u_hi, v0]), -1)
     for k, (v, d, r) in enumerate(plan):
         a, b = (u_lo, u_hi) if d > 0 else (u_hi, u_lo)
         line(np.array([a, v]), np.array([b, v]), r)
@@ -65,7 +79,8 @@ def _path(rows: RowLayout, trav: TraversalParams, rig: RigParams, seed: int) -> 
             rho = (v1 - v) / 2
             n = max(int(np.ceil(np.pi * rho / DS)), 2)
             al = np.arange(n) / n * np.pi
-            pts.append(np.stack([b + d * rho * np.sin(al), (v + v1) / 2 - rho * np.cos(al)], 1))
+            # the turn bulges beyond the row end b (rho < 0 when the next corridor lies at a smaller v)
+            pts.append(np.stack([b + d * abs(rho) * np.sin(al), (v + v1) / 2 - rho * np.cos(al)], 1))
             lab.append(np.full(n, -1))
     v, d, _ = plan[-1]
     b = u_hi if d > 0 else u_lo
@@ -157,9 +172,9 @@ class Trajectory:
 
 
 def build_trajectory(rows: RowLayout, frame: OrchardFrame, terrain: Terrain, trav: TraversalParams, rig: RigParams,
-                     seed: int) -> Trajectory:
-    """Plan the drive and its speed profile; fit the pose splines."""
-    P, L = _path(rows, trav, rig, seed)
+                     seed: int, rec: RecordingParams | None = None) -> Trajectory:
+    """Plan the drive and its speed profile; fit the pose splines (``seed``: the recording seed)."""
+    P, L = _path(rows, trav, rig, rec or RecordingParams(), seed)
     seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     d1 = np.gradient(P, s, axis=0)

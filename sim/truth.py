@@ -56,8 +56,10 @@ class TableStream:
 class BoxStream:
     """Per-frame boxes: every box to ``boxes.parquet``, labelled ones to MOTChallenge ``gt.txt`` too."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, apple_ids: np.ndarray | None = None):
+        """``apple_ids``: truth id of each apple index (None: the index itself)."""
         self.table = TableStream(folder, "boxes")
+        self._ids = apple_ids
         mot = gt.truth_path(folder, "mot_gt")
         mot.parent.mkdir(parents=True, exist_ok=True)
         self._mot = open(mot, "w", newline="\n")
@@ -69,6 +71,8 @@ class BoxStream:
         fid = np.concatenate([np.full(len(b.apple), f, np.int64) for f, b in frames])
         cat = {k: np.concatenate([getattr(b, k) for _, b in frames]) for k in
                ("apple", "vis_box", "full_box", "uv", "depth", "visible_px", "total_px", "visibility", "labelled")}
+        if self._ids is not None:
+            cat["apple"] = self._ids[cat["apple"]]
         vb, fb = cat["vis_box"], cat["full_box"]
         self.table.write({
             "frame_id": fid, "apple_id": cat["apple"],
@@ -106,7 +110,7 @@ def write_static(folder: Path, o: Orchard, n_visible: np.ndarray, n_any: np.ndar
     a, t, rows, b = o.apples, o.trees, o.rows, o.branches
     row_id = rows.row_id
     write_table(folder, "apples", {
-        "apple_id": np.arange(a.n), "row_id": row_id[a.row_index], "tree_id": a.tree, "cluster_id": a.cluster,
+        "apple_id": a.ids, "row_id": row_id[a.row_index], "tree_id": a.tree, "cluster_id": a.cluster,
         "x_m": a.centre[:, 0], "y_m": a.centre[:, 1], "z_m": a.centre[:, 2], "radius_mm": 1000.0 * a.radius,
         "mass_kg": a.mass, "density_kg_m3": a.density, "depth_in_canopy_m": a.depth_m,
         "n_frames_visible": n_visible, "n_frames_any_pixel": n_any, "max_visibility": max_vis,

@@ -24,6 +24,7 @@ class World:
 
     params: SimParams
     seed: int
+    """the orchard seed: trees, wood, leaves, fruit, colours"""
     orchard: Orchard
     traj: Trajectory
     camera: CameraModel
@@ -36,6 +37,8 @@ class World:
     """unit vector towards the sun (ENU)"""
     sun_azimuth_deg: float
     sun_elevation_deg: float
+    recording_seed: int
+    """the drive's and the sensors' seed (``params.recording.seed``, or the orchard seed)"""
 
     def t(self, stamps: np.ndarray) -> np.ndarray:
         """Seconds since the start of the recording."""
@@ -53,12 +56,14 @@ def sample_stamps(start_ns: int, rate_hz: float, duration_s: float) -> np.ndarra
 
 
 def build_world(params: SimParams, seed: int) -> World:
-    """Generate the orchard and the drive for ``seed`` and lay out the sensor stamps."""
+    """Generate the orchard of ``seed`` on the recording's date and its drive, and lay out the sensor stamps."""
     orchard = build_orchard(params, seed)
-    traj = build_trajectory(orchard.rows, orchard.frame, orchard.terrain, params.traversal, params.rig, seed)
-    start = params.site.start_time_ns
+    rec_seed = params.recording_seed(seed)
+    traj = build_trajectory(orchard.rows, orchard.frame, orchard.terrain, params.traversal, params.rig, rec_seed,
+                            params.recording)
+    start = params.site.start_time_ns + params.recording.start_shift_ns
     sun, az, el = sun_direction(start, params.site.latitude_deg, params.site.longitude_deg)
     return World(params=params, seed=seed, orchard=orchard, traj=traj, camera=CameraModel.from_params(params.camera),
                  start_ns=start, frame_stamps=sample_stamps(start, params.camera.fps, traj.duration_s),
                  scan_stamps=sample_stamps(start, params.lidar.rate_hz, traj.duration_s), sun=sun,
-                 sun_azimuth_deg=az, sun_elevation_deg=el)
+                 sun_azimuth_deg=az, sun_elevation_deg=el, recording_seed=rec_seed)

@@ -11,6 +11,8 @@ EPILOG = """examples:
   orchard sim demo --out /tmp/sim-demo --seed 3 --format mcap
   orchard sim demo --out /tmp/sim-hd --width 1280 --height 720 --fps 30 --duration 60
   orchard sim paper --out /data/sim-paper --duration 120      (a partial paper-scale run)
+  orchard sim tiny --out /tmp/sim-later --seed 0 --recording-seed 7 --days-after 21 --far-end --reverse-rows
+                                                              (the same orchard three weeks later, driven backwards)
 """
 
 
@@ -34,17 +36,27 @@ def register(subparsers) -> None:
     p.add_argument("--height", type=int, metavar="PX", help="override the image height")
     p.add_argument("--fps", type=float, help="override the camera frame rate")
     p.add_argument("--duration", type=float, metavar="S", help="stop the recording after S seconds")
+    p.add_argument("--recording-seed", type=int, metavar="N",
+                   help="seed of the drive and the sensor noise (default: --seed, which fixes the orchard)")
+    p.add_argument("--days-after", type=float, metavar="DAYS",
+                   help="the same orchard DAYS later: fruit grown, some dropped, fewer leaves, the sun moved")
+    p.add_argument("--clock-shift", type=float, metavar="H", help="start H hours later in the day")
+    p.add_argument("--far-end", action="store_true", help="drive the corridors in reverse order from the far end")
+    p.add_argument("--reverse-rows", action="store_true", help="drive every corridor the other way")
     p.add_argument("--workers", type=int, default=0, metavar="N",
                    help="rendering processes (default: one per core, at most two)")
     p.set_defaults(func=cmd_sim)
 
 
 def cmd_sim(args) -> int:
-    from sim import generate, preset, with_overrides
+    from sim import generate, preset, with_overrides, with_recording
     from sim.preview import write_preview
 
     params = with_overrides(preset(args.preset), width_px=args.width, height_px=args.height, fps=args.fps,
                             max_duration_s=args.duration)
+    params = with_recording(params, seed=args.recording_seed, days_after=args.days_after,
+                            clock_shift_h=args.clock_shift, start_at_far_end=args.far_end or None,
+                            reverse_rows=args.reverse_rows or None)
     res = generate(params, args.out, seed=args.seed, bag_format=args.fmt, workers=args.workers)
     s = res.summary
     v, r, f = s["visibility"], s["reprojection_true_centres_fused_poses"], s["fused_pose_error"]

@@ -26,5 +26,16 @@ class SimConfig(StageConfig):
     """camera frame rate override [1/s]"""
     max_duration_s: float | None = Field(None, gt=0)
     """stop the recording after this long (a partial traversal) [s]"""
+    recording_seed: int | None = Field(None, ge=0)
+    """seed of the drive and the sensor noise; None: ``seed``, which then fixes the orchard and the recording"""
+    days_after: float = Field(0.0, ge=0)
+    """record the same block (``seed`` fixes trees and fruit) this many days later: fruit grown by
+    sim.params.RecordingParams.growth_mm_per_day, some dropped, leaves lost, the sun moved [days]"""
+    clock_shift_h: float = 0.0
+    """start this much later in the day (moves the sun) [h]"""
+    start_at_far_end: bool = False
+    """drive the corridors in the opposite order, starting at the block's other end"""
+    reverse_rows: bool = False
+    """drive every corridor the other way (the camera then faces the other neighbouring row)"""
     workers: int = Field(0, ge=0)
     """rendering processes; 0: one per CPU core, at most two (the output does not depend on it)"""

@@ -18,10 +18,14 @@ def simulate(*, config: SimConfig, workdir: Path) -> dict:
     the ingest stage reads for a synthetic source. The worker count only changes
     the speed, never the bytes.
     """
-    from sim import generate, preset, with_overrides
+    from sim import generate, preset, with_overrides, with_recording
 
     params = with_overrides(preset(config.preset), width_px=config.width_px, height_px=config.height_px,
                             fps=config.fps, max_duration_s=config.max_duration_s)
+    # defaults (None/0/False) leave the recording the plain seed's, byte for byte
+    params = with_recording(params, seed=config.recording_seed, days_after=config.days_after or None,
+                            clock_shift_h=config.clock_shift_h or None, start_at_far_end=config.start_at_far_end or None,
+                            reverse_rows=config.reverse_rows or None)
     res = generate(params, Path(workdir), seed=config.seed, bag_format=config.bag_format,
                    workers=config.workers or None)
     log.info("simulate: %s preset, seed %d: %d frames, %d apples", config.preset, config.seed,
