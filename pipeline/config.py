@@ -16,6 +16,7 @@ from stages.detect.config import DetectConfig
 from stages.export.config import ExportConfig
 from stages.georef.config import GeorefConfig
 from stages.ingest.config import IngestConfig
+from stages.placerec.config import PlacerecConfig
 from stages.refine.config import RefineConfig
 from stages.report.config import ReportConfig
 from stages.simulate.config import SimConfig
@@ -37,6 +38,8 @@ class RunConfig(BaseModel):
     """ingest: recording -> sensor tables"""
     georef: GeorefConfig = GeorefConfig()
     """georef: GNSS -> ENU, trajectory alignment, ENU priors, CRS"""
+    placerec: PlacerecConfig = PlacerecConfig()
+    """placerec: LiDAR keyframes, place descriptors, FAISS index, cross-run candidates"""
     detect: DetectConfig = DetectConfig()
     """detect: apple boxes per frame"""
     track: TrackConfig = TrackConfig()

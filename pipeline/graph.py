@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from pipeline.config import RunConfig
 from pipeline.dag import Dag, Input, Output, StageSpec
-from pipeline.errors import InputNotFoundError
+from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths
 from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
+from schemas import placerec as prs
 from schemas import sensors as ss
 from schemas import yieldmap as ys
 
@@ -73,6 +75,33 @@ def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
             "harvest": _optional_file(paths, y.harvest.path, "yieldmap.harvest.path")}
 
 
+def placerec_reference(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """The reference run's descriptors table and FAISS index when ``placerec.reference_run`` is set."""
+    ref = cfg.placerec.reference_run
+    if not ref:
+        return {}
+    where = f"placerec.reference_run in {paths.rel(paths.config)}"
+    if ref == paths.run:
+        raise ConfigError(f"run {paths.run!r}: {where} names the run itself; name an earlier run of the block")
+    rp = RunPaths(paths.root, ref)
+    if not rp.config.is_file():
+        raise InputNotFoundError(f"run {paths.run!r}: reference run {ref!r} does not exist (no {paths.rel(rp.config)}; "
+                                 f"{where})")
+    stage = rp.artifacts / "placerec"
+    try:
+        outputs = json.loads((stage / "manifest.json").read_text())["outputs"]
+        files = [stage / outputs["descriptors"]["file"], stage / outputs["index"]["file"]]
+    except (OSError, ValueError, KeyError):
+        raise InputNotFoundError(f"run {paths.run!r}: reference run {ref!r} has no place-recognition index "
+                                 f"({paths.rel(stage)} is missing or incomplete); run `orchard run {ref}` first "
+                                 f"({where})") from None
+    missing = [f for f in files if not f.is_file()]
+    if missing:
+        raise InputNotFoundError(f"run {paths.run!r}: reference run {ref!r} has no place-recognition index "
+                                 f"({paths.rel(missing[0])} not found); run `orchard run {ref}` ({where})")
+    return {"reference": files}
+
+
 STAGES = [
     StageSpec(
         name="simulate", func="stages.simulate:simulate", workdir=True, enabled=_synthetic,
@@ -96,6 +125,13 @@ STAGES = [
                 Input("ingest.frame_index", "frame_index")),
         outputs=(Output("gnss_enu", "table", gs.GNSS_ENU), Output("poses_enu", "table", gs.POSES_ENU),
                  Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json", "schemas.reports.georef:GeorefReport")),
+    ),
+    StageSpec(
+        name="placerec", func="stages.placerec:placerec", workdir=True, external=placerec_reference,
+        inputs=(Input("ingest.lidar", "lidar", lazy=True), Input("georef.poses_enu", "poses_enu")),
+        outputs=(Output("descriptors", "table", prs.DESCRIPTORS), Output("index", "file"),
+                 Output("candidates", "table", prs.CANDIDATES),
+                 Output("placerec_report", "json", "schemas.reports.placerec:PlacerecReport")),
     ),
     StageSpec(
         name="detect", enabled=_has_camera, func="stages.detect:detect", parallel=True, external=detect_model,
