@@ -83,6 +83,11 @@ def placerec_reference(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]
     where = f"placerec.reference_run in {paths.rel(paths.config)}"
     if ref == paths.run:
         raise ConfigError(f"run {paths.run!r}: {where} names the run itself; name an earlier run of the block")
+    return {"reference": placerec_files(paths, ref, where)}
+
+
+def placerec_files(paths: RunPaths, ref: str, where: str) -> list[Path]:
+    """Run ``ref``'s placerec descriptors table and FAISS index (one-line errors when it has none)."""
     rp = RunPaths(paths.root, ref)
     if not rp.config.is_file():
         raise InputNotFoundError(f"run {paths.run!r}: reference run {ref!r} does not exist (no {paths.rel(rp.config)}; "
@@ -99,7 +104,7 @@ def placerec_reference(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]
     if missing:
         raise InputNotFoundError(f"run {paths.run!r}: reference run {ref!r} has no place-recognition index "
                                  f"({paths.rel(missing[0])} not found); run `orchard run {ref}` ({where})")
-    return {"reference": files}
+    return files
 
 
 STAGES = [

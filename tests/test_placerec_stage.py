@@ -14,6 +14,9 @@ from stages.placerec.index import load_index
 from stages.placerec.stage import NO_LIDAR
 from tests.worlds import placerec as world
 
+STEP_M = 0.25
+"""travel between scans of the test drives (half a keyframe spacing) [m]"""
+
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
@@ -21,7 +24,7 @@ def runs(tmp_path_factory):
     pts = world.block(seed=3)
     out = {}
     for name, rev, seed in (("first", False, 1), ("later", True, 2)):
-        d = world.drive(reverse=rev)
+        d = world.drive(reverse=rev, step_m=STEP_M)
         (base / name).mkdir()
         lidar = world.lidar_table(base / name / "lidar.parquet", d, world.scans(pts, d, seed))
         out[name] = (d, lidar, world.poses_table(d), base / name)
@@ -45,7 +48,8 @@ def test_keyframes_segments_and_index(runs):
     travel = np.sum(np.linalg.norm(np.diff(d.xyz[:, :2], axis=0), axis=1))
     assert abs(t.num_rows - (np.floor(travel / 0.5) + 1)) <= 1
     kf_travel = t.column("travel_m").to_numpy()
-    assert np.all(np.diff(kf_travel) >= 0.5 - world.SPEED_M_S / world.RATE_HZ)
+    # consecutive keyframes are a spacing apart, less at most one scan step (the scan that first passes the mark)
+    assert np.all(np.diff(kf_travel) >= 0.5 - STEP_M - 1e-9)
     # two straight corridor passes and a U-turn between them
     seg = t.column("segment_id").to_numpy()
     assert sorted(set(seg.tolist())) == [-1, 0, 1]
@@ -89,3 +93,30 @@ def test_run_without_lidar_gets_an_empty_valid_result(runs, tmp_path, caplog):
     ps.DESCRIPTORS.validate(res["descriptors"])
     assert res["placerec_report"].skipped == NO_LIDAR and "needs LiDAR" in caplog.text
     assert load_index(res["index"]).ntotal == 0
+
+
+def test_cli_query_matches_the_stage_query(runs, project):
+    """`orchard placerec query` reads two runs' stage outputs and gives the pairs the stage's own query gives."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    for name in ("first", "later"):
+        project.write_run(name, "ingest:\n  source:\n    kind: synthetic\n")
+        res = _run(runs, name)
+        d = project.stage_dir(name, "placerec")
+        d.mkdir(parents=True)
+        pq.write_table(res["descriptors"], d / "descriptors.parquet")
+        res["index"].replace(d / "index.faiss")
+        (d / "manifest.json").write_text(json.dumps({"outputs": {"descriptors": {"file": "descriptors.parquet"},
+                                                                 "index": {"file": "index.faiss"}}}))
+    rc, out, err = project.cli("placerec", "query", "later", "--against", "first")
+    assert rc == 0, err
+    got = pq.read_table(project.root / "reports" / "later" / "placerec_candidates_first.parquet")
+    ref = project.stage_dir("first", "placerec")
+    want = _run(runs, "later", reference=[ref / "descriptors.parquet", ref / "index.faiss"])["candidates"]
+    assert got.num_rows == want.num_rows > 0
+    for col in ("query_keyframe_id", "reference_keyframe_id", "rank", "distance"):
+        assert got.column(col).to_pylist() == want.column(col).to_pylist()
+    rc, _, err = project.cli("placerec", "query", "later", "--against", "nosuchrun")
+    assert rc == 1 and "reference run 'nosuchrun' does not exist" in err and len(err.strip().splitlines()) == 1

@@ -123,6 +123,15 @@ def reference_descriptors(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return t.column("stamp_ns").to_numpy(), rows("descriptor"), rows("key")
 
 
+def described_from_table(path: Path, config: PlacerecConfig) -> tuple[Described, np.ndarray]:
+    """A run's descriptors as written by this stage (no recomputation) and their stamps."""
+    stamp, d, keys = reference_descriptors(path)
+    sc = config.descriptor == "scan_context"
+    if sc:
+        d = d.reshape(len(d), config.scan_context.rings, config.scan_context.sectors)
+    return Described(descriptors=d, keys=keys, scan_context=sc), stamp
+
+
 def query_reference(config: PlacerecConfig, desc: Described, ref_table: Path, ref_index: Path) -> tuple:
     """Matches of ``desc`` in the reference run (its descriptors table and index file) and the ms per query."""
     ref_stamp, ref_desc, _ = reference_descriptors(ref_table)
