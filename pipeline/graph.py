@@ -75,15 +75,28 @@ def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
             "harvest": _optional_file(paths, y.harvest.path, "yieldmap.harvest.path")}
 
 
-def placerec_reference(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
-    """The reference run's descriptors table and FAISS index when ``placerec.reference_run`` is set."""
-    ref = cfg.placerec.reference_run
+def placerec_inputs(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """A learned descriptor's weights file, and the reference run's descriptors table and FAISS index when
+    ``placerec.reference_run`` is set (both fingerprinted like raw inputs)."""
+    p = cfg.placerec
+    out: dict[str, list[Path]] = {}
+    if p.descriptor != "scan_context":
+        from stages.placerec.learned import weights_path
+
+        w = weights_path(p)
+        w = w if w.is_absolute() else _resolve(paths, str(w))
+        if not w.is_file():
+            raise InputNotFoundError(f"run {paths.run!r}: placerec.descriptor {p.descriptor!r} needs weights; "
+                                     f"{paths.rel(w)} not found (placerec.weights in {paths.rel(paths.config)}; "
+                                     "`orchard train-placerec` writes them)")
+        out["weights"] = [w]
+    ref = p.reference_run
     if not ref:
-        return {}
+        return out
     where = f"placerec.reference_run in {paths.rel(paths.config)}"
     if ref == paths.run:
         raise ConfigError(f"run {paths.run!r}: {where} names the run itself; name an earlier run of the block")
-    return {"reference": placerec_files(paths, ref, where)}
+    return {**out, "reference": placerec_files(paths, ref, where)}
 
 
 def placerec_files(paths: RunPaths, ref: str, where: str) -> list[Path]:
@@ -132,7 +145,7 @@ STAGES = [
                  Output("frame_poses", "table", gs.FRAME_POSES), Output("georef", "json", "schemas.reports.georef:GeorefReport")),
     ),
     StageSpec(
-        name="placerec", func="stages.placerec:placerec", workdir=True, external=placerec_reference,
+        name="placerec", func="stages.placerec:placerec", workdir=True, external=placerec_inputs,
         inputs=(Input("ingest.lidar", "lidar", lazy=True), Input("georef.poses_enu", "poses_enu")),
         outputs=(Output("descriptors", "table", prs.DESCRIPTORS), Output("index", "file"),
                  Output("candidates", "table", prs.CANDIDATES),

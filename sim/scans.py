@@ -67,3 +67,52 @@ def _corridor(world, t: np.ndarray, v: np.ndarray) -> np.ndarray:
     row = world.traj.scanned_row(t)
     side = (v > world.orchard.rows.v_m[np.maximum(row, 0)]).astype(np.int64)
     return np.where(row >= 0, 2 * row + side, -1)
+
+
+LATER_DATE = {"days_after": 30.0, "start_at_far_end": True, "reverse_rows": True}
+"""the second date of a twin pair: a month later (fruit grown, some dropped, a sparser canopy), driven backwards"""
+RECORDING_SEED_OFFSET = 500_000
+"""the later date's recording seed is the orchard seed plus this (other drive wander, other sensor noise)"""
+
+
+def twin_dates(params: SimParams, seed: int, spacing_m: float = 0.5) -> tuple[KeyframeScans, KeyframeScans]:
+    """Keyframe scans of orchard ``seed`` on its first date and on :data:`LATER_DATE`."""
+    from sim.presets import with_recording
+
+    later = with_recording(params, seed=seed + RECORDING_SEED_OFFSET, **LATER_DATE)
+    return keyframe_scans(params, seed, spacing_m), keyframe_scans(later, seed, spacing_m)
+
+
+def save_scans(k: KeyframeScans, path) -> None:
+    """Write ``k`` as one ``.npz`` (points concatenated with their offsets)."""
+    from pathlib import Path
+
+    sizes = np.array([len(p) for p in k.points], np.int64)
+    tmp = Path(path).with_suffix(".tmp.npz")
+    np.savez(tmp, scan_id=k.scan_id, stamp_ns=k.stamp_ns, T=k.T_world_lidar, corridor=k.corridor, sizes=sizes,
+             xyz=np.concatenate(k.points) if k.points else np.zeros((0, 3), np.float32))
+    tmp.replace(path)
+
+
+def load_scans(path) -> KeyframeScans:
+    z = np.load(path)
+    cuts = np.cumsum(z["sizes"])[:-1]
+    return KeyframeScans(scan_id=z["scan_id"], stamp_ns=z["stamp_ns"], T_world_lidar=z["T"], corridor=z["corridor"],
+                         points=list(np.split(z["xyz"], cuts)) if len(z["sizes"]) else [])
+
+
+def cached_twin_dates(params: SimParams, seed: int, cache_dir, spacing_m: float = 0.5):
+    """:func:`twin_dates`, kept in ``cache_dir`` as ``<preset>_<seed>_{first,later}.npz`` (None: no cache)."""
+    from pathlib import Path
+
+    if cache_dir is None:
+        return twin_dates(params, seed, spacing_m)
+    d = Path(cache_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    files = [d / f"{params.name}_{seed}_{spacing_m:g}m_{w}.npz" for w in ("first", "later")]
+    if all(f.is_file() for f in files):
+        return tuple(load_scans(f) for f in files)
+    pair = twin_dates(params, seed, spacing_m)
+    for k, f in zip(pair, files):
+        save_scans(k, f)
+    return pair

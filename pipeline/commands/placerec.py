@@ -37,7 +37,11 @@ def cmd_query(args) -> int:
     from pipeline.errors import ConfigError
     from pipeline.graph import placerec_files
     from pipeline.runs import RunPaths
-    from stages.placerec.stage import candidate_table, described_from_table, query_reference
+    from stages.placerec.stage import (
+        candidate_table,
+        described_from_table,
+        query_reference,
+    )
 
     paths = RunPaths(args.root, args.run)
     cfg = load_run_config(paths).placerec

@@ -32,7 +32,7 @@ NO_LIDAR = "place recognition needs LiDAR scans: this run has none (ingest.lidar
 
 
 def placerec(lidar: TableRef, poses_enu: pa.Table, *, config: PlacerecConfig, workdir: Path,
-             reference: list[Path] | None = None) -> dict:
+             reference: list[Path] | None = None, weights: list[Path] | None = None) -> dict:
     """Describe the run's keyframes, index them, and query ``reference`` (its descriptors table and index).
 
     Outputs: ``descriptors`` (:data:`schemas.placerec.DESCRIPTORS`), ``index`` (a FAISS file, entry i =
@@ -48,6 +48,8 @@ def placerec(lidar: TableRef, poses_enu: pa.Table, *, config: PlacerecConfig, wo
         log.warning(NO_LIDAR)
     t0 = time.perf_counter()
     points = _read_points(lidar, kf.scan_id)
+    if weights:
+        config = config.model_copy(update={"weights": str(weights[0])})
     desc = describe(points, config)
     ms = 1e3 * (time.perf_counter() - t0) / max(kf.n, 1)
     table = _descriptor_table(kf, desc, points)
