@@ -77,7 +77,7 @@ def _path(rows: RowLayout, trav: TraversalParams, rig: RigParams, rec: Recording
         if k + 1 < len(plan):
             v1 = plan[k + 1][0]
             rho = (v1 - v) / 2
-            n = max(int(np.ceil(np.pi * rho / DS)), 2)
+            n = max(int(np.ceil(np.pi * abs(rho) / DS)), 2)
             al = np.arange(n) / n * np.pi
             # the turn bulges beyond the row end b (rho < 0 when the next corridor lies at a smaller v)
             pts.append(np.stack([b + d * abs(rho) * np.sin(al), (v + v1) / 2 - rho * np.cos(al)], 1))

@@ -92,6 +92,13 @@ def test_reversed_drive_starts_where_the_first_ended():
     assert np.linalg.norm(end_a[:2, 3] - start_b[:2, 3]) < 4 * np.sqrt(2) * wa.params.traversal.lateral_wander_m
     # driving away from where the first drive arrived: opposite headings (forward axes within 15 deg of opposite)
     assert end_a[:3, 0] @ start_b[:3, 0] < -np.cos(np.radians(15))
+    # the same path backwards: as long (the U-turns bulge beyond the row ends whichever way the drive turns);
+    # the wander (5 cm over 10-40 m wavelengths) changes a path's length by far less than 1 %
+    lengths = []
+    for w in (wa, wb):
+        xy = w.traj.vehicle(np.arange(0.0, w.traj.duration_s, 0.1))[:, :2, 3]
+        lengths.append(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    assert abs(lengths[0] - lengths[1]) < 0.01 * lengths[0]
 
 
 def test_same_seeds_same_bytes(dates):
