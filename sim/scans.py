@@ -102,17 +102,21 @@ def load_scans(path) -> KeyframeScans:
 
 
 def cached_twin_dates(params: SimParams, seed: int, cache_dir, spacing_m: float = 0.5):
-    """:func:`twin_dates`, kept in ``cache_dir`` as ``<preset>_<seed>_{first,later}.npz`` (None: no cache)."""
+    """:func:`twin_dates`, kept in ``cache_dir`` as ``<preset>_<seed>_<spacing>m_{first,later}.npz`` (None: no
+    cache); a file missing is made, a file present is read."""
     from pathlib import Path
+
+    from sim.presets import with_recording
 
     if cache_dir is None:
         return twin_dates(params, seed, spacing_m)
     d = Path(cache_dir)
     d.mkdir(parents=True, exist_ok=True)
     files = [d / f"{params.name}_{seed}_{spacing_m:g}m_{w}.npz" for w in ("first", "later")]
-    if all(f.is_file() for f in files):
-        return tuple(load_scans(f) for f in files)
-    pair = twin_dates(params, seed, spacing_m)
-    for k, f in zip(pair, files):
-        save_scans(k, f)
-    return pair
+    later = with_recording(params, seed=seed + RECORDING_SEED_OFFSET, **LATER_DATE)
+    out = []
+    for f, p in zip(files, (params, later)):
+        if not f.is_file():
+            save_scans(keyframe_scans(p, seed, spacing_m), f)
+        out.append(load_scans(f))
+    return tuple(out)

@@ -9,7 +9,8 @@ import pytest
 
 from tests.conftest import ROOT, Project
 
-STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "refine", "yieldmap", "export", "report"]
+STAGES = ["simulate", "ingest", "georef", "placerec", "detect", "track", "triangulate", "refine", "yieldmap", "export",
+          "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "mass.tif", "landmarks.ply", "summary.csv", "trees.csv",
                 "tracks_mot.txt", "report.html"]
 
@@ -41,7 +42,7 @@ def test_second_run_does_no_work(tiny, capsys):
 
     assert main(["run", "tiny", "--root", str(tiny)]) == 0
     out = capsys.readouterr().out
-    assert "0 stage(s) ran, 10 up to date" in out
+    assert f"0 stage(s) ran, {len(STAGES)} up to date" in out
 
 
 def test_deleted_deliverable_is_republished_without_recomputing(tiny, capsys):
