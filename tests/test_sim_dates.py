@@ -113,3 +113,20 @@ def test_default_recording_is_the_plain_seed():
     wa, wb = build_world(SHORT, 3), build_world(with_recording(SHORT, seed=3), 3)
     assert wa.recording_seed == wb.recording_seed == 3
     assert np.array_equal(wa.traj.vehicle([1.0]), wb.traj.vehicle([1.0]))
+
+
+def test_lidar_only_keyframes_are_the_bags_scans(dates, tmp_path):
+    """sim.scans casts the same scans as the bag (same seeds, same scan index), only fewer of them."""
+    from sim.scans import keyframe_scans, load_scans, save_scans
+
+    first, later, _ = dates
+    for res, params in ((first, SHORT), (later, with_recording(SHORT, **LATER))):
+        k = keyframe_scans(params, 0, spacing_m=0.5)
+        n = dict(zip(*read_truth(res.truth, "lidar_scans").select(["scan_id", "n_points"]).to_pydict().values()))
+        assert [len(p) for p in k.points] == [n[i] for i in k.scan_id.tolist()]
+        step = np.linalg.norm(np.diff(k.T_world_lidar[:, :2, 3], axis=0), axis=1)
+        # keyframes 0.5 m of travel apart, give or take one scan's travel (1.4 m/s / 10 Hz at most)
+        assert np.all(np.abs(step - 0.5) <= params.traversal.speed_m_s / params.lidar.rate_hz + 1e-6)
+    save_scans(k, tmp_path / "k.npz")
+    back = load_scans(tmp_path / "k.npz")
+    assert all(np.array_equal(a, b) for a, b in zip(k.points, back.points)) and np.array_equal(k.corridor, back.corridor)
