@@ -37,6 +37,6 @@ class PlacerecReport(Report):
     keyframes: int = Field(ge=0, description="scans kept as keyframes")
     keyframe_spacing_m: float = Field(gt=0, description="travel between keyframes [m]")
     segments: int = Field(ge=0, description="straight row passes found in the trajectory")
-    ms_per_scan: float = Field(ge=0, description="descriptor wall time per keyframe scan [ms]")
+    ms_per_scan: float = Field(ge=0, description="descriptor wall time per keyframe scan, reading the scan excluded [ms]")
     index: IndexInfo
     query: QueryInfo | None = Field(None, description="the cross-run query (null without reference_run)")

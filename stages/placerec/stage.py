@@ -46,10 +46,10 @@ def placerec(lidar: TableRef, poses_enu: pa.Table, *, config: PlacerecConfig, wo
     if not len(scans[0]):
         skipped = NO_LIDAR
         log.warning(NO_LIDAR)
-    t0 = time.perf_counter()
     points = _read_points(lidar, kf.scan_id)
     if weights:
         config = config.model_copy(update={"weights": str(weights[0])})
+    t0 = time.perf_counter()
     desc = describe(points, config)
     ms = 1e3 * (time.perf_counter() - t0) / max(kf.n, 1)
     table = _descriptor_table(kf, desc, points)
