@@ -110,7 +110,7 @@ def test_cli_query_matches_the_stage_query(runs, project):
         res["index"].replace(d / "index.faiss")
         (d / "manifest.json").write_text(json.dumps({"outputs": {"descriptors": {"file": "descriptors.parquet"},
                                                                  "index": {"file": "index.faiss"}}}))
-    rc, out, err = project.cli("placerec", "query", "later", "--against", "first")
+    rc, _, err = project.cli("placerec", "query", "later", "--against", "first")
     assert rc == 0, err
     got = pq.read_table(project.root / "reports" / "later" / "placerec_candidates_first.parquet")
     ref = project.stage_dir("first", "placerec")
@@ -120,3 +120,20 @@ def test_cli_query_matches_the_stage_query(runs, project):
         assert got.column(col).to_pylist() == want.column(col).to_pylist()
     rc, _, err = project.cli("placerec", "query", "later", "--against", "nosuchrun")
     assert rc == 1 and "reference run 'nosuchrun' does not exist" in err and len(err.strip().splitlines()) == 1
+
+
+def test_learned_descriptor_from_a_weights_file(runs, tmp_path):
+    """descriptor: scdce3d reads the weights it is given; its descriptor is the index key (L2-normalised)."""
+    pytest.importorskip("torch")
+    from stages.placerec.learned import build_model, save_weights
+
+    arch = {"channels": 8, "dim": 16, "hidden": 4}
+    w = save_weights(build_model("scdce3d", **arch).eval(), "scdce3d", arch, tmp_path / "w.pt")
+    _, lidar, poses, _ = runs["first"]
+    res = placerec(lidar, poses, config=PlacerecConfig(descriptor="scdce3d", points_per_scan=256), workdir=tmp_path,
+                   weights=[w])
+    t = res["descriptors"]
+    key = np.array(t.column("key").to_pylist(), np.float32)
+    assert key.shape == (t.num_rows, 16) and np.allclose(np.linalg.norm(key, axis=1), 1, atol=1e-5)
+    assert np.array_equal(key, np.array(t.column("descriptor").to_pylist(), np.float32))
+    assert load_index(res["index"]).d == 16
