@@ -36,8 +36,8 @@ METHODS = ("scan_context", "scdce3d", "mean_pool")
 NAMES = {"scan_context": "Scan Context", "scdce3d": "SCDCE-3D", "mean_pool": "mean-pool"}
 
 
-def _describe(method: str, points: list[np.ndarray], models: dict) -> tuple[object, float]:
-    cfg = PlacerecConfig(descriptor=method)
+def _describe(method: str, points: list[np.ndarray], models: dict, sc_range_m: float) -> tuple[object, float]:
+    cfg = PlacerecConfig(descriptor=method, scan_context={"max_range_m": sc_range_m})
     t0 = time.process_time()
     if method == "scan_context":
         d = describe(points, cfg)
@@ -53,26 +53,28 @@ def _matches(method: str, q, db, top_k: int = 5) -> np.ndarray:
     return retrieve(index, q, top_k).ids
 
 
-def evaluate(seeds: list[int], weights: Path, cache: Path | None, radius_m: float = 10.0) -> dict:
-    models = {m: load_model(m, weights / f"{m}.pt") for m in METHODS if m != "scan_context"}
-    res: dict = {"seeds": seeds, "radius_m": radius_m, "pairs": {}, "ms_per_scan": {m: [] for m in METHODS},
-                 "per_segment": {m: {} for m in METHODS}, "heat": {m: {} for m in METHODS}}
-    hits = {m: {"r1": [], "r5": []} for m in METHODS}
+def evaluate(seeds: list[int], weights: Path, cache: Path | None, radius_m: float = 10.0,
+             methods: tuple[str, ...] = METHODS, sc_range_m: float = 20.0) -> dict:
+    models = {m: load_model(m, weights / f"{m}.pt") for m in methods if m != "scan_context"}
+    res: dict = {"seeds": seeds, "radius_m": radius_m, "methods": list(methods), "pairs": {},
+                 "ms_per_scan": {m: [] for m in methods}, "per_segment": {m: {} for m in methods},
+                 "heat": {m: {} for m in methods}}
+    hits = {m: {"r1": [], "r5": []} for m in methods}
     for seed in seeds:
         dates = cached_twin_dates(preset("demo"), seed, cache)
         xy = [k.T_world_lidar[:, :2, 3] for k in dates]
         corr = [k.corridor for k in dates]
         desc = {}
-        for m in METHODS:
+        for m in methods:
             desc[m] = []
             for k in dates:
-                d, ms = _describe(m, k.points, models)
+                d, ms = _describe(m, k.points, models, sc_range_m)
                 desc[m].append(d)
                 res["ms_per_scan"][m].append(ms)
         for qi, di in ((1, 0), (0, 1)):
             pair = f"{seed}: {'later' if qi else 'first'} vs {'first' if qi else 'later'}"
             q_ok = corr[qi] >= 0
-            for m in METHODS:
+            for m in methods:
                 qd = desc[m][qi]
                 ids = _matches(m, qd, desc[m][di])[q_ok]
                 dist = np.linalg.norm(xy[qi][q_ok][:, None] - xy[di][np.maximum(ids, 0)], axis=-1)
@@ -91,31 +93,32 @@ def evaluate(seeds: list[int], weights: Path, cache: Path | None, radius_m: floa
     res["summary"] = {m: {"R@1": float(np.concatenate(hits[m]["r1"]).mean()),
                           "R@5": float(np.concatenate(hits[m]["r5"]).mean()),
                           "ms_per_scan": float(np.mean(res["ms_per_scan"][m])),
-                          "queries": len(np.concatenate(hits[m]["r1"]))} for m in METHODS}
+                          "queries": len(np.concatenate(hits[m]["r1"]))} for m in methods}
     res["per_segment"] = {m: {c: float(np.concatenate(v).mean()) for c, v in sorted(seg.items())}
                           for m, seg in res["per_segment"].items()}
     return res
 
 
 def markdown(res: dict) -> str:
+    methods = res["methods"]
     lines = [(f"orchard seeds {res['seeds']}, two dates each, both directions; correct = within "
               f"{res['radius_m']:g} m and same corridor"), "", "| method | R@1 | R@5 | ms per scan (CPU) |",
              "| --- | --- | --- | --- |"]
-    for m in METHODS:
+    for m in methods:
         s = res["summary"][m]
         lines.append(f"| {NAMES[m]} | {s['R@1']:.3f} | {s['R@5']:.3f} | {s['ms_per_scan']:.1f} |")
     lines += ["", "R@1 / R@5 per query-vs-database date pair:", "",
-              "| pair | queries | " + " | ".join(NAMES[m] for m in METHODS) + " |", "| --- " * (len(METHODS) + 2) + "|"]
+              "| pair | queries | " + " | ".join(NAMES[m] for m in methods) + " |", "| --- " * (len(methods) + 2) + "|"]
     for pair, r in res["pairs"].items():
         lines.append(f"| {pair} | {r['scan_context']['queries']} | "
-                     + " | ".join(f"{r[m]['R@1']:.3f} / {r[m]['R@5']:.3f}" for m in METHODS) + " |")
-    segs = sorted({c for m in METHODS for c in res["per_segment"][m]})
+                     + " | ".join(f"{r[m]['R@1']:.3f} / {r[m]['R@5']:.3f}" for m in methods) + " |")
+    segs = sorted({c for m in methods for c in res["per_segment"][m]})
     lines += ["", "R@1 per segment (corridor = 2 x fruit row + side):", "",
-              "| corridor | " + " | ".join(NAMES[m] for m in METHODS) + " |", "| --- " * (len(METHODS) + 1) + "|"]
+              "| corridor | " + " | ".join(NAMES[m] for m in methods) + " |", "| --- " * (len(methods) + 1) + "|"]
     for c in segs:
-        lines.append(f"| {c} | " + " | ".join(f"{res['per_segment'][m].get(c, float('nan')):.3f}" for m in METHODS)
+        lines.append(f"| {c} | " + " | ".join(f"{res['per_segment'][m].get(c, float('nan')):.3f}" for m in methods)
                      + " |")
-    for m in METHODS:
+    for m in methods:
         heat = res["heat"][m]
         cols = sorted({t for row in heat.values() for t in row})
         lines += ["", (f"{NAMES[m]}: top-1 heat table, query corridor (rows) vs retrieved corridor (columns), "
@@ -131,13 +134,15 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[2000, 2001])
     ap.add_argument("--weights", type=Path, default=WEIGHTS_DIR)
     ap.add_argument("--cache", type=Path, default=None, help="keep the twins' scans here (sim.scans cache)")
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--sc-range", type=float, default=20.0, help="Scan Context max_range_m [m]")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname).1s %(name)s: %(message)s")
     import torch
 
     torch.set_num_threads(1)
-    res = evaluate(a.seeds, a.weights, a.cache)
+    res = evaluate(a.seeds, a.weights, a.cache, methods=tuple(a.methods), sc_range_m=a.sc_range)
     print(markdown(res))
     if a.json:
         a.json.write_text(json.dumps(res, indent=2, default=str) + "\n")

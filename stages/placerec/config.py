@@ -18,8 +18,10 @@ class ScanContextConfig(StageConfig):
     """azimuthal bins [count] (the paper's 60, 6 deg each)"""
     max_range_m: float = Field(20.0, gt=0)
     """outer radius of the last ring [m]. Scan Context's 80 m is for streets; an orchard block's corridors are
-    3.5 m apart and a 16-beam scan holds little beyond ~20 m, so 80 m would put every row into 1-2 rings
-    (chosen on twin orchards with seeds >= 1000, never the evaluation ones)"""
+    3.5 m apart and a 16-beam scan holds little beyond ~20 m. Chosen on the training twins (orchards 1000 and
+    1001, two dates each, never the evaluation orchards; `python -m bench.placerec_recall --seeds 1000 1001
+    --methods scan_context --sc-range R`): Recall@1 at 10 m / same corridor 0.746 (R = 10 m), 0.807 (15),
+    0.801 (20), 0.734 (40), 0.686 (80)"""
     height_offset_m: float = 2.0
     """added to every point's height so the ground is above zero; empty bins hold 0 (Scan Context's 2 m) [m]"""
     candidates: int = Field(10, ge=1)

@@ -136,7 +136,9 @@ def train(kind: str, data: TrainingSet, s: TrainSettings = TrainSettings()):
         l_t = 0.5 * sum(w * top_k_triplet(D, anchors, positives, neg, s.margin, s.top_k) for w, D in zip(levels, outs))
         if len(outs) == 1:
             l_t = 2 * l_t  # the baseline has the fused descriptor only: L_T = L_tri(D)
-        l_s = torch.nn.functional.nll_loss(torch.log_softmax(head(outs[0]), 1), torch.from_numpy(seg).long())
+        # a positive can lie in a turn (segment -1): no segment label, left out of the NLL
+        l_s = torch.nn.functional.nll_loss(torch.log_softmax(head(outs[0]), 1), torch.from_numpy(seg).long(),
+                                           ignore_index=-1)
         loss = s.alpha * l_t + (1 - s.alpha) * l_s
         opt.zero_grad()
         loss.backward()
