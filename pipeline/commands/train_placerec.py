@@ -28,6 +28,7 @@ def register(subparsers) -> None:
     p.add_argument("--models", nargs="+", default=["scdce3d", "mean_pool"], choices=("scdce3d", "mean_pool"))
     p.add_argument("--steps", type=int, default=200, help="optimiser steps per model")
     p.add_argument("--points", type=int, default=10_000, help="points per scan (the paper's 10k)")
+    p.add_argument("--lr", type=float, default=1e-4, help="AdamW learning rate (the paper's 1e-4)")
     p.add_argument("--seed", type=int, default=0, help="training seed (batches, yaw, sampling, initial weights)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="weights folder (default: stages/placerec/weights, the committed ones)")
@@ -76,7 +77,7 @@ def cmd_train(args) -> int:
     out = args.out or WEIGHTS_DIR
     out.mkdir(parents=True, exist_ok=True)
     data = training_set(args.preset, args.seeds, args.cache)
-    settings = TrainSettings(steps=args.steps, points=args.points, seed=args.seed)
+    settings = TrainSettings(steps=args.steps, points=args.points, seed=args.seed, lr=args.lr)
     card = {"data": {"preset": args.preset, "orchard_seeds": args.seeds, "dates": "first + LATER_DATE (sim.scans)",
                      "scans": len(data.points), "segments": int(data.segment.max()) + 1},
             "settings": {k: v for k, v in settings.__dict__.items()}, "models": {}}
