@@ -24,6 +24,7 @@ EPILOG = """examples:
   orchard status demo                      each stage: up to date / stale (why) / missing
   orchard config demo                      the effective config, defaults filled in
   orchard sim tiny --out /tmp/tiny --preview
+  orchard sim-calib-board /tmp/calib && orchard calibrate-extrinsic /tmp/calib --out extrinsic.yaml
 """
 
 

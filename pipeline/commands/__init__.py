@@ -4,5 +4,5 @@
 importing heavy libraries inside ``func`` so ``orchard --help`` stays fast.
 """
 
-COMMANDS: list[str] = ["docs", "eval_detect", "sim", "sim_layout"]
+COMMANDS: list[str] = ["calibrate", "docs", "eval_detect", "sim", "sim_layout"]
 """module names (in this package) whose sub-commands the CLI adds"""
