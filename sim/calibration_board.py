@@ -71,11 +71,12 @@ class CalibBoardParams(SimModel):
     """radius of the holes [m]"""
     holes_m: tuple[tuple[float, float], ...] = ((-0.22, 0.20), (0.20, 0.18), (0.26, -0.20), (-0.24, -0.16))
     """hole centres in the board frame [m]"""
-    views: int = Field(8, ge=1)
+    views: int = Field(16, ge=1)
     """board poses [count]"""
-    distance_m: tuple[float, float] = (1.4, 2.2)
-    """range of the board's distance in front of the camera [m]"""
-    lateral_m: float = 0.35
+    distance_m: tuple[float, float] = (1.2, 2.0)
+    """range of the board's distance in front of the camera: from ~2.2 m on the demo LiDAR's 3 deg line spacing
+    (11.5 cm there) leaves a 0.24 m wide hole two lines or fewer, often too few edge samples for its circle [m]"""
+    lateral_m: float = 0.7
     """board centres spread this far left and right of the optical axis [m]"""
     height_offset_m: float = 0.12
     """board centres spread this far above and below the camera's height [m]"""

@@ -2,6 +2,12 @@
 
 The paper averages one pose per marker; here one PnP over every detected corner of the board (IPPE for the
 start, Levenberg-Marquardt refinement), which weighs all corners by their pixel error at once.
+
+Corners: ArUco's sub-pixel refinement looks for a saddle point in a small window, and a marker's outer corner
+is an L-shaped corner next to its inner bits; at 20-30 px per marker that pulls every corner inwards (markers
+about 2 % too small on the twin's images, which PnP turns into a depth error of a few mm). Each corner is
+therefore taken again as the intersection of two straight lines fitted to the 50 % crossings of the marker's
+outer edges (black border against the white board), which a blurred or anti-aliased edge leaves in place.
 """
 
 from __future__ import annotations
@@ -57,7 +63,10 @@ def detect_board_pose(image: np.ndarray, board: BoardSpec, intr: Intrinsics, *, 
                                  f"{sorted(known)}, dictionary {board.marker_dictionary}); at least {min_markers} "
                                  f"needed for the camera pose")
     obj = np.concatenate([board.marker_corners(known[i]) for i, _ in used])
-    img = np.concatenate([c.reshape(4, 2) for _, c in used]).astype(np.float64)
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    rectified = not np.any(intr.dist)  # straight edges stay straight only without lens distortion
+    img = np.concatenate([edge_corners(grey, c.reshape(4, 2)) if rectified else c.reshape(4, 2)
+                          for _, c in used]).astype(np.float64)
     ok, rvec, tvec = cv2.solvePnP(obj, img, intr.K, intr.dist, flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         raise BoardNotFoundError(f"{source}: PnP found no board pose from {len(used)} markers")
@@ -69,6 +78,55 @@ def detect_board_pose(image: np.ndarray, board: BoardSpec, intr: Intrinsics, *, 
     T[:3, 3] = tvec.ravel()
     log.debug("%s: markers %s, PnP rms %.3f px", source, [i for i, _ in used], rms)
     return BoardPose(T_camera_board=T, marker_ids=tuple(int(i) for i, _ in used), rms_px=rms)
+
+
+def edge_corners(grey: np.ndarray, quad: np.ndarray, max_shift_px: float = 1.5) -> np.ndarray:
+    """The four corners ``(4, 2)`` of a marker as intersections of lines fitted to its outer edges.
+
+    ``quad`` is the detector's estimate in ArUco order. Along the middle 60 % of each side, intensity profiles
+    across the edge (from half a border cell inside to 2.5 px outside) give the 50 % crossing between the black
+    border and the white surround; a total-least-squares line goes through them. A corner that would move more
+    than ``max_shift_px`` (a side too short or too blurred) keeps the detector's estimate [px].
+    """
+    import cv2
+
+    quad = np.asarray(quad, float)
+    centre = quad.mean(axis=0)
+    side_px = float(np.mean(np.linalg.norm(np.roll(quad, -1, axis=0) - quad, axis=1)))
+    inner = min(2.0, 0.4 * side_px / 6)  # stay inside the black border cell (a 4x4 marker is 6 cells wide)
+    offs = np.arange(-inner, 2.5 + 1e-9, 0.25)
+    g = grey.astype(np.float32)
+    lines = []
+    for i in range(4):
+        a, b = quad[i], quad[(i + 1) % 4]
+        d = (b - a) / np.linalg.norm(b - a)
+        n = np.array([-d[1], d[0]])
+        n = n if n @ (a - centre) > 0 else -n  # outwards
+        pts = a + np.linspace(0.2, 0.8, max(int(np.linalg.norm(b - a)), 5))[:, None] * (b - a)
+        xy = (pts[:, None, :] + offs[None, :, None] * n).astype(np.float32)
+        prof = cv2.remap(g, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        lo, hi = prof.min(axis=1), prof.max(axis=1)
+        mid = (lo + hi) / 2
+        k = np.argmax(prof >= mid[:, None], axis=1)
+        ok = (k > 0) & (hi - lo > 30)
+        if ok.sum() < 3:
+            return quad
+        p0, p1 = prof[ok, k[ok] - 1], prof[ok, k[ok]]
+        s = offs[k[ok] - 1] + (mid[ok] - p0) / np.maximum(p1 - p0, 1e-6) * (offs[1] - offs[0])
+        e = pts[ok] + s[:, None] * n
+        c = e.mean(axis=0)
+        lines.append((c, np.linalg.svd(e - c, full_matrices=False)[2][0]))
+    out = quad.copy()
+    for i in range(4):
+        (c1, d1), (c2, d2) = lines[i - 1], lines[i]  # corner i joins side i-1 (into it) and side i (out of it)
+        A = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(A)) < 1e-6:
+            continue
+        s1, _ = np.linalg.solve(A, c2 - c1)
+        p = c1 + s1 * d1
+        if np.linalg.norm(p - quad[i]) <= max_shift_px:
+            out[i] = p
+    return out
 
 
 def _detect(image: np.ndarray, board: BoardSpec) -> tuple[list[np.ndarray], list[int]]:
