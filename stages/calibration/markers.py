@@ -57,7 +57,8 @@ def detect_board_pose(image: np.ndarray, board: BoardSpec, intr: Intrinsics, *, 
 
     corners, ids = _detect(image, board)
     known = {m.id: m for m in board.markers}
-    used = [(i, c) for i, c in zip(ids, corners) if i in known]
+    counts = {i: ids.count(i) for i in ids}
+    used = [(i, c) for i, c in zip(ids, corners) if i in known and counts[i] == 1]  # an id seen twice is unsure
     if len(used) < min_markers:
         raise BoardNotFoundError(f"{source}: {len(used)} of the board's markers found (ids "
                                  f"{sorted(known)}, dictionary {board.marker_dictionary}); at least {min_markers} "
