@@ -18,7 +18,7 @@ MOUNT_RPY_DEG = (1.5, -2.0, 4.0)
 
 @pytest.fixture(scope="module")
 def board_folder(tmp_path_factory):
-    """The demo twin's sensors (512x320 camera, 16 x 512 LiDAR) and a skewed LiDAR mount, 16 board poses."""
+    """The demo twin's sensors (512x320 camera, 16 x 512 LiDAR) and a skewed LiDAR mount, 24 board poses."""
     from sim.calibration_board import write_calibration_folder
 
     params = preset("demo").model_copy(update={"rig": RigParams(lidar_rpy_deg=MOUNT_RPY_DEG)})
@@ -39,18 +39,19 @@ def test_calibrate_extrinsic_recovers_the_twin_extrinsic(board_folder, tmp_path,
     # Expected error from the noise models. LiDAR: 512 firings a turn put a hole's edge between two returns
     # 2 pi d / 512 = 1.5-2.5 cm apart (d = 1.2-2.0 m from the camera); the midpoint errs uniformly over that
     # step, sigma 4-7 mm, and the ~20 edge samples of a view (3 parameters of its in-plane fit) place its holes within
-    # ~2.5 mm, an error the view's holes share. Camera: corners from fitted marker edges, < 0.1 px at 256 px
-    # focal length, < 0.2 mm at the holes: negligible. Rotation: 16 views of ~2.5 mm over board positions
-    # spread ~0.5 m: 2.5 mm / (0.5 m * sqrt(16)) ~ 1.3 mrad ~ 0.07 deg per axis, so 0.2 deg (the acceptance)
-    # is ~2.8 sigma of each axis. Translation: that rotation error times the boards' ~1.8 m distance from the
-    # LiDAR, ~2.3 mm, plus 2.5 mm / sqrt(16): ~2.5 mm; 1 cm (the acceptance) is 4 sigma.
+    # ~2 mm, an error the view's holes share. Camera: corners from fitted marker edges, < 0.1 px at 256 px
+    # focal length, < 0.3 mm at the holes: negligible. Rotation: 24 views of ~2 mm over board positions
+    # spread ~0.5 m: 2 mm / (0.5 m * sqrt(24)) ~ 0.8 mrad ~ 0.05 deg per axis, so 0.2 deg (the acceptance)
+    # is ~4 sigma of each axis (P(|angle| > 0.2 deg) ~ 1e-3 for three such axes). Translation: that rotation
+    # error times the boards' ~1.7 m distance from the LiDAR, ~1.4 mm per axis, plus 2 mm / sqrt(24): ~1.5 mm;
+    # 1 cm (the acceptance) is > 6 sigma.
     dt = np.linalg.norm(t - t_true)
     dR = np.degrees(Rotation.from_matrix(R.T @ R_true).magnitude())
     assert dt < 0.01, f"translation off by {1e3 * dt:.1f} mm"
     assert dR < 0.2, f"rotation off by {dR:.3f} deg"
     # the reported residual is what the noise model says: per hole pair ~2.5 mm per axis, ~4-5 mm in 3D
     assert 0.001 < doc["residual_rms_m"] < 0.01
-    assert {"translation_m", "rotation_quat_xyzw"} <= set(doc) and len(doc["views"]) == 16
+    assert {"translation_m", "rotation_quat_xyzw"} <= set(doc) and len(doc["views"]) == 24
 
 
 def test_the_extrinsic_maps_lidar_points_into_the_camera(board_folder, tmp_path):

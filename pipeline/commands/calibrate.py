@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 EPILOG = """examples:
-  orchard sim-calib-board /tmp/calib --preset demo        (the twin's board, 16 views, true extrinsic in truth/)
+  orchard sim-calib-board /tmp/calib --preset demo        (the twin's board, 24 views, true extrinsic in truth/)
   orchard calibrate-extrinsic /tmp/calib --out extrinsic.yaml
   orchard calibrate-extrinsic FOLDER --out extrinsic.yaml --marker-dict DICT_5X5_100 --hole-radius 0.15
   orchard calibrate-extrinsic FOLDER --out extrinsic.yaml --board my_board.yaml --skip-bad-views
@@ -46,7 +46,7 @@ def register(subparsers) -> None:
     p.add_argument("folder", type=Path, metavar="FOLDER", help="output folder (new or empty)")
     p.add_argument("--preset", default="demo", help="twin preset whose rig and sensors render the board "
                    "(default demo)")
-    p.add_argument("--views", type=_positive, default=16, metavar="N", help="board poses (default 16)")
+    p.add_argument("--views", type=_positive, default=24, metavar="N", help="board poses (default 24)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the poses and the noise (default 0)")
     p.set_defaults(func=cmd_sim_calib_board)
 

@@ -3,8 +3,8 @@
 In the board's plane (coordinates of :class:`BoardPlane`) two kinds of rays are seen: returns from the board
 (material) and returns from behind it whose rays crossed the plane inside the board's outline (they passed
 through a hole). Each edge of a hole lies between a material return and the neighbouring through-ray on the
-same scan line, so the midpoint of every mutually nearest (material, through) pair is an edge sample with a
-symmetric error of at most half a firing step; fitting the edge samples themselves would bias the circles by
+same scan line, so the midpoint of every such (material, through) pair of neighbours is an edge sample with
+a symmetric error of at most half a firing step; fitting the edge samples themselves would bias the circles by
 half a step. Circles of the known radius are then found one after another by RANSAC, and the found centres are
 matched to the board's holes by the assignment whose 2D rigid fit to the layout is best (the default layout
 has no proper in-plane symmetry, so the match is unique).
@@ -55,10 +55,14 @@ def edge_samples(plane: BoardPlane, xyz: np.ndarray, through_margin_m: float) ->
     if len(through) == 0:
         return np.empty((0, 2)), mat
     step = float(np.median(cKDTree(mat).query(mat, k=2)[0][:, 1]))  # firing step along a scan line
+    # both ends of a chord through a hole: each through-ray's nearest board return, and each board return's
+    # nearest through-ray (a short chord near a hole's top has one through-ray for its two edges)
     d_tm, i_tm = cKDTree(mat).query(through, k=1)
-    _, i_mt = cKDTree(through).query(mat, k=1)
-    mutual = (i_mt[i_tm] == np.arange(len(through))) & (d_tm < 2.5 * step)
-    return (through[mutual] + mat[i_tm[mutual]]) / 2, mat
+    d_mt, i_mt = cKDTree(through).query(mat, k=1)
+    pairs = np.concatenate([np.column_stack([np.arange(len(through)), i_tm])[d_tm < 2.5 * step],
+                            np.column_stack([i_mt, np.arange(len(mat))])[d_mt < 2.5 * step]])
+    pairs = np.unique(pairs, axis=0)
+    return (through[pairs[:, 0]] + mat[pairs[:, 1]]) / 2, mat
 
 
 def find_holes(plane: BoardPlane, xyz: np.ndarray, board: BoardSpec, cfg: CalibrationConfig,
