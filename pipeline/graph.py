@@ -87,6 +87,7 @@ STAGES = [
             Output("camera", "table", ss.CAMERA), Output("gnss", "table", ss.GNSS),
             Output("poses_fused", "table", ss.POSES), Output("raw_vio", "table", ss.POSES),
             Output("imu", "table", ss.IMU), Output("lidar", "table", ss.LIDAR),
+            Output("transforms", "table", ss.TRANSFORMS), Output("sensor_frames", "table", ss.SENSOR_FRAMES),
             Output("ingest_report", "json", "schemas.reports.ingest:IngestReport"),
         ),
     ),

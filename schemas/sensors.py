@@ -111,3 +111,27 @@ LIDAR = TableSchema(
         Column("intensity", pa.float32(), "return intensity (NaN when the cloud has no intensity field)"),
     ),
 )
+
+TRANSFORMS = TableSchema(
+    "transforms",
+    "Static transforms of the rig as recorded on /tf_static (tf2_msgs/TFMessage), one row per parent-child pair:"
+    " T_parent_child maps points in the child frame into the parent frame (the last message of a pair wins).",
+    (
+        STAMP,
+        Column("parent_frame", pa.string(), "header.frame_id of the TransformStamped"),
+        Column("child_frame", pa.string(), "child_frame_id of the TransformStamped"),
+        Column("x_m", pa.float64(), "translation x of the child origin in the parent frame", unit="m", frame="parent"),
+        Column("y_m", pa.float64(), "translation y of the child origin in the parent frame", unit="m", frame="parent"),
+        Column("z_m", pa.float64(), "translation z of the child origin in the parent frame", unit="m", frame="parent"),
+        *_QUAT,
+    ),
+)
+
+SENSOR_FRAMES = TableSchema(
+    "sensor_frames",
+    "The TF frame of each sensor role, from the header.frame_id of its first message (camera, lidar).",
+    (
+        Column("role", pa.string(), "ingest role: image, lidar"),
+        Column("frame_id", pa.string(), "header.frame_id of the role's first message"),
+    ),
+)

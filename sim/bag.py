@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.errors import ConfigError
+from schemas.types import matrix_to_quat
 from sim.camera import CameraModel
 from sim.params import BagFormat
 
@@ -24,6 +25,7 @@ MSGTYPES = {
     "raw_vio": "geometry_msgs/msg/PoseStamped",
     "imu": "sensor_msgs/msg/Imu",
     "lidar": "sensor_msgs/msg/PointCloud2",
+    "tf_static": "tf2_msgs/msg/TFMessage",
 }
 """message type of every role"""
 
@@ -35,13 +37,14 @@ TOPICS = {
     "raw_vio": "/vio/camera_pose",
     "imu": "/imu/data",
     "lidar": "/lidar/points",
+    "tf_static": "/tf_static",
 }
 """topic of every role (the ingest stage's synthetic-source defaults)"""
 
 FRAME_IDS = {"camera": "camera_left_optical", "enu": "enu", "odom": "vio_odom", "imu": "imu_link",
-             "lidar": "lidar_link", "gnss": "gnss_antenna"}
+             "lidar": "lidar_link", "gnss": "gnss_antenna", "vehicle": "base_link"}
 
-PRIORITY = {"camera_info": 0, "image": 1, "poses": 2, "raw_vio": 3, "imu": 4, "gnss": 5, "lidar": 6}
+PRIORITY = {"tf_static": -1, "camera_info": 0, "image": 1, "poses": 2, "raw_vio": 3, "imu": 4, "gnss": 5, "lidar": 6}
 """order of messages sharing a stamp (CameraInfo before its image)"""
 
 
@@ -62,6 +65,11 @@ class Messages:
 
         self.ros1 = ros1
         self.ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+        if "tf2_msgs/msg/TFMessage" not in self.ts.types:  # Noetic's store lacks tf2_msgs; its definition is one line
+            from rosbags.typesys import get_types_from_msg
+
+            self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                                "tf2_msgs/msg/TFMessage"))
         T = self.ts.types
         self._Time = T["builtin_interfaces/msg/Time"]
         self._Header = T["std_msgs/msg/Header"]
@@ -122,6 +130,22 @@ class Messages:
             angular_velocity_covariance=(np.eye(3) * w_var).reshape(-1),
             linear_acceleration=V3(x=float(a[0]), y=float(a[1]), z=float(a[2])),
             linear_acceleration_covariance=(np.eye(3) * a_var).reshape(-1))
+
+    def tf_static(self, stamp_ns: int, transforms: dict[str, np.ndarray]):
+        """The rig's static transforms as a robot publishes them on ``/tf_static``: ``transforms`` maps each
+        child frame to ``T_parent_child (4, 4)`` with parent the vehicle frame (``base_link``)."""
+        T = self._types
+        out = []
+        for child, M in transforms.items():
+            q = matrix_to_quat(np.asarray(M, float)[None, :3, :3])[0]
+            p = np.asarray(M, float)[:3, 3]
+            tf = T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                                           w=float(q[3])))
+            out.append(T["geometry_msgs/msg/TransformStamped"](
+                header=self.header(stamp_ns, FRAME_IDS["vehicle"]), child_frame_id=child, transform=tf))
+        return T["tf2_msgs/msg/TFMessage"](transforms=out)
 
     def pointcloud(self, stamp_ns: int, xyz: np.ndarray, intensity: np.ndarray):
         T = self._types

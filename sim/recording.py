@@ -68,6 +68,10 @@ class _SmallStreams:
             data.extend(payload)
 
         fs = world.frame_stamps
+        tr = world.traj
+        # one latched message at the start, as a robot's static_transform_publisher records it
+        add("tf_static", np.array([world.start_ns]), [msgs.serialize(msgs.tf_static(int(world.start_ns), {
+            FRAME_IDS["camera"]: tr.T_vc, FRAME_IDS["lidar"]: tr.T_vl}), "tf_static")])
         every = world.params.camera.info_every
         info_idx = np.arange(0, len(fs), every)
         add("camera_info", fs[info_idx], [msgs.serialize(msgs.camera_info(int(s), cam), "camera_info")

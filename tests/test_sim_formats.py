@@ -29,7 +29,8 @@ def _expected_counts(res) -> dict[str, int]:
             TOPICS["gnss"]: read_truth(res.truth, "gnss").num_rows,
             TOPICS["lidar"]: read_truth(res.truth, "lidar_scans").num_rows,
             TOPICS["imu"]: int(round((scene["end_stamp_ns"] - scene["start_stamp_ns"]) / 1e9
-                                     * SHORT.imu.rate_hz)) + 1}
+                                     * SHORT.imu.rate_hz)) + 1,
+            TOPICS["tf_static"]: 1}
 
 
 def _check_stream(msgs: list, res) -> None:
@@ -41,6 +42,8 @@ def _check_stream(msgs: list, res) -> None:
     by_role = {v: k for k, v in TOPICS.items()}
     for topic, msgtype, t, msg in msgs:
         assert msgtype == MSGTYPES[by_role[topic]]
+        if topic == TOPICS["tf_static"]:
+            continue  # a TFMessage has no header of its own, each of its transforms has one
         assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == t
     fixes = [m[3] for m in msgs if m[0] == TOPICS["gnss"]]
     g = read_truth(res.truth, "gnss")
@@ -54,6 +57,13 @@ def _check_stream(msgs: list, res) -> None:
     q = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w]
                   for p in poses])
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    (tf,) = [m[3] for m in msgs if m[0] == TOPICS["tf_static"]]
+    scene = read_scene(res.truth)
+    by_child = {t.child_frame_id: t for t in tf.transforms}
+    for child, key in (("camera_left_optical", "T_vehicle_camera"), ("lidar_link", "T_vehicle_lidar")):
+        t = by_child[child].transform.translation
+        assert by_child[child].header.frame_id == "base_link"
+        assert np.allclose([t.x, t.y, t.z], np.asarray(scene["extrinsics"][key])[:3, 3], atol=1e-12)
     clouds = [m[3] for m in msgs if m[0] == TOPICS["lidar"]]
     assert [f.name for f in clouds[0].fields] == ["x", "y", "z", "intensity"]
     assert all(f.datatype == 7 for f in clouds[0].fields) and clouds[0].point_step == 16

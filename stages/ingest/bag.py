@@ -25,7 +25,11 @@ ACCEPTED_TYPES = {
                 "nav_msgs/msg/Odometry"},
     "imu": {"sensor_msgs/msg/Imu"},
     "lidar": {"sensor_msgs/msg/PointCloud2"},
+    "tf_static": {"tf2_msgs/msg/TFMessage"},
 }
+
+OPTIONAL_ROLES = {"tf_static"}
+"""roles whose topic may be absent from the bag without an error"""
 
 
 def _reader_errors() -> tuple[type[BaseException], ...]:
@@ -88,6 +92,9 @@ def _read_open(reader, where: str, topics: TopicMap, config: IngestConfig, error
     conn_role: dict[int, str] = {}
     for role, topic in roles.items():
         conns = by_topic.get(topic)
+        if not conns and role in OPTIONAL_ROLES:
+            log.info("ingest: %s has no %s topic %r; continuing without it", where, role, topic)
+            continue
         if not conns:
             listing = ", ".join(f"{t} ({by_topic[t][0].msgtype})" for t in sorted(by_topic))
             raise TopicError(f"{where}: topic {topic!r} (ingest.source.topics.{role}) is not in the bag; "
@@ -122,6 +129,7 @@ def _read_open(reader, where: str, topics: TopicMap, config: IngestConfig, error
 def _dispatch(col: Collector, role: str, topic: str, msgtype: str, msg, bag_t: int, where: str):
     if role == "image":
         stamp = _stamp(msg.header, bag_t)
+        col.sensor_frame("image", msg.header.frame_id)
         data = bytes(np.asarray(msg.data, dtype=np.uint8))
         if msgtype.endswith("CompressedImage"):
             fmt, w, h, problem = encoded_frame(data, msg.format)
@@ -134,7 +142,13 @@ def _dispatch(col: Collector, role: str, topic: str, msgtype: str, msg, bag_t: i
                                      data, problem=raw_frame_problem(msg.encoding))
     elif role == "lidar":
         xyz, inten = decode_xyzi(msg, f"{where} topic {topic}")
+        col.sensor_frame("lidar", msg.header.frame_id)
         yield from col.add_scan(_stamp(msg.header, bag_t), xyz, inten)
+    elif role == "tf_static":
+        for t in msg.transforms:
+            p, q = t.transform.translation, t.transform.rotation
+            col.add_transform(_stamp(t.header, bag_t), t.header.frame_id, t.child_frame_id,
+                              (float(p.x), float(p.y), float(p.z), float(q.x), float(q.y), float(q.z), float(q.w)))
     elif role == "camera_info":
         K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, dtype=np.float64).reshape(-1)
         if K.size != 9 or not np.isfinite(K).all() or K[0] <= 0 or K[4] <= 0:

@@ -93,6 +93,8 @@ class Collector:
         self._last_scan_stamp: int | None = None
         self._rows: dict[str, list[tuple]] = {"gnss": [], "poses_fused": [], "raw_vio": [], "imu": []}
         self.camera: dict | None = None
+        self._transforms: dict[tuple[str, str], tuple] = {}
+        self._sensor_frames: dict[str, str] = {}
 
     def role(self, role: str, topic: str, msgtype: str) -> TopicStats:
         st = self.stats.get(role)
@@ -169,6 +171,16 @@ class Collector:
             st.reordered += 1
         rows.append((stamp_ns, *row))
 
+    def add_transform(self, stamp_ns: int, parent: str, child: str, xyzq: tuple) -> None:
+        """A static transform ``T_parent_child``; a later message for the same pair replaces it."""
+        self.stats["tf_static"].count += 1
+        self.stats["tf_static"].stamps.append(stamp_ns)
+        self._transforms[(parent, child)] = (stamp_ns, parent, child, *xyzq)
+
+    def sensor_frame(self, role: str, frame_id: str) -> None:
+        """The TF frame of a sensor role: its first message's header.frame_id."""
+        self._sensor_frames.setdefault(role, frame_id)
+
     def set_camera(self, info: dict) -> None:
         st = self.stats["camera_info"]
         st.count += 1
@@ -196,6 +208,12 @@ class Collector:
         index, assoc = associate(frame_stamps, pose_stamps, self.config.pose_tolerance_ns)
         usable = self._check_floors(assoc, frame_stamps, pose_stamps)
         yield "frame_index", index
+        rows = sorted(self._transforms.values(), key=lambda r: (r[1], r[2]))
+        yield "transforms", (sensors.TRANSFORMS.table(dict(zip(sensors.TRANSFORMS.names, map(list, zip(*rows)))),
+                                                      where="ingest transforms") if rows else sensors.TRANSFORMS.empty())
+        roles = sorted(self._sensor_frames)
+        yield "sensor_frames", sensors.SENSOR_FRAMES.table(
+            {"role": roles, "frame_id": [self._sensor_frames[r] for r in roles]}, where="ingest sensor_frames")
         yield "ingest_report", {
             "sources": sources,
             "topics": {role: st.summary(self.config.max_gap_report_s) for role, st in sorted(self.stats.items())},

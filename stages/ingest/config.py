@@ -26,6 +26,9 @@ class TopicMap(StageConfig):
     """sensor_msgs/Imu"""
     lidar: str | None = None
     """sensor_msgs/PointCloud2"""
+    tf_static: str | None = "/tf_static"
+    """tf2_msgs/TFMessage with the rig's static transforms (camera-LiDAR extrinsic); read when the bag has the
+    topic, and no error when it has not (many bags do not record it)"""
 
 
 class BagSource(StageConfig):
@@ -95,6 +98,7 @@ class SyntheticSource(StageConfig):
         raw_vio="/vio/camera_pose",
         imu="/imu/data",
         lidar="/lidar/points",
+        tf_static="/tf_static",
     )
 
 
