@@ -18,6 +18,7 @@ from stages.georef.config import GeorefConfig
 from stages.ingest.config import IngestConfig
 from stages.refine.config import RefineConfig
 from stages.report.config import ReportConfig
+from stages.semantic.config import SemanticConfig
 from stages.simulate.config import SimConfig
 from stages.track.config import TrackConfig
 from stages.triangulate.config import TriangulateConfig
@@ -45,6 +46,8 @@ class RunConfig(BaseModel):
     """triangulate: tracks -> initial 3D landmarks (DLT + RANSAC + gates)"""
     refine: RefineConfig = RefineConfig()
     """refine: factor-graph refinement of poses and landmarks (GTSAM)"""
+    semantic: SemanticConfig = SemanticConfig()
+    """semantic: labelled LiDAR map, fruit clusters, canopy metrics, occupancy grid (paper 004)"""
     yieldmap: YieldConfig = Field(YieldConfig(), validation_alias=AliasChoices("yieldmap", "yield"))
     """yieldmap: radius, mass and intervals; grid, row and tree totals; former name ``yield`` accepted"""
     export: ExportConfig = ExportConfig()

@@ -11,6 +11,7 @@ from pipeline.runs import RunPaths
 from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
+from schemas import semantic as sem
 from schemas import sensors as ss
 from schemas import yieldmap as ys
 
@@ -64,6 +65,11 @@ def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
     if not d.onnx.model_path:
         raise InputNotFoundError(f"run {paths.run!r}: detect.backend is 'onnx' but detect.onnx.model_path is unset")
     return {"model": _optional_file(paths, d.onnx.model_path, "detect.onnx.model_path")}
+
+
+def semantic_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """The optional extrinsic file of the semantic stage, fingerprinted like a raw input."""
+    return {"extrinsic_file": _optional_file(paths, cfg.semantic.extrinsic_file, "semantic.extrinsic_file")}
 
 
 def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
@@ -125,6 +131,19 @@ STAGES = [
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
                  Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", "schemas.reports.refine:RefineReport")),
+    ),
+    StageSpec(
+        name="semantic", enabled=_has_camera, func="stages.semantic:semantic", parallel=True, workdir=True,
+        external=semantic_sources,
+        inputs=(Input("ingest.lidar", "lidar", lazy=True), Input("refine.poses_refined", "poses_refined"),
+                Input("detect.detections", "detections"), Input("ingest.frames", "frames", lazy=True),
+                Input("ingest.camera", "camera"), Input("ingest.transforms", "transforms"),
+                Input("ingest.sensor_frames", "sensor_frames")),
+        outputs=(Output("semantic_points", "table", sem.SEMANTIC_POINTS),
+                 Output("fruit_clusters", "table", sem.FRUIT_CLUSTERS), Output("canopy", "table", sem.CANOPY),
+                 Output("occupancy", "table", sem.OCCUPANCY),
+                 Output("semantic_report", "json", "schemas.reports.semantic:SemanticReport"),
+                 Output("semantic_map_ply", "file", publish=True)),
     ),
     StageSpec(
         name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,

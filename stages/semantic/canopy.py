@@ -1,0 +1,123 @@
+"""Trees found in the LiDAR map and their canopy metrics: height, width, length, volume, leaf-point density.
+
+Trunks: the non-ground points in a band under the canopy (``trunk_band_m`` above the local ground) clustered
+in XY; each cluster's mean is a tree. The row direction is the axial mean of the drive's steps (a vehicle
+drives along the rows; turns are short), and trees are grouped into rows where the across-row gap between
+consecutive trunks exceeds ``row_gap_m``. A canopy point belongs to its nearest trunk in XY when within
+``tree_radius_m`` along the row and ``max_half_width_m`` across it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from schemas.semantic import MapClass
+
+TRUNK_BAND_M = (0.1, 0.45)
+"""heights above ground searched for trunks [m]: under the palmette canopy (it starts about 0.5 m up)"""
+TRUNK_EPS_M = 0.15
+"""XY DBSCAN radius of a trunk's points [m] (trunks are under 0.1 m thick, trees about 1 m apart)"""
+TRUNK_MIN_POINTS = 5
+"""least band points of a trunk [-]"""
+ROW_GAP_M = 1.0
+"""an across-row gap wider than this between sorted trunks starts a new row [m] (rows are ~3.5 m apart)"""
+MAX_HALF_WIDTH_M = 1.2
+"""canopy points farther than this across the row from their trunk belong to no tree [m]"""
+
+
+def row_direction(centres: np.ndarray) -> np.ndarray:
+    """Unit XY direction ``(2,)`` of the rows: the length-weighted axial mean of the trajectory's steps."""
+    d = np.diff(np.asarray(centres, np.float64)[:, :2], axis=0)
+    if not len(d):
+        return np.array([0.0, 1.0])
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    w = np.hypot(d[:, 0], d[:, 1])
+    a = 0.5 * np.arctan2((w * np.sin(2 * ang)).sum(), (w * np.cos(2 * ang)).sum())
+    return np.array([np.cos(a), np.sin(a)])
+
+
+@dataclass(frozen=True)
+class Trees:
+    """``base (T, 3)`` [m, ENU] trunk positions at ground level, ``row (T,)`` 0-based rows."""
+
+    base: np.ndarray
+    row: np.ndarray
+
+
+def find_trees(xyz: np.ndarray, height: np.ndarray, along: np.ndarray) -> Trees:
+    """Trunks of non-ground points ``xyz (N, 3)`` with heights above ground ``height (N,)`` [m]; ``along (2,)``
+    the row direction."""
+    import open3d as o3d
+
+    band = (height >= TRUNK_BAND_M[0]) & (height <= TRUNK_BAND_M[1])
+    p = xyz[band]
+    if len(p) < TRUNK_MIN_POINTS:
+        return Trees(np.zeros((0, 3)), np.zeros(0, np.int64))
+    flat = np.c_[p[:, :2], np.zeros(len(p))]
+    lab = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(flat)).cluster_dbscan(
+        eps=TRUNK_EPS_M, min_points=TRUNK_MIN_POINTS))
+    ok = lab >= 0
+    if not ok.any():
+        return Trees(np.zeros((0, 3)), np.zeros(0, np.int64))
+    n = np.bincount(lab[ok])
+    xy = np.stack([np.bincount(lab[ok], p[ok, k]) for k in (0, 1)], 1) / n[:, None]
+    z = np.bincount(lab[ok], p[ok, 2] - height[band][ok]) / n
+    across = xy @ np.array([-along[1], along[0]])
+    order = np.argsort(across)
+    row = np.zeros(len(xy), np.int64)
+    row[order] = np.cumsum(np.r_[0, np.diff(across[order]) > ROW_GAP_M])
+    return Trees(np.c_[xy, z], row)
+
+
+@dataclass(frozen=True)
+class Canopy:
+    """Per tree: ``height, width, length (T,)`` [m], ``volume (T,)`` [m^3], ``leaf_points (T,)``,
+    ``tree_of_point (N,)`` (-1 none)."""
+
+    height: np.ndarray
+    width: np.ndarray
+    length: np.ndarray
+    volume: np.ndarray
+    leaf_points: np.ndarray
+    tree_of_point: np.ndarray
+
+
+def assign(xy: np.ndarray, trees: Trees, along: np.ndarray, tree_radius_m: float) -> np.ndarray:
+    """Nearest tree ``(N,)`` of points ``xy (N, 2)`` within the tree's share of the row; -1 for none."""
+    from scipy.spatial import cKDTree
+
+    if not len(trees.base):
+        return np.full(len(xy), -1, np.int64)
+    _, t = cKDTree(trees.base[:, :2]).query(xy)
+    d = xy - trees.base[t, :2]
+    a = d @ along
+    c = d @ np.array([-along[1], along[0]])
+    return np.where((np.abs(a) <= tree_radius_m) & (np.abs(c) <= MAX_HALF_WIDTH_M), t, -1)
+
+
+def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, trees: Trees, along: np.ndarray,
+                   tree_radius_m: float, voxel_m: float) -> Canopy:
+    """Metrics of the wood, leaf and fruit points ``xyz (N, 3)`` (heights ``(N,)`` [m], ``labels (N,)``)."""
+    T = len(trees.base)
+    canopy = (labels == MapClass.WOOD) | (labels == MapClass.LEAF) | (labels == MapClass.FRUIT)
+    tree = np.where(canopy, assign(xyz[:, :2], trees, along, tree_radius_m), -1)
+    across_dir = np.array([-along[1], along[0]])
+    h, w, ln, vol, leaf = (np.full(T, np.nan) for _ in range(5))
+    has = tree >= 0
+    order = np.argsort(tree[has], kind="stable")
+    tid = tree[has][order]
+    P, H, Lb = xyz[has][order], height[has][order], labels[has][order]
+    bounds = np.searchsorted(tid, np.arange(T + 1))
+    for t in range(T):  # one vectorised block per tree (tens of trees), never per point
+        s = slice(bounds[t], bounds[t + 1])
+        if bounds[t + 1] - bounds[t] < 10:
+            continue
+        d = P[s, :2] - trees.base[t, :2]
+        h[t] = np.percentile(H[s], 99)
+        w[t] = np.subtract(*np.percentile(d @ across_dir, [98, 2]))
+        ln[t] = np.subtract(*np.percentile(d @ along, [98, 2]))
+        vol[t] = len(np.unique(np.floor(P[s] / voxel_m).astype(np.int64), axis=0)) * voxel_m ** 3
+        leaf[t] = int((Lb[s] == MapClass.LEAF).sum())
+    return Canopy(h, w, ln, vol, np.nan_to_num(leaf).astype(np.int64), tree)

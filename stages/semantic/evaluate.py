@@ -1,0 +1,134 @@
+"""Evaluation of the semantic map against the synthetic twin's truth (evaluation code: never called by the stage).
+
+- *labels*: each map point's true class is its representative return's label in ``lidar_labels``
+  (SceneClass ground -> ground, trunk and branch -> wood, leaf -> leaf, fruit -> fruit); per-class IoU
+  ``TP / (TP + FP + FN)`` and their mean (paper Eq. 15) over all map points, an unlabelled point counting as a
+  miss of its true class; the same for every ablation column;
+- *clusters*: fruit clusters against the twin's apples that the LiDAR map holds (at least one fruit return in
+  the map), one-to-one within ``match_radius_m``; count error per row and for the block (paper Eq. 17);
+- *canopy*: each LiDAR tree matched to the nearest true trunk within 0.5 m; height error against the tree's
+  true height, width error against its row's canopy thickness.
+
+Truth positions are ENU at the scene's own origin; they are moved into the run's ENU frame through WGS84.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from schemas.ground_truth import SceneClass, read_scene, read_truth
+from schemas.semantic import ABLATION_STEPS, MapClass
+from stages.common.frames import Origin, parse_origin, reframe
+from stages.common.matching import greedy_match
+
+CLASS_NAMES = ("ground", "wood", "leaf", "fruit")
+SCENE_TO_MAP = np.array([MapClass.GROUND, MapClass.WOOD, MapClass.WOOD, MapClass.LEAF, MapClass.FRUIT], np.int8)
+"""MapClass of each SceneClass (0 ground, 1 trunk, 2 branch, 3 leaf, 4 fruit)"""
+
+
+def point_truth(points: pa.Table, truth: Path) -> tuple[np.ndarray, np.ndarray]:
+    """True MapClass ``(M,)`` and object id ``(M,)`` of every map point, from its representative return."""
+    lab = read_truth(truth, "lidar_labels")
+    sid = lab.column("scan_id").to_numpy()
+    starts = np.searchsorted(sid, np.arange(int(sid.max()) + 2))
+    row = starts[points.column("scan_id").to_numpy()] + points.column("point_index").to_numpy()
+    cls = lab.column("class_id").to_numpy()[row]
+    return SCENE_TO_MAP[cls], lab.column("object_id").to_numpy()[row]
+
+
+def iou(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """Per-class IoU [%] and ``miou`` over the four classes."""
+    out = {}
+    for k, name in enumerate(CLASS_NAMES):
+        tp = int(((pred == k) & (true == k)).sum())
+        union = int(((pred == k) | (true == k)).sum())
+        out[name] = 100.0 * tp / union if union else float("nan")
+    out["miou"] = float(np.nanmean([out[n] for n in CLASS_NAMES]))
+    return out
+
+
+def ablation(points: pa.Table, true: np.ndarray) -> dict[str, dict[str, float]]:
+    """IoU per step of the ablation: ``class_<step>`` columns, and the final ``class_id`` for smoothing."""
+    out = {s: iou(points.column(f"class_{s}").to_numpy(), true) for s in ABLATION_STEPS[:-1]}
+    out[ABLATION_STEPS[-1]] = iou(points.column("class_id").to_numpy(), true)
+    return out
+
+
+def truth_to_run(xyz: np.ndarray, truth: Path, run_origin: Origin) -> np.ndarray:
+    """Truth ENU points ``(N, 3)`` in the run's ENU frame."""
+    return reframe(xyz, parse_origin(read_scene(truth)["origin"], "scene.json"), run_origin)
+
+
+@dataclass(frozen=True)
+class ClusterScore:
+    """Cluster count against the apples the map holds: per row and block, and the one-to-one matching."""
+
+    per_row: dict[int, tuple[int, int]]
+    """true row id -> (clusters, apples in the map)"""
+    block: tuple[int, int]
+    matched: int
+    precision: float
+    recall: float
+
+
+def cluster_score(clusters: pa.Table, points: pa.Table, obj: np.ndarray, true_cls: np.ndarray, truth: Path,
+                  run_origin: Origin, match_radius_m: float = 0.05) -> ClusterScore:
+    """Clusters against the twin's apples that have at least one fruit return among the map's points."""
+    apples = read_truth(truth, "apples")
+    in_map = np.unique(obj[true_cls == MapClass.FRUIT])
+    aid = apples.column("apple_id").to_numpy()
+    keep = np.isin(aid, in_map)
+    axyz = truth_to_run(np.stack([apples.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)[keep], truth,
+                        run_origin)
+    arow = apples.column("row_id").to_numpy()[keep]
+    cxyz = np.stack([clusters.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    # clusters go to the row of their nearest mapped apple, so the table does not depend on LiDAR rows
+    from scipy.spatial import cKDTree
+
+    crow = arow[cKDTree(axyz).query(cxyz)[1]] if len(axyz) and len(cxyz) else np.zeros(len(cxyz), int)
+    per_row = {int(r): (int((crow == r).sum()), int((arow == r).sum())) for r in np.unique(arow)}
+    ia, _ = greedy_match(cxyz, axyz, match_radius_m)
+    return ClusterScore(per_row, (len(cxyz), len(axyz)), len(ia), len(ia) / max(len(cxyz), 1),
+                        len(ia) / max(len(axyz), 1))
+
+
+def count_error_pct(pred: int, true: int) -> float:
+    """Paper Eq. 17: ``|N_p - N_t| / N_t`` [%]."""
+    return 100.0 * abs(pred - true) / true if true else float("nan")
+
+
+def canopy_score(canopy: pa.Table, truth: Path, run_origin: Origin) -> dict[str, float]:
+    """Height and width errors [cm] of the LiDAR trees matched to true trunks within 0.5 m."""
+    trees = read_truth(truth, "trees")
+    rows = read_truth(truth, "rows")
+    txyz = truth_to_run(np.stack([trees.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1), truth, run_origin)
+    cxyz = np.stack([canopy.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    ic, it = greedy_match(cxyz[:, :2], txyz[:, :2], 0.5)
+    thick = dict(zip(rows.column("row_id").to_pylist(), rows.column("thickness_m").to_pylist()))
+    th = np.array([thick[r] for r in trees.column("row_id").to_numpy()[it]])
+    dh = (canopy.column("height_m").to_numpy()[ic] - trees.column("height_m").to_numpy()[it]) * 100
+    dw = (canopy.column("width_m").to_numpy()[ic] - th) * 100
+    ok_h, ok_w = np.isfinite(dh), np.isfinite(dw)
+    return {"trees_found": len(cxyz), "trees_true": len(txyz), "matched": len(ic),
+            "height_mae_cm": float(np.mean(np.abs(dh[ok_h]))) if ok_h.any() else float("nan"),
+            "height_bias_cm": float(np.mean(dh[ok_h])) if ok_h.any() else float("nan"),
+            "width_mae_cm": float(np.mean(np.abs(dw[ok_w]))) if ok_w.any() else float("nan"),
+            "width_bias_cm": float(np.mean(dw[ok_w])) if ok_w.any() else float("nan")}
+
+
+def ground_score(points: pa.Table, true: np.ndarray, is_plane: np.ndarray) -> dict[str, float]:
+    """Ground IoU [%] of CSF (the map's ground labels) and of the plane baseline mask, against the truth."""
+    csf = points.column("class_id").to_numpy() == MapClass.GROUND
+    g = true == MapClass.GROUND
+    f = lambda m: 100.0 * (m & g).sum() / max((m | g).sum(), 1)  # noqa: E731
+    return {"csf_iou": float(f(csf)), "plane_iou": float(f(is_plane)),
+            "csf_precision": float(100.0 * (csf & g).sum() / max(csf.sum(), 1)),
+            "csf_recall": float(100.0 * (csf & g).sum() / max(g.sum(), 1))}
+
+
+__all__ = ["SceneClass", "ablation", "canopy_score", "cluster_score", "count_error_pct", "ground_score", "iou",
+           "point_truth", "truth_to_run"]

@@ -1,0 +1,244 @@
+"""Stage semantic: LiDAR scans + refined poses + 2D evidence -> labelled map, fruit clusters, canopy, occupancy.
+
+Paper 004 §2.2: the map (scans in ENU, voxel grid, outlier removal), ground by CSF, the map projected into every
+frame with the depth check and the 3D box constraint, log-odds fusion (partitioned by frames, summed exactly),
+the argmax, the multi-scale column grid and the KNN smoothing; then DBSCAN fruit clusters, trunks and canopy
+metrics per tree, and the 2D occupancy grid.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import partial
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pyarrow as pa
+
+from schemas import semantic as ss
+from schemas.semantic import ABLATION_STEPS, UNLABELLED, MapClass
+from schemas.table import TableRef
+from schemas.types import Intrinsics
+from stages.common import ground as gr
+from stages.common.images import decode_frame
+from stages.common.lidarmap import LidarMap, build_map, scans_to_enu
+from stages.common.occupancy import GroundHeight, occupancy_grid
+from stages.common.poses import Poses
+from stages.parallel import PartitionMap, chunk_ranges, serial_map
+from stages.semantic import canopy as cn
+from stages.semantic.clusters import fruit_clusters
+from stages.semantic.config import SemanticConfig
+from stages.semantic.consistency import grid_refine, knn_smooth
+from stages.semantic.extrinsic import resolve_extrinsic
+from stages.semantic.fusion import ColumnIndex, Partial, Steps, accumulate, argmax_labels, frame_evidence, reduce, view
+from stages.semantic.masks import make_segmenter
+from stages.semantic.ply import write_ply
+
+log = logging.getLogger(__name__)
+
+COLUMN_CELL_M = 1.0
+"""XY column size of the index a frame reads its nearby map points from [m]"""
+
+
+def variants(config: SemanticConfig) -> dict[str, Steps]:
+    """The fusions to run: the configured one (``final``) and, with ``ablation``, projection only and + depth."""
+    f = config.fusion
+    out = {"final": Steps(f.depth_check, f.box_constraint)}
+    if config.ablation:
+        out.update(projection=Steps(False, False), depth_check=Steps(True, False), box_3d=Steps(True, True))
+    return out
+
+
+def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray]], poses: Poses, K: Intrinsics,
+                   index: ColumnIndex, config: SemanticConfig, groups: tuple[int, int]) -> dict[str, Partial]:
+    """The summed evidence of the frames in row groups ``[start, stop)`` for every fusion variant."""
+    part = frames.read(row_groups=list(range(*groups)))
+    seg = make_segmenter(config.segmenter)
+    steps = variants(config)
+    seen: dict[str, list] = {k: [] for k in steps}
+    hits: dict[str, list] = {k: [] for k in steps}
+    rows, found = poses.rows(part.column("frame_id").to_numpy())
+    cols = [part.column(c).to_pylist() for c in ("encoding", "width_px", "height_px", "image", "path")]
+    n = 0
+    for k, (r, ok) in enumerate(zip(rows, found, strict=True)):
+        if not ok:
+            continue
+        image = decode_frame(*(c[k] for c in cols))
+        if image is None:
+            continue
+        n += 1
+        masks = seg.segment(image)
+        boxes, scores = det.get(int(poses.frame_id[r]), (np.zeros((0, 4)), np.zeros(0)))
+        views = {}
+        for name, st in steps.items():
+            v = views.get(st.depth_check) or view(index, K, poses.R_wc[r], poses.centre[r], config.fusion,
+                                                 st.depth_check)
+            views[st.depth_check] = v
+            i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st)
+            seen[name].append(v.idx)
+            hits[name].append((v.idx[i], c, inc))
+    return {name: accumulate(seen[name], hits[name], n) for name in steps}
+
+
+def _detections_by_frame(detections: pa.Table) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    fid = detections.column("frame_id").to_numpy()
+    boxes = np.stack([detections.column(c).to_numpy() for c in ("x1_px", "y1_px", "x2_px", "y2_px")], 1)
+    score = detections.column("score").to_numpy()
+    order = np.argsort(fid, kind="stable")
+    fid, boxes, score = fid[order], boxes[order], score[order]
+    u, first = np.unique(fid, return_index=True)
+    ends = np.r_[first[1:], len(fid)]
+    return {int(f): (boxes[a:b].astype(np.float64), score[a:b].astype(np.float64)) for f, a, b in zip(u, first, ends)}
+
+
+def _load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig) -> tuple[LidarMap, int, int]:
+    t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])
+    xyz = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    m = config.map
+    cloud = scans_to_enu(t.column("scan_id").to_numpy(), t.column("stamp_ns").to_numpy(), xyz, poses, T_cl,
+                         m.max_pose_gap_ns, m.max_range_m)
+    lm = build_map(cloud, m.voxel_m, m.sor_neighbours, m.sor_std_ratio)
+    return lm, cloud.scans_kept, cloud.scans_dropped
+
+
+def _ground(xyz: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict]:
+    csf = gr.csf_ground(xyz, config.ground)
+    plane, _ = gr.plane_ground(xyz, config.baseline_plane_distance_m)
+    n = max(len(xyz), 1)
+    union = int((csf | plane).sum())
+    return csf, {"csf_ground_points": int(csf.sum()), "csf_share": float(csf.sum() / n),
+                 "plane_ground_points": int(plane.sum()), "plane_share": float(plane.sum() / n),
+                 "agreement_iou": float((csf & plane).sum() / union) if union else 0.0,
+                 "csf_plane_residual_m": _finite(gr.ground_residual_m(xyz, csf))}
+
+
+def _finite(v: float) -> float:
+    return float(v) if np.isfinite(v) else -1.0
+
+
+def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, config: SemanticConfig
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
+    and the ablation's labels by step name."""
+    q = config.fusion.logodds_quantum
+    fused = {}
+    for name in parts[0] if parts else variants(config):
+        L, n_obs = reduce([p[name] for p in parts], len(xyz))
+        fused[name] = (L, n_obs)
+    L, n_obs = fused["final"]
+    labels = argmax_labels(L)
+    ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
+    for s in ("projection", "depth_check", "box_3d"):
+        if s in fused:
+            ablation[s] = argmax_labels(fused[s][0])
+    g = config.grid
+    if g.enabled:
+        labels = grid_refine(xyz, labels, g.resolutions_m, g.gamma, g.relabel == "unlabelled")
+    if config.ablation:
+        ablation["grid"] = labels.copy()
+    if config.smooth.enabled:
+        labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority)
+    return labels, L.astype(np.float64) * q, n_obs, ablation
+
+
+def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, frames: TableRef, camera: pa.Table,
+             transforms: pa.Table | None = None, sensor_frames: pa.Table | None = None,
+             extrinsic_file: Sequence[Path] | None = None, *, config: SemanticConfig, workdir: Path,
+             pmap: PartitionMap = serial_map) -> dict:
+    """Build the semantic LiDAR map.
+
+    Inputs: ``lidar`` (lazy LIDAR), ``poses_refined`` (camera-to-ENU per frame), ``detections``, ``frames``
+    (lazy FRAMES), ``camera`` (CAMERA), ``transforms`` and ``sensor_frames`` (ingest's /tf_static and sensor
+    frame ids), ``extrinsic_file`` (the resolved ``semantic.extrinsic_file``, when set).
+
+    Outputs: ``semantic_points`` (SEMANTIC_POINTS), ``fruit_clusters`` (FRUIT_CLUSTERS), ``canopy`` (CANOPY),
+    ``occupancy`` (OCCUPANCY), ``semantic_report`` and the file ``semantic_map_ply`` (class-coloured PLY).
+    """
+    K = Intrinsics.from_camera_table(camera)
+    cam_frame = camera.column("camera_frame")[0].as_py() if camera.num_rows else ""
+    T_cl, source = resolve_extrinsic(transforms, sensor_frames, cam_frame, config,
+                                     Path(extrinsic_file[0]) if extrinsic_file else None)
+    poses = Poses.from_table(poses_refined)
+    lm, scans, scans_dropped = _load_map(lidar, poses, T_cl, config)
+    is_ground, ground_note = _ground(lm.xyz, config)
+    above = ~is_ground
+    xyz = lm.xyz[above]
+
+    index = ColumnIndex.build(xyz, COLUMN_CELL_M)
+    tasks = chunk_ranges(frames.num_row_groups, config.fusion.row_groups_per_task)
+    fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
+    parts = pmap(fn, tasks) if tasks else []
+    labels, L, n_obs, ablation = label_map(parts, xyz, config)
+
+    cls = np.full(len(lm.xyz), int(MapClass.GROUND), np.int8)
+    cls[above] = labels
+    ground_h = GroundHeight.from_ground(lm.xyz[is_ground], 0.5, xyz[:, :2])
+    height = ground_h.above(xyz)
+    along = cn.row_direction(poses.centre)
+    trees = cn.find_trees(xyz, height, along)
+    canopy = cn.canopy_metrics(xyz, height, labels, trees, along, config.canopy.tree_radius_m, config.canopy.voxel_m)
+    fruit = labels == MapClass.FRUIT
+    cl = fruit_clusters(xyz[fruit], config.clusters)
+    cl_tree = cn.assign(cl.centre[:, :2], trees, along, config.canopy.tree_radius_m) if len(cl.centre) else \
+        np.zeros(0, np.int64)
+    occ = occupancy_grid(xyz, height, config.occupancy.cell_m, config.occupancy.min_height_m,
+                         config.occupancy.max_height_m, config.occupancy.min_points)
+
+    full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)  # noqa: E731 - non-ground values onto the map
+    points = ss.SEMANTIC_POINTS.table({
+        "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
+        "logodds_wood": full(L[:, 0], 0, np.float32), "logodds_leaf": full(L[:, 1], 0, np.float32),
+        "logodds_fruit": full(L[:, 2], 0, np.float32), "n_observations": full(n_obs, 0, np.int32),
+        "n_raw": lm.n_raw.astype(np.int32), "scan_id": lm.scan_id.astype(np.int32),
+        "point_index": lm.point_index.astype(np.int32),
+        **{f"class_{s}": full(ablation[s], int(MapClass.GROUND), np.int8) for s in ABLATION_STEPS[:-1]},
+    }, where="semantic semantic_points")
+    n_cl_tree = np.bincount(cl_tree[cl_tree >= 0], minlength=len(trees.base)) if len(trees.base) else np.zeros(0)
+    clusters = ss.FRUIT_CLUSTERS.table({
+        "cluster_id": np.arange(len(cl.centre), dtype=np.int64), "x_m": cl.centre[:, 0], "y_m": cl.centre[:, 1],
+        "z_m": cl.centre[:, 2], "extent_x_m": cl.extent[:, 0], "extent_y_m": cl.extent[:, 1],
+        "extent_z_m": cl.extent[:, 2], "radius_m": cl.radius, "n_points": cl.n_points.astype(np.int32),
+        "tree_id": cl_tree.astype(np.int64),
+        "row_id": np.where(cl_tree >= 0, trees.row[np.maximum(cl_tree, 0)] if len(trees.row) else -1, -1).astype(np.int32),
+    }, where="semantic fruit_clusters")
+    vol = np.nan_to_num(canopy.volume)
+    canopy_t = ss.CANOPY.table({
+        "tree_id": np.arange(len(trees.base), dtype=np.int64), "row_id": trees.row.astype(np.int32),
+        "x_m": trees.base[:, 0], "y_m": trees.base[:, 1], "z_m": trees.base[:, 2],
+        "height_m": canopy.height, "width_m": canopy.width, "length_m": canopy.length, "volume_m3": canopy.volume,
+        "leaf_points": canopy.leaf_points,
+        "leaf_density_per_m3": np.where(vol > 0, canopy.leaf_points / np.where(vol > 0, vol, 1), np.nan),
+        "fruit_clusters": n_cl_tree.astype(np.int32),
+    }, where="semantic canopy")
+    c = occ.centres()
+    occupancy = ss.OCCUPANCY.table({
+        "ix": occ.ix, "iy": occ.iy, "x_m": c[:, 0], "y_m": c[:, 1], "cell_m": np.full(len(c), occ.cell_m),
+        "n_points": occ.n_points, "max_height_m": occ.max_height_m}, where="semantic occupancy")
+
+    ply = write_ply(Path(workdir) / "semantic_map.ply", lm.xyz, cls)
+    frames_fused = sum(p["final"].frames for p in parts)
+    names = {int(k): k.name.lower() for k in MapClass}
+    counts = {names.get(int(k), "unlabelled"): int((cls == k).sum()) for k in (0, 1, 2, 3, -1)}
+    report = {
+        "map": {"scans": scans, "scans_without_pose": scans_dropped, "raw_points": lm.raw_points,
+                "voxels": len(lm.xyz), "outliers_removed": lm.outliers, "voxel_m": config.map.voxel_m},
+        "ground": ground_note,
+        "fusion": {"extrinsic_source": source, "T_camera_lidar": T_cl.tolist(), "segmenter": config.segmenter.backend,
+                   "frames": frames_fused, "tasks": len(tasks), "points": int(len(xyz)),
+                   "observed_points": int((n_obs > 0).sum()), "labelled_by_camera": int((L != 0).any(1).sum()),
+                   "class_counts": counts},
+        "fruit_clusters": len(cl.centre), "trees": len(trees.base),
+        "rows": int(trees.row.max() + 1) if len(trees.row) else 0,
+        "occupied_cells": len(occ.ix), "occupancy_cell_m": occ.cell_m,
+    }
+    log.info("semantic: %d map points (%d ground), %d frames fused, labels %s, %d fruit clusters, %d trees",
+             len(lm.xyz), int(is_ground.sum()), frames_fused, counts, len(cl.centre), len(trees.base))
+    return {"semantic_points": points, "fruit_clusters": clusters, "canopy": canopy_t, "occupancy": occupancy,
+            "semantic_report": report, "semantic_map_ply": ply}
+
+
+def _scatter(values: np.ndarray, mask: np.ndarray, fill, dtype) -> np.ndarray:
+    out = np.full(len(mask), fill, dtype)
+    out[mask] = values
+    return out
