@@ -8,6 +8,8 @@ ground. It follows rolling terrain, which a single plane cannot. The baseline is
 
 from __future__ import annotations
 
+import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +34,23 @@ class CsfConfig(StageConfig):
     """post-process steep slopes [-]"""
 
 
+@contextmanager
+def _quiet_stdout():
+    """The CSF extension prints its progress to the process's stdout; library code keeps stdout clean."""
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
     """Boolean ground mask ``(N,)`` of ENU points ``xyz (N, 3)`` [m] by the Cloth Simulation Filter."""
     import CSF
@@ -51,7 +70,8 @@ def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
     # the package centres nothing itself: subtracting the mean keeps float32 internals precise
     csf.setPointCloud(xyz - xyz.mean(0))
     ground, off = CSF.VecInt(), CSF.VecInt()
-    csf.do_filtering(ground, off, False)
+    with _quiet_stdout():
+        csf.do_filtering(ground, off, False)
     mask[np.asarray(ground, np.int64)] = True
     return mask
 

@@ -129,3 +129,44 @@ def build_map(cloud: ScanCloud, voxel_m: float, sor_neighbours: int, sor_std_rat
     log.info("lidar map: %d raw points -> %d voxels of %.3f m, %d outliers removed", m.raw_points, len(m.xyz),
              voxel_m, m.outliers)
     return m
+
+
+def thin(m: LidarMap, voxel_m: float) -> LidarMap:
+    """One point per cube of side ``voxel_m`` [m] of map ``m`` (the first point of each, its representative
+    kept; ``n_raw`` summed): coarser ground, whose detail nothing downstream needs."""
+    if not len(m.xyz):
+        return m
+    cell = np.floor((m.xyz - m.xyz.min(0)) / voxel_m).astype(np.int64)
+    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    n = np.bincount(inv, weights=m.n_raw, minlength=len(first)).astype(np.int64)
+    return LidarMap(m.xyz[first], n, m.scan_id[first], m.point_index[first], m.raw_points, m.outliers)
+
+
+def concat(a: LidarMap, b: LidarMap) -> LidarMap:
+    """Two parts of one map as one (raw counts of ``a``; outliers of both)."""
+    return LidarMap(np.vstack([a.xyz, b.xyz]), np.r_[a.n_raw, b.n_raw], np.r_[a.scan_id, b.scan_id],
+                    np.r_[a.point_index, b.point_index], a.raw_points, a.outliers + b.outliers)
+
+
+def load_pcd(path) -> np.ndarray:
+    """Points ``(N, 3)`` [m, sensor frame] of a PCD file (ASCII or binary, as Open3D reads it)."""
+    from pathlib import Path
+
+    import open3d as o3d
+
+    from schemas.errors import InputDataError, InputNotFoundError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputNotFoundError(f"point cloud file {path} not found")
+    xyz = np.asarray(o3d.io.read_point_cloud(str(path)).points, np.float64)
+    if not len(xyz):
+        raise InputDataError(f"{path}: no points could be read (not a PCD/PLY point cloud, or empty)")
+    return xyz[np.isfinite(xyz).all(1)]
+
+
+def single_scan(xyz: np.ndarray) -> ScanCloud:
+    """One scan already in its map frame (no poses): every point its own ``point_index``."""
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    return ScanCloud(xyz, np.zeros(len(xyz), np.int64), np.arange(len(xyz), dtype=np.int64), 1, 0)

@@ -15,9 +15,12 @@ class MapConfig(StageConfig):
 
     voxel_m: float = Field(0.02, gt=0)
     """voxel side of the map [m]: 2 cm keeps a 7-9 cm apple as several points (the paper's clusters need 30)"""
-    max_range_m: float = Field(8.0, gt=0)
+    max_range_m: float = Field(6.0, gt=0)
     """returns farther than this from the LiDAR are left out [m]: the camera labels nothing beyond ~5 m, and far
     ground returns are most of a spinning LiDAR's points"""
+    ground_voxel_m: float = Field(0.05, gt=0)
+    """ground points are kept one per cube of this side [m]: the ground needs no 2 cm detail, and it is most of
+    the returns"""
     max_pose_gap_ns: int = Field(200_000_000, gt=0)
     """a scan needs refined poses at most this far apart around its stamp [ns]"""
     sor_neighbours: int = Field(20, ge=1)
@@ -93,9 +96,9 @@ class FusionConfig(StageConfig):
     """lower clamp of a detection or pixel confidence before its log-odds [-] (paper: 0.55)"""
     max_confidence: float = Field(0.95, gt=0, lt=1)
     """upper clamp [-] (paper: 0.95)"""
-    max_depth_m: float = Field(5.0, gt=0)
+    max_depth_m: float = Field(3.5, gt=0)
     """points deeper than this in a frame get no evidence from it [m] (the paper treats distant objects as
-    background)"""
+    background): the row the camera faces, not the next one seen through its gaps (rows 3.5 m apart)"""
     depth_check: bool = True
     """per-frame z-buffer: a point farther than the nearest point on its z-buffer cell by more than
     depth_tolerance_m is hidden and gets no evidence"""

@@ -42,12 +42,15 @@ class Steps:
 class ColumnIndex:
     """Map points sorted into XY columns of ``cell_m`` so a frame reads only the points near its camera.
 
-    ``xyz (M, 3)`` [m, ENU] in the original order; ``order (M,)`` point indices sorted by cell;
-    ``start (nx * ny + 1,)`` where each cell's points begin in ``order``; ``origin (2,)`` [m].
+    ``xyz (M, 3)`` [m, ENU] in the original order; ``order (M,)`` point indices sorted by cell; ``sorted_xyz
+    (3, M)`` the coordinates in that order, one contiguous array per axis (a frame's candidates are a few
+    contiguous runs of it, read without a random gather); ``start (nx * ny + 1,)`` where each cell's points
+    begin in ``order``; ``origin (2,)`` [m].
     """
 
     xyz: np.ndarray
     order: np.ndarray
+    sorted_xyz: np.ndarray
     start: np.ndarray
     origin: np.ndarray
     cell_m: float
@@ -63,13 +66,13 @@ class ColumnIndex:
         key = ij[:, 0] * ny + ij[:, 1]
         order = np.argsort(key, kind="stable")
         start = np.searchsorted(key[order], np.arange(nx * ny + 1))
-        return cls(xyz, order, start, origin, float(cell_m), nx, ny)
+        return cls(xyz, order, np.ascontiguousarray(xyz[order].T), start, origin, float(cell_m), nx, ny)
 
-    def around(self, centre: np.ndarray, radius_m: float) -> np.ndarray:
-        """Indices of the points in the columns within ``radius_m`` of ``centre`` in XY (a superset of the
-        points within that distance)."""
-        lo = np.floor((np.asarray(centre[:2]) - radius_m - self.origin) / self.cell_m).astype(int)
-        hi = np.floor((np.asarray(centre[:2]) + radius_m - self.origin) / self.cell_m).astype(int)
+    def within(self, lo_xy: np.ndarray, hi_xy: np.ndarray) -> np.ndarray:
+        """Positions in ``order`` of the points in the columns that meet the XY box ``[lo_xy, hi_xy]`` [m] (a
+        superset of the points inside it), increasing."""
+        lo = np.floor((np.asarray(lo_xy) - self.origin) / self.cell_m).astype(int)
+        hi = np.floor((np.asarray(hi_xy) - self.origin) / self.cell_m).astype(int)
         lo = np.maximum(lo, 0)
         hi = np.minimum(hi, [self.nx - 1, self.ny - 1])
         if (hi < lo).any():
@@ -82,7 +85,7 @@ class ColumnIndex:
         if not lengths.sum():
             return np.zeros(0, np.int64)
         offs = np.repeat(a - np.r_[0, np.cumsum(lengths)[:-1]], lengths)
-        return self.order[np.arange(lengths.sum()) + offs]
+        return np.arange(lengths.sum()) + offs
 
 
 @dataclass(frozen=True)
@@ -95,27 +98,43 @@ class FrameView:
     Xc: np.ndarray
 
 
+def candidates(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray,
+               max_depth_m: float) -> np.ndarray:
+    """Map points in the columns under the camera's view frustum cut at ``max_depth_m``: the XY bounding box
+    of the camera centre and the image corners' rays at that depth."""
+    corners = np.array([[0, 0], [K.width, 0], [0, K.height], [K.width, K.height]], np.float64)
+    rays = np.c_[(corners[:, 0] - K.cx) / K.fx, (corners[:, 1] - K.cy) / K.fy, np.ones(4)] * max_depth_m
+    xy = np.vstack([centre[:2], (rays @ R_wc.T)[:, :2] + centre[:2]])
+    return index.within(xy.min(0), xy.max(0))
+
+
 def view(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray, cfg: FusionConfig,
-         depth_check: bool) -> FrameView:
+         depth_check: bool, pos: np.ndarray | None = None) -> FrameView:
     """Project the map into one frame: Z > 0 (and within max_depth_m), inside the image, and (with the depth
-    check) not hidden behind a nearer point of the same z-buffer cell."""
-    idx = index.around(centre, cfg.max_depth_m)
-    Xc = (index.xyz[idx] - centre) @ R_wc
-    z = Xc[:, 2]
-    front = (z > 0) & (z <= cfg.max_depth_m)
-    idx, Xc, z = idx[front], Xc[front], z[front]
-    uv = np.stack([K.fx * Xc[:, 0] / z + K.cx, K.fy * Xc[:, 1] / z + K.cy], 1)
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < K.width) & (uv[:, 1] >= 0) & (uv[:, 1] < K.height)
-    idx, Xc, z, uv = idx[inside], Xc[inside], z[inside], uv[inside]
-    if depth_check and len(idx):
+    check) not hidden behind a nearer point of the same z-buffer cell; ``pos`` the candidates when known."""
+    pos = candidates(index, K, R_wc, centre, cfg.max_depth_m) if pos is None else pos
+    d = [index.sorted_xyz[k, pos] - centre[k] for k in range(3)]
+    # Eq. 5 as three axis sums (an (n, 3) @ (3, 3) product is several times slower in NumPy)
+    z = d[0] * R_wc[0, 2] + d[1] * R_wc[1, 2] + d[2] * R_wc[2, 2]
+    front = np.flatnonzero((z > 0) & (z <= cfg.max_depth_m))
+    d = [a[front] for a in d]
+    z = z[front]
+    x = d[0] * R_wc[0, 0] + d[1] * R_wc[1, 0] + d[2] * R_wc[2, 0]
+    y = d[0] * R_wc[0, 1] + d[1] * R_wc[1, 1] + d[2] * R_wc[2, 1]
+    u = K.fx * x / z + K.cx
+    v = K.fy * y / z + K.cy
+    inside = np.flatnonzero((u >= 0) & (u < K.width) & (v >= 0) & (v < K.height))
+    keep = front[inside]
+    x, y, z, u, v = x[inside], y[inside], z[inside], u[inside], v[inside]
+    if depth_check and len(keep):
         c = cfg.zbuffer_cell_px
         cols = (K.width + c - 1) // c
-        cell = (uv[:, 1] // c).astype(np.int64) * cols + (uv[:, 0] // c).astype(np.int64)
+        cell = (v // c).astype(np.int64) * cols + (u // c).astype(np.int64)
         zmin = np.full(cols * ((K.height + c - 1) // c), np.inf)
         np.minimum.at(zmin, cell, z)
-        vis = z <= zmin[cell] + cfg.depth_tolerance_m
-        idx, Xc, uv = idx[vis], Xc[vis], uv[vis]
-    return FrameView(idx, uv, Xc)
+        vis = np.flatnonzero(z <= zmin[cell] + cfg.depth_tolerance_m)
+        keep, x, y, z, u, v = keep[vis], x[vis], y[vis], z[vis], u[vis], v[vis]
+    return FrameView(index.order[pos[keep]], np.stack([u, v], 1), np.stack([x, y, z], 1))
 
 
 def quantised_logodds(confidence: np.ndarray, cfg: FusionConfig) -> np.ndarray:

@@ -22,7 +22,7 @@ from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common import ground as gr
 from stages.common.images import decode_frame
-from stages.common.lidarmap import LidarMap, build_map, scans_to_enu
+from stages.common.lidarmap import LidarMap, concat, remove_outliers, scans_to_enu, thin, voxel_grid
 from stages.common.occupancy import GroundHeight, occupancy_grid
 from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
@@ -31,13 +31,14 @@ from stages.semantic.clusters import fruit_clusters
 from stages.semantic.config import SemanticConfig
 from stages.semantic.consistency import grid_refine, knn_smooth
 from stages.semantic.extrinsic import resolve_extrinsic
-from stages.semantic.fusion import ColumnIndex, Partial, Steps, accumulate, argmax_labels, frame_evidence, reduce, view
+from stages.semantic.fusion import (ColumnIndex, Partial, Steps, accumulate, argmax_labels, candidates, frame_evidence,
+                                    reduce, view)
 from stages.semantic.masks import make_segmenter
 from stages.semantic.ply import write_ply
 
 log = logging.getLogger(__name__)
 
-COLUMN_CELL_M = 1.0
+COLUMN_CELL_M = 0.5
 """XY column size of the index a frame reads its nearby map points from [m]"""
 
 
@@ -55,9 +56,10 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
     """The summed evidence of the frames in row groups ``[start, stop)`` for every fusion variant."""
     part = frames.read(row_groups=list(range(*groups)))
     seg = make_segmenter(config.segmenter)
-    steps = variants(config)
-    seen: dict[str, list] = {k: [] for k in steps}
-    hits: dict[str, list] = {k: [] for k in steps}
+    named = variants(config)
+    steps = {st: name for name, st in reversed(list(named.items()))}  # one fusion per distinct set of gates
+    seen: dict[Steps, list] = {k: [] for k in steps}
+    hits: dict[Steps, list] = {k: [] for k in steps}
     rows, found = poses.rows(part.column("frame_id").to_numpy())
     cols = [part.column(c).to_pylist() for c in ("encoding", "width_px", "height_px", "image", "path")]
     n = 0
@@ -70,15 +72,16 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
         n += 1
         masks = seg.segment(image)
         boxes, scores = det.get(int(poses.frame_id[r]), (np.zeros((0, 4)), np.zeros(0)))
-        views = {}
-        for name, st in steps.items():
-            v = views.get(st.depth_check) or view(index, K, poses.R_wc[r], poses.centre[r], config.fusion,
-                                                 st.depth_check)
-            views[st.depth_check] = v
+        near = candidates(index, K, poses.R_wc[r], poses.centre[r], config.fusion.max_depth_m)
+        views = {d: view(index, K, poses.R_wc[r], poses.centre[r], config.fusion, d, near)
+                 for d in {st.depth_check for st in steps}}
+        for st in steps:
+            v = views[st.depth_check]
             i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st)
-            seen[name].append(v.idx)
-            hits[name].append((v.idx[i], c, inc))
-    return {name: accumulate(seen[name], hits[name], n) for name in steps}
+            seen[st].append(v.idx)
+            hits[st].append((v.idx[i], c, inc))
+    sums = {st: accumulate(seen[st], hits[st], n) for st in steps}
+    return {name: sums[st] for name, st in named.items()}
 
 
 def _detections_by_frame(detections: pa.Table) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -92,14 +95,25 @@ def _detections_by_frame(detections: pa.Table) -> dict[int, tuple[np.ndarray, np
     return {int(f): (boxes[a:b].astype(np.float64), score[a:b].astype(np.float64)) for f, a, b in zip(u, first, ends)}
 
 
-def _load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig) -> tuple[LidarMap, int, int]:
+def _load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig
+              ) -> tuple[LidarMap, np.ndarray, dict, int, int]:
+    """The map, its ground mask and the ground note: voxel grid, CSF on it, the ground thinned to
+    ``ground_voxel_m``, the statistical outlier filter on the rest (where the fusion needs clean points)."""
     t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])
     xyz = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     m = config.map
     cloud = scans_to_enu(t.column("scan_id").to_numpy(), t.column("stamp_ns").to_numpy(), xyz, poses, T_cl,
                          m.max_pose_gap_ns, m.max_range_m)
-    lm = build_map(cloud, m.voxel_m, m.sor_neighbours, m.sor_std_ratio)
-    return lm, cloud.scans_kept, cloud.scans_dropped
+    del t, xyz
+    grid = voxel_grid(cloud, m.voxel_m)
+    is_ground, note = _ground(grid.xyz, config)
+    ground = thin(grid.take(is_ground), m.ground_voxel_m)
+    rest = remove_outliers(grid.take(~is_ground), m.sor_neighbours, m.sor_std_ratio)
+    lm = concat(ground, rest)
+    log.info("lidar map: %d raw points -> %d voxels of %.3f m (%d ground, thinned to %d), %d outliers removed",
+             grid.raw_points, len(grid.xyz), m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
+    return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, cloud.scans_kept, \
+        cloud.scans_dropped
 
 
 def _ground(xyz: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict]:
@@ -160,8 +174,9 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     T_cl, source = resolve_extrinsic(transforms, sensor_frames, cam_frame, config,
                                      Path(extrinsic_file[0]) if extrinsic_file else None)
     poses = Poses.from_table(poses_refined)
-    lm, scans, scans_dropped = _load_map(lidar, poses, T_cl, config)
-    is_ground, ground_note = _ground(lm.xyz, config)
+    clock = _Clock()
+    lm, is_ground, ground_note, scans, scans_dropped = _load_map(lidar, poses, T_cl, config)
+    clock.lap("map and ground")
     above = ~is_ground
     xyz = lm.xyz[above]
 
@@ -169,7 +184,9 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     tasks = chunk_ranges(frames.num_row_groups, config.fusion.row_groups_per_task)
     fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
     parts = pmap(fn, tasks) if tasks else []
+    clock.lap("fusion")
     labels, L, n_obs, ablation = label_map(parts, xyz, config)
+    clock.lap("refinement")
 
     cls = np.full(len(lm.xyz), int(MapClass.GROUND), np.int8)
     cls[above] = labels
@@ -185,6 +202,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     occ = occupancy_grid(xyz, height, config.occupancy.cell_m, config.occupancy.min_height_m,
                          config.occupancy.max_height_m, config.occupancy.min_points)
 
+    clock.lap("clusters, canopy, occupancy")
     full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)  # noqa: E731 - non-ground values onto the map
     points = ss.SEMANTIC_POINTS.table({
         "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
@@ -236,6 +254,23 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
              len(lm.xyz), int(is_ground.sum()), frames_fused, counts, len(cl.centre), len(trees.base))
     return {"semantic_points": points, "fruit_clusters": clusters, "canopy": canopy_t, "occupancy": occupancy,
             "semantic_report": report, "semantic_map_ply": ply}
+
+
+class _Clock:
+    """Logs the wall time of each step of the stage."""
+
+    def __init__(self):
+        import time
+
+        self._now = time.perf_counter
+        self._t, self._c = self._now(), time.process_time()
+
+    def lap(self, what: str) -> None:
+        import time
+
+        t, c = self._now(), time.process_time()
+        log.info("semantic: %s in %.1f s (%.1f s CPU)", what, t - self._t, c - self._c)
+        self._t, self._c = t, c
 
 
 def _scatter(values: np.ndarray, mask: np.ndarray, fill, dtype) -> np.ndarray:
