@@ -96,10 +96,9 @@ def bench_demo(run: str) -> dict:
 
     from pipeline.config import load_run_config
     from pipeline.runs import RunPaths
-    from schemas import semantic as ss
-    from schemas.reports.georef import GeorefReport
-    from schemas.table import TableRef, read_table
     from schemas import sensors
+    from schemas.reports.georef import GeorefReport
+    from schemas.table import TableRef
     from stages.semantic import evaluate as ev
     from stages.semantic.stage import semantic
 

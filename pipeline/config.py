@@ -7,7 +7,14 @@ mistyped key is an error naming the file and the key, never a silent default.
 from __future__ import annotations
 
 import yaml
-from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from pipeline.dag import STAGE_ALIASES
 from pipeline.errors import ConfigError, InputNotFoundError

@@ -170,7 +170,7 @@ class BagWriter:
         self._conns: dict[str, object] = {}
         self._writer = None
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         if self.fmt == "ros1":
             from rosbags.rosbag1 import Writer
 

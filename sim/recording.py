@@ -29,7 +29,15 @@ from sim.params import BagFormat, SimParams
 from sim.posenoise import fused_poses, vio_poses
 from sim.studio import ChunkRenderer, plan_chunks
 from sim.transforms import invert_T
-from sim.truth import BoxStream, TableStream, pose_columns, write_json, write_seqinfo, write_static, write_table
+from sim.truth import (
+    BoxStream,
+    TableStream,
+    pose_columns,
+    write_json,
+    write_seqinfo,
+    write_static,
+    write_table,
+)
 from sim.world import World, build_world
 
 log = logging.getLogger(__name__)
@@ -157,7 +165,7 @@ def _scene_doc(world: World, bag: Path, fmt: BagFormat, T_enu_odom: np.ndarray, 
         "end_stamp_ns": int(world.start_ns + round(tr.duration_s * 1e9)),
         "camera": {"frame_id": FRAME_IDS["camera"], "width_px": cam.width, "height_px": cam.height,
                    "fx_px": cam.fx, "fy_px": cam.fy, "cx_px": cam.cx, "cy_px": cam.cy, "fps": p.camera.fps,
-                   "exposure_s": p.camera.exposure_s, "frames": int(len(world.frame_stamps))},
+                   "exposure_s": p.camera.exposure_s, "frames": len(world.frame_stamps)},
         "topics": dict(TOPICS),
         "frame_ids": dict(FRAME_IDS),
         "extrinsics": {"T_vehicle_camera": tr.T_vc.tolist(), "T_vehicle_lidar": tr.T_vl.tolist(),
@@ -271,8 +279,8 @@ def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Pa
     fruit_row = o.rows.fruit[o.apples.row_index]
     vio_enu = T_enu_odom[None] @ vio.T
     summary = {
-        "preset": params.name, "seed": seed, "frames": int(len(fs)), "lidar_scans": int(len(world.scan_stamps)),
-        "gnss_fixes": int(len(gnss.stamp_ns)), "imu_samples": int(len(imu.stamp_ns)),
+        "preset": params.name, "seed": seed, "frames": len(fs), "lidar_scans": len(world.scan_stamps),
+        "gnss_fixes": len(gnss.stamp_ns), "imu_samples": len(imu.stamp_ns),
         "duration_s": float(tr.duration_s), "apples": int(o.apples.n),
         "apples_fruit_rows": int(fruit_row.sum()), "labelled_boxes": int(tally.n_visible.sum()),
         "fused_pose_error": stats.pose_error_stats(T_cam, fused.T),

@@ -3,6 +3,8 @@ and partitioning (a Hypothesis property)."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -11,8 +13,16 @@ from schemas.semantic import UNLABELLED, MapClass
 from schemas.types import Intrinsics
 from stages.semantic.config import FusionConfig
 from stages.semantic.consistency import grid_refine, knn_smooth
-from stages.semantic.fusion import (ColumnIndex, Steps, accumulate, argmax_labels, frame_evidence, quantised_logodds,
-                                    reduce, view)
+from stages.semantic.fusion import (
+    ColumnIndex,
+    Steps,
+    accumulate,
+    argmax_labels,
+    frame_evidence,
+    quantised_logodds,
+    reduce,
+    view,
+)
 from stages.semantic.masks import Masks
 
 K = Intrinsics(fx=100.0, fy=100.0, cx=50.0, cy=40.0, width=100, height=80)
@@ -122,7 +132,7 @@ def test_labels_depend_neither_on_frame_order_nor_on_partitioning(seed, order_se
     perm = np.random.default_rng(order_seed).permutation(len(frames))
     bounds = [0, *sorted(set(cuts)), len(frames)]
     parts = [accumulate([frames[k][0] for k in perm[a:b]], [frames[k][1] for k in perm[a:b]], b - a)
-             for a, b in zip(bounds[:-1], bounds[1:])]
+             for a, b in itertools.pairwise(bounds)]
     L1, n1 = reduce(parts[::-1], len(xyz))
     assert (L0 == L1).all() and (n0 == n1).all()
     assert (argmax_labels(L0) == argmax_labels(L1)).all()

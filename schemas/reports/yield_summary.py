@@ -282,6 +282,32 @@ class Evaluation(Section):
                                                "(1.4826 MAD of ln d), beside the map's diameter_robust_cv")
 
 
+class CrossCheckRow(Section):
+    """One row: camera landmarks beside LiDAR fruit clusters."""
+
+    row: str
+    landmarks: int
+    lidar_clusters: int
+
+
+class CrossCheckTree(Section):
+    """One tree: camera landmarks beside LiDAR fruit clusters."""
+
+    tree: str
+    landmarks: int
+    lidar_clusters: int
+
+
+class LidarCrossCheck(Section):
+    """The semantic map's fruit clusters beside the landmark count: a diagnostic, never averaged in."""
+
+    clusters: int = Field(description="LiDAR fruit clusters of the semantic map")
+    landmarks: int = Field(description="camera landmarks placed on a row")
+    clusters_outside_rows: int
+    per_row: list[CrossCheckRow]
+    per_tree: list[CrossCheckTree]
+
+
 class YieldSummary(Report):
     """``yield_summary.json``: every figure of the run's yield."""
 
@@ -312,3 +338,4 @@ class YieldSummary(Report):
     evaluation: Evaluation | None = Field(description="null without the twin's truth")
     origin: GeodeticOrigin
     crs_epsg: int = Field(description="EPSG code of the projected CRS")
+    lidar_crosscheck: LidarCrossCheck | None = Field(None, description="null without the semantic stage's clusters")

@@ -84,7 +84,7 @@ class LidarMap:
     raw_points: int
     outliers: int
 
-    def take(self, mask: np.ndarray) -> "LidarMap":
+    def take(self, mask: np.ndarray) -> LidarMap:
         """The map points where ``mask``; counts of raw points and outliers kept."""
         return LidarMap(self.xyz[mask], self.n_raw[mask], self.scan_id[mask], self.point_index[mask],
                         self.raw_points, self.outliers)

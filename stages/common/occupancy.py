@@ -22,7 +22,7 @@ class GroundHeight:
     z: np.ndarray
 
     @classmethod
-    def from_ground(cls, ground_xyz: np.ndarray, cell_m: float, extent_xy: np.ndarray | None = None) -> "GroundHeight":
+    def from_ground(cls, ground_xyz: np.ndarray, cell_m: float, extent_xy: np.ndarray | None = None) -> GroundHeight:
         """From ground points ``(G, 3)``; the grid covers them and ``extent_xy (N, 2)`` when given."""
         g = np.asarray(ground_xyz, np.float64).reshape(-1, 3)
         pts = g[:, :2] if extent_xy is None else np.vstack([g[:, :2], np.asarray(extent_xy).reshape(-1, 2)])
@@ -45,7 +45,7 @@ class GroundHeight:
 
             filled = np.flatnonzero(~np.isnan(z))
             empty = np.flatnonzero(np.isnan(z))
-            pos = lambda k: np.stack([k // n[1], k % n[1]], 1)  # noqa: E731 - grid coordinates of flat keys
+            pos = lambda k: np.stack([k // n[1], k % n[1]], 1)
             _, nearest = cKDTree(pos(filled)).query(pos(empty))
             z[empty] = z[filled[nearest]]
         return cls(origin, float(cell_m), z.reshape(n[0], n[1]))

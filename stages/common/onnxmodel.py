@@ -41,7 +41,7 @@ class OnnxRunner:
             try:
                 self._session = ort.InferenceSession(str(path), sess_options=opts,
                                                      providers=["CPUExecutionProvider"])
-            except Exception as exc:  # onnxruntime raises its own untyped errors for bad models
+            except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors for bad models
                 raise StageError(f"{path}: onnxruntime cannot load the ONNX model: {exc}") from None
             self._input = self._session.get_inputs()[0].name
 

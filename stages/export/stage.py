@@ -26,8 +26,9 @@ def _centres(poses: pa.Table) -> np.ndarray:
 
 def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, poses_refined: pa.Table,
            frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary,
-           camera: pa.Table | None = None, size_grades: pa.Table | None = None, *, config: ExportConfig,
-           workdir: Path, run_name: str = "") -> dict[str, Path]:
+           camera: pa.Table | None = None, size_grades: pa.Table | None = None,
+           fruit_clusters: pa.Table | None = None, canopy: pa.Table | None = None, occupancy: pa.Table | None = None,
+           *, config: ExportConfig, workdir: Path, run_name: str = "") -> dict[str, Path]:
     """Write every deliverable into ``workdir``.
 
     Inputs: the yield stage's ``apples``, ``grid``, ``rows``, ``trees`` and
@@ -52,6 +53,11 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
                           frame_poses, poses_refined, camera, run_name, size_grades)
     files = {name: exporter.write(bundle, workdir / exporter.filename) for name, exporter in EXPORTERS.items()}
     files.update(render_map(bundle, files["gpkg"], workdir, run_name))
+    if occupancy is not None:  # the semantic map's layers (stages/export/semantic_layers.py)
+        from stages.export.semantic_layers import append_layers, write_occupancy_tif
+
+        append_layers(files["gpkg"], bundle.frames, fruit_clusters, canopy, occupancy, config.gpkg_version)
+        files["occupancy_geotiff"] = write_occupancy_tif(workdir / "occupancy.tif", bundle.frames, occupancy)
     return files
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -102,7 +102,7 @@ class SyntheticSource(StageConfig):
     )
 
 
-Source = Annotated[Union[BagSource, FolderSource, SyntheticSource], Field(discriminator="kind")]
+Source = Annotated[BagSource | FolderSource | SyntheticSource, Field(discriminator="kind")]
 
 
 class IngestConfig(StageConfig):

@@ -9,8 +9,8 @@ from __future__ import annotations
 import csv
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from schemas.errors import InputDataError, InputNotFoundError
 from stages.ingest.collect import Collector

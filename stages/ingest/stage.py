@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Iterator, Sequence
 
 from schemas.errors import ConfigError
-from stages.ingest.config import BagSource, FolderSource, IngestConfig, SyntheticSource, TopicMap
+from stages.ingest.config import (
+    BagSource,
+    FolderSource,
+    IngestConfig,
+    SyntheticSource,
+    TopicMap,
+)
 
 
 def ingest(sources: Path | Sequence[Path], *, config: IngestConfig) -> Iterator[tuple[str, object]]:

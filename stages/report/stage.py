@@ -15,7 +15,7 @@ import pyarrow.compute as pc
 from schemas.reports.refine import RefineReport
 from schemas.reports.yield_summary import YieldSummary
 from schemas.types import Intrinsics
-from stages.report import figures, page
+from stages.report import figures, page, semantic_section
 from stages.report import yield_tables as yt
 from stages.report.config import ReportConfig
 from stages.report.residuals import reprojection
@@ -44,7 +44,8 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
            frame_poses: pa.Table, observations: pa.Table, observations_refined: pa.Table, landmarks_init: pa.Table,
            landmarks_refined: pa.Table,
            camera: pa.Table, refine_report: RefineReport | None = None, trees: pa.Table | None = None,
-           size_grades: pa.Table | None = None, map_png: Path | None = None, *, provenance: dict,
+           size_grades: pa.Table | None = None, map_png: Path | None = None,
+           semantic_points: pa.Table | None = None, truth: Path | None = None, *, provenance: dict,
            config: ReportConfig, workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
 
@@ -84,6 +85,7 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
         "fig_rows": figures.mass_per_row(rows, dpi),
         "fig_radius": figures.radius_histogram(apples.column("radius_mm").to_numpy(), dpi),
         "harvest_caption": " and the harvest (diamonds)" if harvest_given else "",
+        "semantic": semantic_section.section(semantic_points, s, truth, dpi, config.max_points),
         "diagnostics": page.diagnostics_section(s, before.stats(), after.stats(), refine_report),
         "map_section": _map_section(map_png),
         "provenance": page.provenance_section(provenance),

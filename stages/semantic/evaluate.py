@@ -21,41 +21,10 @@ import numpy as np
 import pyarrow as pa
 
 from schemas.ground_truth import SceneClass, read_scene, read_truth
-from schemas.semantic import ABLATION_STEPS, MapClass
+from schemas.semantic import MapClass
 from stages.common.frames import Origin, parse_origin, reframe
+from stages.common.labels_eval import ablation, iou, point_truth
 from stages.common.matching import greedy_match
-
-CLASS_NAMES = ("ground", "wood", "leaf", "fruit")
-SCENE_TO_MAP = np.array([MapClass.GROUND, MapClass.WOOD, MapClass.WOOD, MapClass.LEAF, MapClass.FRUIT], np.int8)
-"""MapClass of each SceneClass (0 ground, 1 trunk, 2 branch, 3 leaf, 4 fruit)"""
-
-
-def point_truth(points: pa.Table, truth: Path) -> tuple[np.ndarray, np.ndarray]:
-    """True MapClass ``(M,)`` and object id ``(M,)`` of every map point, from its representative return."""
-    lab = read_truth(truth, "lidar_labels")
-    sid = lab.column("scan_id").to_numpy()
-    starts = np.searchsorted(sid, np.arange(int(sid.max()) + 2))
-    row = starts[points.column("scan_id").to_numpy()] + points.column("point_index").to_numpy()
-    cls = lab.column("class_id").to_numpy()[row]
-    return SCENE_TO_MAP[cls], lab.column("object_id").to_numpy()[row]
-
-
-def iou(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
-    """Per-class IoU [%] and ``miou`` over the four classes."""
-    out = {}
-    for k, name in enumerate(CLASS_NAMES):
-        tp = int(((pred == k) & (true == k)).sum())
-        union = int(((pred == k) | (true == k)).sum())
-        out[name] = 100.0 * tp / union if union else float("nan")
-    out["miou"] = float(np.nanmean([out[n] for n in CLASS_NAMES]))
-    return out
-
-
-def ablation(points: pa.Table, true: np.ndarray) -> dict[str, dict[str, float]]:
-    """IoU per step of the ablation: ``class_<step>`` columns, and the final ``class_id`` for smoothing."""
-    out = {s: iou(points.column(f"class_{s}").to_numpy(), true) for s in ABLATION_STEPS[:-1]}
-    out[ABLATION_STEPS[-1]] = iou(points.column("class_id").to_numpy(), true)
-    return out
 
 
 def truth_to_run(xyz: np.ndarray, truth: Path, run_origin: Origin) -> np.ndarray:
@@ -124,7 +93,7 @@ def ground_score(points: pa.Table, true: np.ndarray, is_plane: np.ndarray) -> di
     """Ground IoU [%] of CSF (the map's ground labels) and of the plane baseline mask, against the truth."""
     csf = points.column("class_id").to_numpy() == MapClass.GROUND
     g = true == MapClass.GROUND
-    f = lambda m: 100.0 * (m & g).sum() / max((m | g).sum(), 1)  # noqa: E731
+    f = lambda m: 100.0 * (m & g).sum() / max((m | g).sum(), 1)
     return {"csf_iou": float(f(csf)), "plane_iou": float(f(is_plane)),
             "csf_precision": float(100.0 * (csf & g).sum() / max(csf.sum(), 1)),
             "csf_recall": float(100.0 * (csf & g).sum() / max(g.sum(), 1))}

@@ -58,7 +58,7 @@ class ColumnIndex:
     ny: int
 
     @classmethod
-    def build(cls, xyz: np.ndarray, cell_m: float) -> "ColumnIndex":
+    def build(cls, xyz: np.ndarray, cell_m: float) -> ColumnIndex:
         xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
         origin = xyz[:, :2].min(0) if len(xyz) else np.zeros(2)
         ij = np.floor((xyz[:, :2] - origin) / cell_m).astype(np.int64) if len(xyz) else np.zeros((0, 2), np.int64)
@@ -204,7 +204,7 @@ class Partial:
     frames: int
 
     @classmethod
-    def empty(cls) -> "Partial":
+    def empty(cls) -> Partial:
         return cls(np.zeros(0, np.int64), np.zeros((0, N_FUSED), np.int64), np.zeros(0, np.int64), 0)
 
 

@@ -9,9 +9,9 @@ metrics per tree, and the 2D occupancy grid.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -22,7 +22,14 @@ from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common import ground as gr
 from stages.common.images import decode_frame
-from stages.common.lidarmap import LidarMap, concat, remove_outliers, scans_to_enu, thin, voxel_grid
+from stages.common.lidarmap import (
+    LidarMap,
+    concat,
+    remove_outliers,
+    scans_to_enu,
+    thin,
+    voxel_grid,
+)
 from stages.common.occupancy import GroundHeight, occupancy_grid
 from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
@@ -31,8 +38,17 @@ from stages.semantic.clusters import fruit_clusters
 from stages.semantic.config import SemanticConfig
 from stages.semantic.consistency import grid_refine, knn_smooth
 from stages.semantic.extrinsic import resolve_extrinsic
-from stages.semantic.fusion import (ColumnIndex, Partial, Steps, accumulate, argmax_labels, candidates, frame_evidence,
-                                    reduce, view)
+from stages.semantic.fusion import (
+    ColumnIndex,
+    Partial,
+    Steps,
+    accumulate,
+    argmax_labels,
+    candidates,
+    frame_evidence,
+    reduce,
+    view,
+)
 from stages.semantic.masks import make_segmenter
 from stages.semantic.ply import write_ply
 
@@ -203,7 +219,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                          config.occupancy.max_height_m, config.occupancy.min_points)
 
     clock.lap("clusters, canopy, occupancy")
-    full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)  # noqa: E731 - non-ground values onto the map
+    full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)
     points = ss.SEMANTIC_POINTS.table({
         "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
         "logodds_wood": full(L[:, 0], 0, np.float32), "logodds_leaf": full(L[:, 1], 0, np.float32),
@@ -243,7 +259,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                 "voxels": len(lm.xyz), "outliers_removed": lm.outliers, "voxel_m": config.map.voxel_m},
         "ground": ground_note,
         "fusion": {"extrinsic_source": source, "T_camera_lidar": T_cl.tolist(), "segmenter": config.segmenter.backend,
-                   "frames": frames_fused, "tasks": len(tasks), "points": int(len(xyz)),
+                   "frames": frames_fused, "tasks": len(tasks), "points": len(xyz),
                    "observed_points": int((n_obs > 0).sum()), "labelled_by_camera": int((L != 0).any(1).sum()),
                    "class_counts": counts},
         "fruit_clusters": len(cl.centre), "trees": len(trees.base),

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -54,8 +54,8 @@ def _positions(table: pa.Table) -> np.ndarray:
 
 def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined: pa.Table, camera: pa.Table,
               georef: GeorefReport, layout: Path | Sequence[Path] | None = None,
-              harvest: Path | Sequence[Path] | None = None, truth: Path | None = None, *,
-              config: YieldConfig) -> dict:
+              harvest: Path | Sequence[Path] | None = None, truth: Path | None = None,
+              fruit_clusters: pa.Table | None = None, *, config: YieldConfig) -> dict:
     """Size, mass and spatial totals of the refined apple landmarks.
 
     Inputs: ``landmarks_refined`` (ENU positions and 3x3 marginal covariances),
@@ -112,6 +112,12 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
                             row_harvest.report if row_harvest is not None else None, evaluation,
                             grades_summary(size_grades), zones_summary(config.zones.method, zone, kg_m2,
                                                                        cell_iv.mass_kg), corrected)
+    if fruit_clusters is not None:  # the semantic map's independent count (stages/yieldmap/crosscheck.py)
+        from stages.yieldmap.crosscheck import crosscheck
+
+        summary = summary.model_copy(update={"lidar_crosscheck": crosscheck(
+            fruit_clusters, place.rows, place.trees, row_count, tree_count, config.rows.max_row_distance_m,
+            config.rows.max_tree_distance_m)})
     log.info("yield: %d apples, %.1f kg [%.1f, %.1f] in %d cells, %d rows, %d trees", n, summary.mass_kg.nominal,
              *summary.mass_kg.interval, grid.n, place.rows.n, place.trees.n)
     return {"apples": apples_table(cols), "grid": grid_table(grid, frames, cell_count, cell_iv, zone),
