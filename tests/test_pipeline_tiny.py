@@ -9,10 +9,11 @@ import pytest
 
 from tests.conftest import ROOT, Project
 
-STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "refine", "yieldmap", "export", "report"]
+STAGES = ["simulate", "ingest", "georef", "detect", "track", "triangulate", "refine", "semantic", "yieldmap", "export",
+          "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "yield_map.kmz", "yield_map.pdf", "yield_map.png", "mass.tif",
                 "landmarks.ply", "summary.csv", "trees.csv", "tracks_mot.txt", "seqinfo.ini", "trajectory_fused.tum",
-                "trajectory_refined.tum", "report.html"]
+                "trajectory_refined.tum", "report.html", "semantic_map.ply", "occupancy.tif"]
 
 pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
 
@@ -132,7 +133,8 @@ def test_an_edit_to_a_shared_module_makes_every_dependent_stage_stale(tiny, tmp_
     # only triangulate's code changed; what was built from it is stale through it, not through its own code
     assert status.pop("triangulate") == "stale (code changed)"
     assert {v for v in status.values()} <= {"up to date", "stale (upstream triangulate is stale)",
-                                            "stale (upstream refine is stale)", "stale (upstream yieldmap is stale)"}
+                                            "stale (upstream refine is stale)", "stale (upstream yieldmap is stale)",
+                                            "stale (upstream semantic is stale)"}
     assert status["detect"] == "up to date" and status["refine"] == "stale (upstream triangulate is stale)"
 
 

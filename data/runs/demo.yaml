@@ -44,3 +44,9 @@ yieldmap:
     # diameter sd 7 mm on a mean of 80 mm, CV 0.0875), not measured from its truth; the summary then also gives
     # the grade distribution with the measurement noise removed
     fruit_cv: 0.0875
+semantic:
+  fusion:
+    # the demo drives at 1.4 m/s and records at 12 fps: consecutive frames are 12 cm apart and see nearly the same
+    # points; every third frame (35 cm, still ~6 views of each canopy point) keeps the stage's share of
+    # `make yield-map` small (a run-time choice, not tuned on this twin's truth)
+    frame_stride: 3

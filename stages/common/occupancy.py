@@ -92,6 +92,9 @@ def occupancy_grid(xyz: np.ndarray, height: np.ndarray, cell_m: float, min_heigh
     """The grid of points ``xyz (N, 3)`` with heights above ground ``height (N,)`` [m]; the grid spans
     ``origin`` to ``extent`` (both ``(2,)`` [m]) or the points."""
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    if not len(xyz) and origin is None:
+        z = np.zeros(0, np.int32)
+        return OccupancyGrid(np.zeros(2), float(cell_m), (1, 1), z, z, z, np.zeros(0))
     o = xyz[:, :2].min(0) if origin is None else np.asarray(origin, float)
     top = xyz[:, :2].max(0) if extent is None else np.asarray(extent, float)
     shape = tuple(int(v) for v in np.floor((top - o) / cell_m).astype(int) + 1) if len(xyz) else (1, 1)

@@ -112,6 +112,9 @@ class FusionConfig(StageConfig):
     """the box's central region whose median point depth is Z_center, as a fraction of its width and height [-]"""
     min_box_depth_m: float = Field(0.5, gt=0)
     """D3D = max(W3D, this) [m] (paper Eq. 8: 0.5 m)"""
+    frame_stride: int = Field(1, ge=1)
+    """fuse every this many frames [-] (1: all, as the paper); consecutive frames of a slow drive see nearly
+    the same points"""
     row_groups_per_task: int = Field(2, ge=1)
     """frame row groups per partition (one Dask task each; ingest writes 64 frames per group); the partition
     sums add up exactly (integer log-odds)"""

@@ -126,15 +126,22 @@ def view(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray
     inside = np.flatnonzero((u >= 0) & (u < K.width) & (v >= 0) & (v < K.height))
     keep = front[inside]
     x, y, z, u, v = x[inside], y[inside], z[inside], u[inside], v[inside]
-    if depth_check and len(keep):
-        c = cfg.zbuffer_cell_px
-        cols = (K.width + c - 1) // c
-        cell = (v // c).astype(np.int64) * cols + (u // c).astype(np.int64)
-        zmin = np.full(cols * ((K.height + c - 1) // c), np.inf)
-        np.minimum.at(zmin, cell, z)
-        vis = np.flatnonzero(z <= zmin[cell] + cfg.depth_tolerance_m)
-        keep, x, y, z, u, v = keep[vis], x[vis], y[vis], z[vis], u[vis], v[vis]
-    return FrameView(index.order[pos[keep]], np.stack([u, v], 1), np.stack([x, y, z], 1))
+    seen = FrameView(index.order[pos[keep]], np.stack([u, v], 1), np.stack([x, y, z], 1))
+    return depth_filter(seen, K, cfg) if depth_check else seen
+
+
+def depth_filter(v: FrameView, K: Intrinsics, cfg: FusionConfig) -> FrameView:
+    """The points of ``v`` within ``depth_tolerance_m`` of the nearest point on their z-buffer cell."""
+    if not len(v.idx):
+        return v
+    c = cfg.zbuffer_cell_px
+    cols = (K.width + c - 1) // c
+    cell = (v.uv[:, 1] // c).astype(np.int64) * cols + (v.uv[:, 0] // c).astype(np.int64)
+    z = v.Xc[:, 2]
+    zmin = np.full(cols * ((K.height + c - 1) // c), np.inf)
+    np.minimum.at(zmin, cell, z)
+    vis = np.flatnonzero(z <= zmin[cell] + cfg.depth_tolerance_m)
+    return FrameView(v.idx[vis], v.uv[vis], v.Xc[vis])
 
 
 def quantised_logodds(confidence: np.ndarray, cfg: FusionConfig) -> np.ndarray:

@@ -76,7 +76,9 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
     steps = {st: name for name, st in reversed(list(named.items()))}  # one fusion per distinct set of gates
     seen: dict[Steps, list] = {k: [] for k in steps}
     hits: dict[Steps, list] = {k: [] for k in steps}
-    rows, found = poses.rows(part.column("frame_id").to_numpy())
+    fids = part.column("frame_id").to_numpy()
+    rows, found = poses.rows(fids)
+    found &= fids % config.fusion.frame_stride == 0
     cols = [part.column(c).to_pylist() for c in ("encoding", "width_px", "height_px", "image", "path")]
     n = 0
     for k, (r, ok) in enumerate(zip(rows, found, strict=True)):
@@ -88,9 +90,8 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
         n += 1
         masks = seg.segment(image)
         boxes, scores = det.get(int(poses.frame_id[r]), (np.zeros((0, 4)), np.zeros(0)))
-        near = candidates(index, K, poses.R_wc[r], poses.centre[r], config.fusion.max_depth_m)
-        views = {d: view(index, K, poses.R_wc[r], poses.centre[r], config.fusion, d, near)
-                 for d in {st.depth_check for st in steps}}
+        seen_all = view(index, K, poses.R_wc[r], poses.centre[r], config.fusion, False)
+        views = {False: seen_all, True: depth_filter(seen_all, K, config.fusion)}
         for st in steps:
             v = views[st.depth_check]
             i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st)
