@@ -88,6 +88,68 @@ def bench_projection(n_points: int, n_frames: int) -> dict:
     return out
 
 
+def score(run: str, points, clusters, canopy) -> dict:
+    """The semantic map of ``run`` against its twin's truth: label IoU per ablation step, fruit clusters against
+    the apples in the map (count error per row and block, matching within 5 cm), canopy errors."""
+    from schemas.reports.georef import GeorefReport
+    from stages.semantic import evaluate as ev
+
+    art = ROOT / "data" / "artifacts" / run
+    truth = art / "simulate" / "work" / "truth"
+    origin = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text()).origin.as_tuple()
+    true, obj = ev.point_truth(points, truth)
+    cs = ev.cluster_score(clusters, points, obj, true, truth, origin)
+    return {"ablation_iou_pct": ev.ablation(points, true),
+            "clusters": {"per_row": cs.per_row, "block": cs.block,
+                         "block_count_error_pct": ev.count_error_pct(*cs.block),
+                         "row_count_error_pct": {r: ev.count_error_pct(*v) for r, v in cs.per_row.items()},
+                         "matched": cs.matched, "precision": cs.precision, "recall": cs.recall},
+            "canopy": ev.canopy_score(canopy, truth, origin)}
+
+
+def score_artifacts(run: str) -> dict:
+    """:func:`score` of the semantic stage's artifacts of ``run``."""
+    import pyarrow.parquet as pq
+
+    d = ROOT / "data" / "artifacts" / run / "semantic"
+    return score(run, *(pq.read_table(d / f"{n}.parquet") for n in ("semantic_points", "fruit_clusters", "canopy")))
+
+
+def ouster(pcd: Path, png: Path) -> dict:
+    """Map build, ground removal and occupancy grid of a single real scan; its ground-plane residual, the share of
+    points removed, and a PNG of its occupancy grid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from stages.common import ground as gr
+    from stages.common import lidarmap as lm
+    from stages.common.occupancy import GroundHeight, occupancy_grid
+
+    xyz = lm.load_pcd(pcd)
+    m = lm.build_map(lm.single_scan(xyz), 0.02, 20, 2.0)
+    g = gr.csf_ground(m.xyz, gr.CsfConfig())
+    plane, _ = gr.plane_ground(m.xyz, 0.15)
+    h = GroundHeight.from_ground(m.xyz[g], 0.5, m.xyz[:, :2]).above(m.xyz[~g])
+    occ = occupancy_grid(m.xyz[~g], h, 0.1, 0.15, 2.5, 2)
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    o = occ.origin
+    ax.imshow(occ.raster(), cmap="Greys", extent=(o[0], o[0] + occ.shape[0] * occ.cell_m, o[1],
+                                                   o[1] + occ.shape[1] * occ.cell_m), interpolation="nearest")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"Ouster orchard scan: occupied {occ.cell_m} m cells (0.15-2.5 m above ground)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    return {"points": len(xyz), "voxels": len(m.xyz), "outliers_removed": m.outliers,
+            "outlier_share_pct": 100 * m.outliers / len(xyz), "csf_ground_share_pct": 100 * float(g.mean()),
+            "plane_ground_share_pct": 100 * float(plane.mean()),
+            "csf_vs_plane_iou_pct": 100 * float((g & plane).sum() / max((g | plane).sum(), 1)),
+            "csf_ground_plane_residual_m": gr.ground_residual_m(m.xyz, g),
+            "occupied_cells": len(occ.ix), "grid_shape": occ.shape, "png": str(png)}
+
+
 def bench_demo(run: str) -> dict:
     """The stage on the run's artifacts (wall time, peak RSS) and its scores against the twin's truth."""
     import resource
@@ -97,9 +159,7 @@ def bench_demo(run: str) -> dict:
     from pipeline.config import load_run_config
     from pipeline.runs import RunPaths
     from schemas import sensors
-    from schemas.reports.georef import GeorefReport
     from schemas.table import TableRef
-    from stages.semantic import evaluate as ev
     from stages.semantic.stage import semantic
 
     paths = RunPaths(ROOT, run)
@@ -116,19 +176,8 @@ def bench_demo(run: str) -> dict:
                    pq.read_table(art / "ingest" / "sensor_frames.parquet"), config=cfg, workdir=work)
     wall = time.perf_counter() - t
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
-    truth = art / "simulate" / "work" / "truth"
-    geo = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text())
-    origin = geo.origin.as_tuple()
-    points = out["semantic_points"]
-    true, obj = ev.point_truth(points, truth)
-    cs = ev.cluster_score(out["fruit_clusters"], points, obj, true, truth, origin)
     return {"wall_s": wall, "peak_rss_gb": peak_gb, "report": out["semantic_report"],
-            "ablation_iou_pct": ev.ablation(points, true),
-            "clusters": {"per_row": cs.per_row, "block": cs.block,
-                         "block_count_error_pct": ev.count_error_pct(*cs.block),
-                         "row_count_error_pct": {r: ev.count_error_pct(*v) for r, v in cs.per_row.items()},
-                         "matched": cs.matched, "precision": cs.precision, "recall": cs.recall},
-            "canopy": ev.canopy_score(out["canopy"], truth, origin)}
+            **score(run, out["semantic_points"], out["fruit_clusters"], out["canopy"])}
 
 
 def main() -> None:
@@ -137,7 +186,17 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--demo", action="store_true", help="also run the stage on the run's artifacts and score it")
     ap.add_argument("--run", default="demo")
+    ap.add_argument("--score", action="store_true", help="only score the run's semantic artifacts against truth")
+    ap.add_argument("--ouster", type=Path, help="a PCD scan: map, ground, occupancy; writes --png")
+    ap.add_argument("--png", type=Path, default=ROOT / "reports" / "ouster_occupancy.png")
     args = ap.parse_args()
+    if args.score:
+        print(json.dumps(score_artifacts(args.run), indent=1, default=float))
+        return
+    if args.ouster:
+        args.png.parent.mkdir(parents=True, exist_ok=True)
+        print(json.dumps(ouster(args.ouster, args.png), indent=1, default=float))
+        return
     res = {"projection": bench_projection(args.points, args.frames)}
     if args.demo:
         res["demo"] = bench_demo(args.run)

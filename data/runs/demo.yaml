@@ -50,3 +50,11 @@ semantic:
     # points; every third frame (35 cm, still ~6 views of each canopy point) keeps the stage's share of
     # `make yield-map` small (a run-time choice, not tuned on this twin's truth)
     frame_stride: 3
+    # the colour segmenter misses the darker half of a lit apple, so the paper's box-prompted mask leaves most fruit
+    # points without fruit evidence; the whole box, cut by the 3D box constraint, carries it. On the tuning twin
+    # (data/runs/semtune.yaml, seed 1001): fruit IoU 9.4 -> 19.9 %, mIoU 38.1 -> 40.6 %
+    box_mask: box
+  grid:
+    # the paper relabels every point of a dominated column, which at 1 m erases fruit and wood (1-2 % of a canopy
+    # column); relabelling only the points without camera evidence keeps them. Tuning twin: mIoU 35.5 -> 38.3 %
+    relabel: unlabelled

@@ -110,6 +110,9 @@ class FusionConfig(StageConfig):
     """the 3D box of each detection (Eq. 7-10) gates its fruit evidence"""
     box_centre_fraction: float = Field(0.5, gt=0, le=1)
     """the box's central region whose median point depth is Z_center, as a fraction of its width and height [-]"""
+    box_mask: Literal["fruit_pixels", "box"] = "fruit_pixels"
+    """which pixels of a detection box carry its fruit evidence: those the segmenter calls fruit (the paper's
+    box-prompted mask) or the whole box, left to the 3D box constraint to cut to the fruit"""
     min_box_depth_m: float = Field(0.5, gt=0)
     """D3D = max(W3D, this) [m] (paper Eq. 8: 0.5 m)"""
     frame_stride: int = Field(1, ge=1)

@@ -193,7 +193,8 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
         box_inc = quantised_logodds(scores, cfg)
         for j in range(len(boxes)):
             r = box_members(v, boxes[j], K, cfg, steps.box_constraint, by_u, u_sorted)
-            r = r[fruit_px[r]]
+            if cfg.box_mask == "fruit_pixels":
+                r = r[fruit_px[r]]
             rows.append(r)
             cols.append(np.full(len(r), N_FUSED - 1, np.int64))
             inc.append(np.full(len(r), box_inc[j], np.int64))

@@ -44,7 +44,7 @@ from stages.semantic.fusion import (
     Steps,
     accumulate,
     argmax_labels,
-    candidates,
+    depth_filter,
     frame_evidence,
     reduce,
     view,
