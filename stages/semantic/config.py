@@ -86,7 +86,9 @@ class SegmenterConfig(StageConfig):
     backend: Literal["color", "onnx"] = "color"
     """``color`` (weights-free, default) or ``onnx`` (a user model)"""
     color: ColorSegmenterConfig = ColorSegmenterConfig()
+    """parameters of the colour/texture segmenter"""
     onnx: OnnxSegmenterConfig = OnnxSegmenterConfig()
+    """parameters of the ONNX segmenter"""
 
 
 class FusionConfig(StageConfig):
@@ -129,6 +131,7 @@ class GridConfig(StageConfig):
     """Multi-scale column-grid refinement (Eq. 13)."""
 
     enabled: bool = True
+    """run the column-grid refinement"""
     resolutions_m: tuple[float, ...] = (1.0, 0.5, 0.2)
     """column sizes, coarse to fine [m] (paper: 1.0, 0.5, 0.2)"""
     gamma: float = Field(0.9, gt=0.5, le=1)
@@ -142,6 +145,7 @@ class SmoothConfig(StageConfig):
     """KNN boundary smoothing (Eq. 14)."""
 
     enabled: bool = True
+    """run the KNN boundary smoothing"""
     k: int = Field(10, ge=2)
     """neighbours per point [-]"""
     majority: float = Field(0.6, gt=0.5, le=1)
@@ -189,7 +193,9 @@ class SemanticConfig(StageConfig):
     occupancy (paper 004 §2.2)."""
 
     map: MapConfig = MapConfig()
+    """the LiDAR map build"""
     ground: CsfConfig = CsfConfig()
+    """ground removal by the Cloth Simulation Filter"""
     baseline_plane_distance_m: float = Field(0.15, gt=0)
     """the single-plane ground baseline reported beside CSF: points within this of the RANSAC plane [m]"""
     extrinsic: ExtrinsicConfig | None = None
@@ -198,12 +204,19 @@ class SemanticConfig(StageConfig):
     """a YAML file with translation_m and rotation_quat_xyzw (what `orchard calibrate-extrinsic` writes);
     relative to the run's raw folder unless absolute"""
     segmenter: SegmenterConfig = SegmenterConfig()
+    """the per-pixel 2D evidence"""
     fusion: FusionConfig = FusionConfig()
+    """projection and log-odds fusion"""
     grid: GridConfig = GridConfig()
+    """multi-scale column-grid refinement"""
     smooth: SmoothConfig = SmoothConfig()
+    """KNN boundary smoothing"""
     clusters: ClusterConfig = ClusterConfig()
+    """fruit clusters by DBSCAN"""
     canopy: CanopyConfig = CanopyConfig()
+    """per-tree canopy metrics"""
     occupancy: OccupancyConfig = OccupancyConfig()
+    """the 2D occupancy grid"""
     ablation: bool = True
     """also label the map with the fusion's steps switched off one by one (projection only, + depth check,
     + 3D box, + grid), kept as columns of semantic_points for the report's ablation table"""
