@@ -42,6 +42,8 @@ def _points(en: np.ndarray) -> pa.Array:
 
 
 def _geom(table: pa.Table, geom: pa.Array) -> pa.Table:
+    # NaN metrics (a tree with too few points) are written as NULL, so the layer's columns are nullable
+    table = table.cast(pa.schema([f.with_nullable(True) for f in table.schema]))
     return table.append_column(pa.field(GEOM, pa.binary(), metadata={b"ARROW:extension:name": b"geoarrow.wkb"}), geom)
 
 
