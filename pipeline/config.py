@@ -7,7 +7,14 @@ mistyped key is an error naming the file and the key, never a silent default.
 from __future__ import annotations
 
 import yaml
-from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from pipeline.dag import STAGE_ALIASES
 from pipeline.errors import ConfigError, InputNotFoundError
@@ -19,6 +26,7 @@ from stages.ingest.config import IngestConfig
 from stages.placerec.config import PlacerecConfig
 from stages.refine.config import RefineConfig
 from stages.report.config import ReportConfig
+from stages.semantic.config import SemanticConfig
 from stages.simulate.config import SimConfig
 from stages.track.config import TrackConfig
 from stages.triangulate.config import TriangulateConfig
@@ -48,6 +56,8 @@ class RunConfig(BaseModel):
     """triangulate: tracks -> initial 3D landmarks (DLT + RANSAC + gates)"""
     refine: RefineConfig = RefineConfig()
     """refine: factor-graph refinement of poses and landmarks (GTSAM)"""
+    semantic: SemanticConfig = SemanticConfig()
+    """semantic: labelled LiDAR map, fruit clusters, canopy metrics, occupancy grid (paper 004)"""
     yieldmap: YieldConfig = Field(YieldConfig(), validation_alias=AliasChoices("yieldmap", "yield"))
     """yieldmap: radius, mass and intervals; grid, row and tree totals; former name ``yield`` accepted"""
     export: ExportConfig = ExportConfig()

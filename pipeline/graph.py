@@ -13,6 +13,7 @@ from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
 from schemas import placerec as prs
+from schemas import semantic as sem
 from schemas import sensors as ss
 from schemas import yieldmap as ys
 
@@ -66,6 +67,11 @@ def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
     if not d.onnx.model_path:
         raise InputNotFoundError(f"run {paths.run!r}: detect.backend is 'onnx' but detect.onnx.model_path is unset")
     return {"model": _optional_file(paths, d.onnx.model_path, "detect.onnx.model_path")}
+
+
+def semantic_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
+    """The optional extrinsic file of the semantic stage, fingerprinted like a raw input."""
+    return {"extrinsic_file": _optional_file(paths, cfg.semantic.extrinsic_file, "semantic.extrinsic_file")}
 
 
 def yield_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
@@ -134,6 +140,7 @@ STAGES = [
             Output("camera", "table", ss.CAMERA), Output("gnss", "table", ss.GNSS),
             Output("poses_fused", "table", ss.POSES), Output("raw_vio", "table", ss.POSES),
             Output("imu", "table", ss.IMU), Output("lidar", "table", ss.LIDAR),
+            Output("transforms", "table", ss.TRANSFORMS), Output("sensor_frames", "table", ss.SENSOR_FRAMES),
             Output("ingest_report", "json", "schemas.reports.ingest:IngestReport"),
         ),
     ),
@@ -180,11 +187,25 @@ STAGES = [
                  Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", "schemas.reports.refine:RefineReport")),
     ),
     StageSpec(
+        name="semantic", enabled=_has_camera, func="stages.semantic:semantic", parallel=True, workdir=True,
+        external=semantic_sources,
+        inputs=(Input("ingest.lidar", "lidar", lazy=True), Input("refine.poses_refined", "poses_refined"),
+                Input("detect.detections", "detections"), Input("ingest.frames", "frames", lazy=True),
+                Input("ingest.camera", "camera"), Input("ingest.transforms", "transforms"),
+                Input("ingest.sensor_frames", "sensor_frames")),
+        outputs=(Output("semantic_points", "table", sem.SEMANTIC_POINTS),
+                 Output("fruit_clusters", "table", sem.FRUIT_CLUSTERS), Output("canopy", "table", sem.CANOPY),
+                 Output("occupancy", "table", sem.OCCUPANCY),
+                 Output("semantic_report", "json", "schemas.reports.semantic:SemanticReport"),
+                 Output("semantic_map_ply", "file", publish=True)),
+    ),
+    StageSpec(
         name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,
         inputs=(Input("refine.landmarks_refined", "landmarks_refined"),
                 Input("refine.observations_refined", "observations"), Input("refine.poses_refined", "poses_refined"),
                 Input("ingest.camera", "camera"), Input("georef.georef", "georef"),
-                Input("simulate.truth", "truth", optional=True)),
+                Input("simulate.truth", "truth", optional=True),
+                Input("semantic.fruit_clusters", "fruit_clusters", optional=True)),
         outputs=(Output("apples", "table", ys.APPLES), Output("grid", "table", ys.GRID),
                  Output("rows", "table", ys.ROWS), Output("trees", "table", ys.TREES),
                  Output("size_grades", "table", ys.SIZE_GRADES),
@@ -196,10 +217,12 @@ STAGES = [
                 Input("yieldmap.trees", "trees"), Input("refine.poses_refined", "poses_refined"),
                 Input("georef.frame_poses", "frame_poses"), Input("track.tracks", "tracks"),
                 Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary"),
-                Input("ingest.camera", "camera"), Input("yieldmap.size_grades", "size_grades")),
+                Input("ingest.camera", "camera"), Input("yieldmap.size_grades", "size_grades"),
+                Input("semantic.fruit_clusters", "fruit_clusters"), Input("semantic.canopy", "canopy"),
+                Input("semantic.occupancy", "occupancy")),
         outputs=tuple(Output(n, "file", publish=True) for n in (
             "gpkg", "kml", "kmz", "geotiff", "ply", "summary_csv", "mot", "seqinfo", "tum_fused", "tum_refined",
-            "trees_csv", "map_pdf", "map_png")),
+            "trees_csv", "map_pdf", "map_png", "occupancy_geotiff")),
     ),
     StageSpec(
         name="report", enabled=_has_camera, func="stages.report:report", workdir=True, extras=("provenance",),
@@ -212,7 +235,9 @@ STAGES = [
                 Input("refine.landmarks_refined", "landmarks_refined"), Input("ingest.camera", "camera"),
                 Input("refine.refine_report", "refine_report"), Input("yieldmap.trees", "trees"),
                 Input("yieldmap.size_grades", "size_grades"),
-                Input("export.map_png", "map_png")),
+                Input("export.map_png", "map_png"),
+                Input("semantic.semantic_points", "semantic_points", optional=True),
+                Input("simulate.truth", "truth", optional=True)),
         outputs=(Output("report", "file", publish=True),),
     ),
 ]

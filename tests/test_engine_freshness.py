@@ -20,7 +20,8 @@ def test_rerun_with_nothing_changed_does_no_work(husky_project):
     assert builds(p) == before
     assert p.snapshot("husky") == snap
     rc, out, _ = p.cli("status", "husky")
-    assert out.count("up to date") == 2
+    # ingest, georef and placerec (which records that the husky run has no LiDAR scans) are the stages it uses
+    assert out.count("up to date") == 3
 
 
 def test_georef_parameter_change_reruns_georef_only(husky_project):
