@@ -48,9 +48,11 @@ class FusionSection(Section):
 class SemanticReport(Report):
     """``semantic_report.json``."""
 
-    map: MapSection
-    ground: GroundSection
-    fusion: FusionSection
+    skipped: str | None = Field(default=None, description="why no map was built (a run without LiDAR scans); "
+                                "null when it was")
+    map: MapSection | None
+    ground: GroundSection | None
+    fusion: FusionSection | None
     fruit_clusters: int
     trees: int
     rows: int

@@ -186,6 +186,8 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     Outputs: ``semantic_points`` (SEMANTIC_POINTS), ``fruit_clusters`` (FRUIT_CLUSTERS), ``canopy`` (CANOPY),
     ``occupancy`` (OCCUPANCY), ``semantic_report`` and the file ``semantic_map_ply`` (class-coloured PLY).
     """
+    if lidar.num_rows == 0:
+        return _without_lidar(workdir)
     K = Intrinsics.from_camera_table(camera)
     cam_frame = camera.column("camera_frame")[0].as_py() if camera.num_rows else ""
     T_cl, source = resolve_extrinsic(transforms, sensor_frames, cam_frame, config,
@@ -271,6 +273,20 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
              len(lm.xyz), int(is_ground.sum()), frames_fused, counts, len(cl.centre), len(trees.base))
     return {"semantic_points": points, "fruit_clusters": clusters, "canopy": canopy_t, "occupancy": occupancy,
             "semantic_report": report, "semantic_map_ply": ply}
+
+
+NO_LIDAR = "the semantic map needs LiDAR scans: this run has none (ingest.lidar is empty); semantic built no map"
+
+
+def _without_lidar(workdir: Path) -> dict:
+    """Empty, valid outputs and the reason, so that the rest of the DAG runs for a camera-only recording."""
+    log.warning(NO_LIDAR)
+    ply = write_ply(Path(workdir) / "semantic_map.ply", np.zeros((0, 3)), np.zeros(0, np.int8))
+    report = {"skipped": NO_LIDAR, "map": None, "ground": None, "fusion": None, "fruit_clusters": 0, "trees": 0,
+              "rows": 0, "occupied_cells": 0, "occupancy_cell_m": 0.0}
+    return {"semantic_points": ss.SEMANTIC_POINTS.empty(), "fruit_clusters": ss.FRUIT_CLUSTERS.empty(),
+            "canopy": ss.CANOPY.empty(), "occupancy": ss.OCCUPANCY.empty(), "semantic_report": report,
+            "semantic_map_ply": ply}
 
 
 class _Clock:

@@ -13,6 +13,7 @@ import pyarrow as pa
 
 from schemas.errors import InputDataError
 from schemas.reports.georef import GeorefReport
+from schemas.reports.yield_summary import LidarCrossCheck
 from schemas.types import Intrinsics
 from stages.common.frames import RunFrames
 from stages.yieldmap import harvest as hv
@@ -125,9 +126,10 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     if fruit_clusters is not None:  # the semantic map's independent count (stages/yieldmap/crosscheck.py)
         from stages.yieldmap.crosscheck import crosscheck
 
-        summary = summary.model_copy(update={"lidar_crosscheck": crosscheck(
+        check = LidarCrossCheck.model_validate(crosscheck(
             fruit_clusters, place.rows, place.trees, row_count, tree_count, config.rows.max_row_distance_m,
-            config.rows.max_tree_distance_m)})
+            config.rows.max_tree_distance_m))
+        summary = summary.model_copy(update={"lidar_crosscheck": check})
     log.info("yield: %d apples, %.1f kg [%.1f, %.1f] in %d cells, %d rows, %d trees", n, summary.mass_kg.nominal,
              *summary.mass_kg.interval, grid.n, place.rows.n, place.trees.n)
     return {"apples": apples_table(cols), "grid": grid_table(grid, frames, cell_count, cell_iv, zone),
