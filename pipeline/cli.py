@@ -1,7 +1,8 @@
 """The ``orchard`` command line: a thin shell over the engine.
 
-Known errors (:class:`PipelineError`) are printed as one line and exit with
-status 1; anything else is a bug and shows its traceback (status 2).
+Known errors (:class:`PipelineError`, a malformed command line, a full or read-only disk) are printed as
+one line and exit with status 1; an interrupt (Ctrl-C) exits 130 with one line; anything else is a bug and
+shows its traceback (status 2).
 """
 
 from __future__ import annotations
@@ -11,7 +12,9 @@ import logging
 import sys
 from pathlib import Path
 
+from pipeline.argtypes import Parser, positive_int, scheduler
 from pipeline.errors import PipelineError
+from pipeline.store import STORAGE_ERRNOS
 
 log = logging.getLogger("orchard")
 
@@ -34,7 +37,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="orchard", description="Orchard yield-mapping pipeline.",
+    ap = Parser(prog="orchard", description="Orchard yield-mapping pipeline.",
                                  epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     ap.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
@@ -50,9 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="rerun the selected stages even if up to date")
     p.add_argument("--downstream", action="store_true", help="with --only: also the stages depending on it")
     p.add_argument("--verify", action="store_true", help="re-hash artifacts instead of comparing size/mtime")
-    p.add_argument("--scheduler", metavar="ADDR", help="threads (default), processes, synchronous, local-cluster, "
+    p.add_argument("--scheduler", type=scheduler, metavar="ADDR", help="threads (default), processes, synchronous, local-cluster, "
                    "or a Dask scheduler address such as tcp://host:8786")
-    p.add_argument("--workers", type=int, metavar="N", help="Dask workers (default: CPU count)")
+    p.add_argument("--workers", type=positive_int, metavar="N", help="Dask workers (default: CPU count)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _common(p)
     p.set_defaults(func=cmd_run)
@@ -203,22 +206,37 @@ def setup_logging(verbose: int, quiet: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    setup_logging(args.verbose, args.quiet)
     try:
+        args = build_parser().parse_args(argv)
+        setup_logging(args.verbose, args.quiet)
         return int(args.func(args) or 0)
     except PipelineError as exc:
-        print(f"orchard: error: {exc}", file=sys.stderr)
+        print(f"orchard: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        if exc.errno not in STORAGE_ERRNOS:
+            return _bug()
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"orchard: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("orchard: interrupted", file=sys.stderr)
         return 130
     except Exception:  # a bug: the whole traceback, and a status that says so (the module docstring)
-        import traceback
+        return _bug()
 
-        traceback.print_exc()
-        print("orchard: internal error (a bug; please report it with the traceback above)", file=sys.stderr)
-        return 2
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (a message quoting a multi-line value keeps it escaped)."""
+    return " ".join(str(exc).splitlines())
+
+
+def _bug() -> int:
+    import traceback
+
+    traceback.print_exc()
+    print("orchard: internal error (a bug; please report it with the traceback above)", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,6 +6,8 @@ mistyped key is an error naming the file and the key, never a silent default.
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import yaml
 from pydantic import (
     AliasChoices,
@@ -19,6 +21,7 @@ from pydantic import (
 from pipeline.dag import STAGE_ALIASES
 from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths, available_runs
+from pipeline.yamlsafe import clip, excerpt, load_config_yaml, read_config_text
 from stages.detect.config import DetectConfig
 from stages.export.config import ExportConfig
 from stages.georef.config import GeorefConfig
@@ -31,6 +34,8 @@ from stages.simulate.config import SimConfig
 from stages.track.config import TrackConfig
 from stages.triangulate.config import TriangulateConfig
 from stages.yieldmap.config import YieldConfig
+
+M = TypeVar("M", bound=BaseModel)
 
 
 class RunConfig(BaseModel):
@@ -85,26 +90,31 @@ def load_run_config(paths: RunPaths) -> RunConfig:
     if not f.is_file():
         runs = ", ".join(available_runs(paths.root)) or "none"
         raise InputNotFoundError(f"no run config {paths.rel(f)} for run {paths.run!r} (available runs: {runs})")
-    return parse_run_config(f.read_text(), where=paths.rel(f))
+    where = paths.rel(f)
+    return parse_run_config(read_config_text(f, where), where=where)
 
 
 def parse_run_config(text: str, where: str = "<config>") -> RunConfig:
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{where}: not valid YAML: {exc}") from None
+    """Validate the YAML ``text`` of a run config; errors name ``where`` and the key, and quote at most a short,
+    escaped excerpt of a value (see :mod:`pipeline.yamlsafe`)."""
+    data = load_config_yaml(text, where) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: a run config is a mapping of stage sections, got {type(data).__name__}")
+    return validate_section(RunConfig, data, where)
+
+
+def validate_section(model: type[M], data: object, where: str) -> M:
+    """``model`` validated from ``data``; the first error as one :class:`ConfigError` line."""
     try:
-        return RunConfig.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
+        err = exc.errors(include_url=False)[0]
         loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
-        value = err.get("input")
+        loc = clip(loc)
         if err["type"] == "extra_forbidden":
-            msg = f"unknown key {loc!r}"
+            msg = f"unknown key '{loc}'"
         else:
-            msg = f"{loc}: {err['msg']} (got {value!r})"
+            msg = f"{loc}: {clip(err['msg'], 200)} (got {excerpt(err.get('input'))})"
         more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
         raise ConfigError(f"{where}: {msg}{more}") from None
 

@@ -13,3 +13,11 @@ from schemas.errors import (  # noqa: F401 - re-exported for callers of the engi
     StageError,
     TopicError,
 )
+
+
+class UsageError(ConfigError):
+    """Raised when the command line is malformed: an unknown option or a value out of its range."""
+
+
+class SchedulerError(PipelineError, ConnectionError):
+    """Raised when the Dask scheduler named by --scheduler cannot be reached or started."""

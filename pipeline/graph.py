@@ -16,6 +16,7 @@ from schemas import placerec as prs
 from schemas import semantic as sem
 from schemas import sensors as ss
 from schemas import yieldmap as ys
+from stages.ingest.paths import check_bag_path, check_folder_path, check_regular_file
 
 
 def _synthetic(cfg: RunConfig) -> bool:
@@ -47,7 +48,8 @@ def ingest_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
             f"run {paths.run!r}: {what} not found: {', '.join(paths.rel(m) for m in missing)}. Put the recording "
             f"there (or change ingest.source in {paths.rel(paths.config)}); `make yield-map` without RUN runs the "
             "built-in demo on the synthetic twin")
-    return {"sources": files}
+    check = check_bag_path if src.kind == "bag" else check_folder_path
+    return {"sources": [check(f) for f in files]}
 
 
 def _optional_file(paths: RunPaths, value: str | None, key: str) -> list[Path]:
@@ -56,7 +58,7 @@ def _optional_file(paths: RunPaths, value: str | None, key: str) -> list[Path]:
     f = _resolve(paths, value)
     if not f.exists():
         raise InputNotFoundError(f"run {paths.run!r}: {key} {paths.rel(f)} not found (set in {paths.rel(paths.config)})")
-    return [f]
+    return [check_regular_file(f, key)]
 
 
 def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:

@@ -28,12 +28,14 @@ from pipeline.lock import run_lock
 from pipeline.parquet_meta import CRS_KEY, geo_columns
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
-from pipeline.store import ArtifactStore, plain_json, quick_check, verify_entry
+from pipeline.store import STORAGE_ERRNOS, ArtifactStore, plain_json, quick_check, verify_entry
 from schemas.reports.base import report_json, validate_report
 from schemas.table import TableRef, read_table
 
 log = logging.getLogger(__name__)
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PUBLISH_TMP_PREFIX = "."
+"""a deliverable is copied to ``reports/<RUN>/.<name>.tmp-<id>`` and renamed into place"""
 
 
 @dataclass(frozen=True)
@@ -171,13 +173,28 @@ class Runner:
             if spec.external is not None:
                 spec.external(self.cfg, self.paths)
         with run_lock(self.paths, "run"):  # one writer per run; taken once the raw inputs are known to exist
+            self._clear_leftovers()
             return self._run_selected(selected, opts)
+
+    def _clear_leftovers(self) -> None:
+        """Remove what a killed run left: its stages' staging folders and half-published deliverables. Only
+        under the run's lock, so nothing removed here belongs to a running process."""
+        n = self.store.clear_staging()
+        reports = self.paths.reports
+        temps = sorted(reports.glob(f"{PUBLISH_TMP_PREFIX}*.tmp-*")) if reports.is_dir() else []
+        for t in temps:
+            _remove(t)
+        if n or temps:
+            log.info("removed %d staging folder(s) and %d temporary deliverable(s) left by an interrupted run",
+                     n, len(temps))
 
     def _run_selected(self, selected: list[str], opts: RunOptions) -> list[StageOutcome]:
         pmap = DaskMap(opts.scheduler, progress=opts.progress)
         outcomes: list[StageOutcome] = []
         to_publish: list[tuple[StageSpec, bool]] = []  # published once every selected stage has passed
         try:
+            if opts.scheduler.remote:  # a wrong address fails before any stage runs, not after the first ones
+                pmap.client()
             for name in selected:
                 fresh = self.check(name, opts.verify)
                 if fresh.ok and not opts.force:
@@ -276,6 +293,13 @@ class Runner:
             except TypeError:
                 raise exc from None
             raise new from exc
+        except OSError as exc:
+            staging.abort()
+            if exc.errno not in STORAGE_ERRNOS:
+                raise
+            raise ArtifactError(f"stage {spec.name}: cannot write its outputs: {exc.strerror}"
+                                f"{f': {exc.filename}' if exc.filename else ''}; the previous artifacts are "
+                                f"unchanged") from exc
         except BaseException:
             staging.abort()
             raise
@@ -349,14 +373,18 @@ class Runner:
             dst = self.paths.reports / src.name
             if only_changed and dst.exists() and stat_of(dst) == stat_of(src):
                 continue
-            tmp = dst.with_name(f".{dst.name}.tmp-{uuid.uuid4().hex[:8]}")
-            if src.is_dir():
-                shutil.copytree(src, tmp)
-                if dst.exists():
-                    shutil.rmtree(dst)
-            else:
-                shutil.copy2(src, tmp)
-            os.replace(tmp, dst)
+            tmp = dst.with_name(f"{PUBLISH_TMP_PREFIX}{dst.name}.tmp-{uuid.uuid4().hex[:8]}")
+            try:
+                if src.is_dir():
+                    shutil.copytree(src, tmp)
+                    if dst.exists():
+                        shutil.rmtree(dst)
+                else:
+                    shutil.copy2(src, tmp)
+                os.replace(tmp, dst)
+            except BaseException:  # a full disk, an interrupt: no half-copied hidden file stays behind
+                _remove(tmp)
+                raise
 
     def provenance(self) -> dict:
         """What produced this run: versions, config, and every stage's manifest summary."""
@@ -372,6 +400,19 @@ class Runner:
             stages[name]["outputs"] = {k: v["hash"] for k, v in man.get("outputs", {}).items()}
         return {"run": self.paths.run, "orchard_version": __version__,
                 "config": self.cfg.model_dump(mode="json"), "stages": stages}
+
+
+def _remove(path: Path) -> None:
+    """Delete a file or folder if it exists, never raising (clean-up on the way out of an error)."""
+    import shutil
+
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    except OSError:
+        log.warning("could not remove the temporary %s", path)
 
 
 def _diff_keys(old: dict, new: dict, prefix: str = "") -> list[str]:

@@ -5,7 +5,9 @@ needs no cluster start-up; ``--scheduler tcp://host:8786`` (or Dask's
 ``scheduler-address`` config) sends partitions to an existing Dask cluster,
 ``--scheduler local-cluster`` starts a ``LocalCluster`` of ``--workers``
 processes for the run. Stage functions must be importable on the workers
-(install the project there) and read shared paths for lazy tables.
+(install the project there) and read shared paths for lazy tables. Connecting
+to an address gives up after Dask's ``distributed.comm.timeouts.connect``
+(30 s by default) with one line naming the address.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import logging
 import os
 from dataclasses import dataclass
 from typing import Callable, Sequence, TypeVar
+
+from pipeline.errors import SchedulerError
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -37,6 +41,11 @@ class SchedulerSpec:
         name = self.scheduler or dask.config.get("scheduler-address", None) or "threads"
         workers = self.workers or os.cpu_count() or 1
         return name, workers
+
+    @property
+    def remote(self) -> bool:
+        """Whether the scheduler is an address of a running cluster (not a local scheduler)."""
+        return self.resolved()[0] not in LOCAL + ("local-cluster",)
 
     def describe(self) -> str:
         name, workers = self.resolved()
@@ -82,13 +91,22 @@ class DaskMap:
         if self._client is None:
             from distributed import Client, LocalCluster
 
+            import dask
+
             name, workers = self.spec.resolved()
-            if name == "local-cluster":
-                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None)
-                self._client = Client(self._cluster)
-            else:
-                self._client = Client(name)
+            timeout = dask.config.get("distributed.comm.timeouts.connect")
+            try:
+                if name == "local-cluster":
+                    self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                 dashboard_address=None)
+                    self._client = Client(self._cluster, timeout=timeout)
+                else:
+                    self._client = Client(name, timeout=timeout)
+            except (OSError, TimeoutError, ValueError) as exc:
+                self.close()
+                what = "start a local Dask cluster" if name == "local-cluster" else f"reach the Dask scheduler {name}"
+                raise SchedulerError(f"cannot {what} within {timeout}: {type(exc).__name__}: "
+                                     f"{' '.join(str(exc).split())[:200]}") from None
             log.info("dask: connected to %s", self._client.scheduler.address)
         return self._client
 

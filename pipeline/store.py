@@ -9,6 +9,7 @@ old folder is restored from ``.trash`` the next time the store is opened.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
@@ -28,6 +29,8 @@ from schemas.table import TableSchema
 log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
+STORAGE_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EFBIG})
+"""OSErrors that are the machine's state, not a bug: a full, read-only or forbidden disk"""
 
 
 class ArtifactStore:
@@ -54,6 +57,20 @@ class ArtifactStore:
 
     def staging(self, stage: str) -> "Staging":
         return Staging(self, stage)
+
+    def clear_staging(self) -> int:
+        """Delete every staging folder (call only while holding the run's lock: a staging folder then belongs to
+        a killed run); returns how many there were."""
+        staging = self.root / ".staging"
+        if not staging.is_dir():
+            return 0
+        dirs = [d for d in staging.iterdir()]
+        for d in dirs:
+            if d.is_dir() and not d.is_symlink():
+                shutil.rmtree(d, ignore_errors=True)
+            else:
+                d.unlink(missing_ok=True)
+        return len(dirs)
 
     def _recover(self) -> None:
         trash = self.root / ".trash"

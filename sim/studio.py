@@ -138,9 +138,25 @@ class Studio:
 _STUDIO: Studio | None = None
 
 
-def _init_worker(params: SimParams, seed: int) -> None:
+def _init_worker(params: SimParams, seed: int, parent_pid: int) -> None:
     global _STUDIO
+    exit_with_parent(parent_pid)
     _STUDIO = Studio(build_world(params, seed), nthreads=1)
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """End this worker process within ``poll_s`` once process ``parent_pid`` is gone (a ``kill -9`` of the run
+    gives the pool no chance to stop its workers; without this they would render on, orphaned). A daemon
+    thread watches the parent pid: an orphan is re-parented, so its parent pid changes."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)  # the parent is gone: nobody reads our results, and no clean-up of ours matters
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _render_in_worker(c: Chunk) -> ChunkOut:
@@ -189,7 +205,8 @@ class ChunkRenderer:
             from concurrent.futures import ProcessPoolExecutor
 
             self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=_init_worker, initargs=(self.world.params, self.world.seed))
+                                             initializer=_init_worker,
+                                             initargs=(self.world.params, self.world.seed, os.getpid()))
             # each worker is one core: its numpy/BLAS must not start a thread pool of its own (spawned children
             # read these variables at start-up, which happens at the first submission)
             with _single_threaded_children():

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.argtypes import finite_float, positive_int
+
 EPILOG = """examples:
   orchard eval-detect ../shared/data/apple_images_applebbch81
   orchard eval-detect ../shared/data/apple_images_applebbch81 --figures /tmp/figs --json /tmp/metrics.json
@@ -36,32 +38,28 @@ def register(subparsers) -> None:
     p.add_argument("--format", choices=("auto", "yolo", "coco", "mot"), default="auto", help="label format")
     p.add_argument("--frames", type=Path, metavar="PARQUET",
                    help="images of MOT ground truth from a FRAMES artifact (a run's ingest/frames.parquet)")
-    p.add_argument("--iou", type=float, default=0.5, help="IoU for a hit (default 0.5: AP50)")
+    p.add_argument("--iou", type=finite_float(0.0, 1.0), default=0.5, help="IoU for a hit (default 0.5: AP50)")
     p.add_argument("--conf", type=float, metavar="T", help="operating score threshold (default: the config's, 0.55)")
     p.add_argument("--diameter-px", type=float, metavar="PX", help="expected apple diameter for the color backend")
     p.add_argument("--config", type=Path, metavar="YAML", help="detect settings: a run config or a bare detect section")
     p.add_argument("--figures", type=Path, metavar="DIR", help="write one figure per image (true and predicted boxes)")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the metrics as JSON")
-    p.add_argument("--limit", type=int, metavar="N", help="only the first N images (by name, after --stride)")
-    p.add_argument("--stride", type=int, default=1, metavar="K", help="every K-th image only (long sequences)")
+    p.add_argument("--limit", type=positive_int, metavar="N", help="only the first N images (by name, after --stride)")
+    p.add_argument("--stride", type=positive_int, default=1, metavar="K", help="every K-th image only (long sequences)")
     p.add_argument("--fit-score", action="store_true",
                    help="fit the color score weights on DATASET and print them as YAML (a tuning set only)")
     p.set_defaults(func=cmd_eval_detect)
 
 
 def _config(args):
-    import yaml
-    from pydantic import ValidationError
-
+    from pipeline.config import validate_section
     from pipeline.errors import ConfigError
+    from pipeline.yamlsafe import load_config_yaml, read_config_text
     from stages.detect.config import DetectConfig
 
     data: dict = {}
     if args.config is not None:
-        try:
-            doc = yaml.safe_load(args.config.read_text()) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"{args.config}: cannot read the detect config: {exc}") from None
+        doc = load_config_yaml(read_config_text(args.config, str(args.config)), str(args.config)) or {}
         if not isinstance(doc, dict):
             raise ConfigError(f"{args.config}: a detect config is a mapping, got {type(doc).__name__}")
         from pipeline.config import RunConfig
@@ -81,13 +79,7 @@ def _config(args):
         data["conf_threshold"] = args.conf
     if args.diameter_px is not None:
         data.setdefault("color", {})["apple_diameter_px"] = args.diameter_px
-    try:
-        return DetectConfig.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = args.config or "command line"
-        raise ConfigError(f"{where}: detect.{'.'.join(map(str, err['loc']))}: {err['msg']} "
-                          f"(got {err.get('input')!r})") from None
+    return validate_section(DetectConfig, data, f"{args.config or 'command line'}: detect")
 
 
 def cmd_eval_detect(args) -> int:

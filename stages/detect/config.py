@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, FiniteFloat
 
-from stages.config import StageConfig
+from stages.config import OrderedRange, StageConfig
 
 BackendName = Literal["color", "onnx"]
 
@@ -41,7 +41,7 @@ class ColorConfig(StageConfig):
     """redness above the foliage reference that marks a blush seed pixel [-] (hysteresis high threshold)"""
     grow_redness: float = Field(0.15, gt=0)
     """redness above the foliage reference of pixels joined to a seed's region [-] (hysteresis low threshold)"""
-    reference_range: tuple[float, float] = (-0.15, 0.05)
+    reference_range: OrderedRange = (-0.15, 0.05)
     """the foliage redness reference is clamped to this range [-] (a frame full of fruit cannot raise it)"""
     reference_default: float = -0.05
     """foliage redness reference used when under 5 % of the pixels are green-dominant (sky, close-ups) [-]"""

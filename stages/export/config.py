@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from stages.config import StageConfig
 
@@ -18,6 +18,7 @@ class ExportConfig(StageConfig):
     """graduated-colour classes of the styled layers (quantiles of the non-zero values) [-]"""
     colormap: str = "YlOrRd"
     """matplotlib colour map of the graduated styles, the rendered raster and the KML cells"""
+
     nodata: float = -9999.0
     """no-data value of the rasters (cells outside the surveyed area) [kg]"""
     kml_cells: Literal["with_apples", "surveyed"] = "with_apples"
@@ -29,3 +30,15 @@ class ExportConfig(StageConfig):
     or fail (qgis), or always the matplotlib sheet (matplotlib; the GeoPackage then holds no QGIS project)"""
     map_dpi: int = Field(150, ge=50, le=600)
     """resolution of yield_map.png [dots per inch]"""
+
+    @field_validator("colormap")
+    @classmethod
+    def _known_colormap(cls, name: str) -> str:
+        # imported only when the config names a colour map: matplotlib is slow to import
+        from matplotlib import colormaps
+
+        if name not in colormaps:
+            some = sorted(n for n in colormaps if n.lower().startswith(name[:2].lower()) and not n.endswith("_r"))
+            raise ValueError(f"unknown matplotlib colour map {name[:40]!r} (for example "
+                             f"{', '.join(some[:5]) or 'YlOrRd, viridis'})")
+        return name

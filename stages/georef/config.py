@@ -6,41 +6,47 @@ from typing import Literal
 
 from pydantic import Field
 
-from stages.config import StageConfig
+from stages.config import (
+    FiniteFloat,
+    LatitudeDeg,
+    LongitudeDeg,
+    ProjectedEpsg,
+    StageConfig,
+)
 
 
 class GeorefConfig(StageConfig):
     """GNSS -> local ENU, alignment of the fused trajectory to it, per-pose ENU priors, projected CRS."""
 
-    origin_latitude_deg: float | None = None
+    origin_latitude_deg: LatitudeDeg | None = None
     """ENU origin latitude [deg]; unset: the first valid fix"""
-    origin_longitude_deg: float | None = None
+    origin_longitude_deg: LongitudeDeg | None = None
     """ENU origin longitude [deg]; unset: the first valid fix"""
-    origin_altitude_m: float | None = None
-    """ENU origin ellipsoidal height [m]; unset: the first valid fix"""
-    min_status: int = 0
+    origin_altitude_m: float | None = Field(None, ge=-11_000.0, le=100_000.0)
+    """ENU origin ellipsoidal height [m], -11 km to 100 km; unset: the first valid fix"""
+    min_status: int = Field(0, ge=-1, le=2)
     """fixes with NavSatStatus.status below this are dropped (-1 no fix, 0 fix, 1 SBAS, 2 GBAS/RTK)"""
-    max_horizontal_sigma_m: float | None = None
+    max_horizontal_sigma_m: float | None = Field(None, gt=0)
     """drop fixes whose reported horizontal standard deviation exceeds this [m]; unset: keep all"""
     align: Literal["se3", "sim3", "none"] = "se3"
     """alignment of the fused trajectory to GNSS ENU: rigid, rigid + scale (odometry frames), or none"""
     rotation: Literal["yaw", "full"] = "yaw"
     """rotation estimated by the alignment: heading only (gravity-aligned platforms) or full 3D"""
-    min_displacement_m: float = 1.0
+    min_displacement_m: float = Field(1.0, gt=0)
     """pairs of samples used for the displacement-based rotation are at least this far apart [m]"""
-    max_pair_gap_s: float = 0.5
+    max_pair_gap_s: float = Field(0.5, gt=0)
     """a GNSS fix is paired with a pose only if poses exist within this time on both sides [s]"""
-    outlier_mad_k: float = 4.0
+    outlier_mad_k: float = Field(4.0, gt=0)
     """pairs with residual above median + k * 1.4826 * MAD are excluded and the alignment refit"""
     prior: Literal["gnss", "aligned"] = "gnss"
     """ENU translation prior per pose: GNSS interpolated at the pose stamp, or the aligned pose itself"""
-    max_prior_gap_s: float = 1.0
+    max_prior_gap_s: float = Field(1.0, gt=0)
     """no GNSS prior for a pose whose bracketing fixes are further apart than this [s]"""
-    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lever_arm_m: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = (0.0, 0.0, 0.0)
     """GNSS antenna position in the camera frame (x right, y down, z forward) [m]"""
     frame_pose: Literal["interpolate", "nearest"] = "interpolate"
     """pose of a frame: interpolated between the bracketing poses (slerp), or the nearest pose"""
-    crs_epsg: int | None = None
+    crs_epsg: ProjectedEpsg | None = None
     """projected CRS for export (EPSG code); unset: the UTM zone of the origin"""
     residual_bound_factor: float = Field(4.0, gt=0)
     """the stage fails (or warns, see on_large_residual) when the alignment's horizontal residual RMS exceeds

@@ -12,7 +12,9 @@ from schemas.errors import BagReadError, InputDataError, InputNotFoundError, Top
 from stages.ingest.collect import Collector
 from stages.ingest.config import IngestConfig, TopicMap
 from stages.ingest.frame_checks import encoded_frame, raw_frame_problem
+from stages.ingest.paths import check_bag_path
 from stages.ingest.pointcloud import decode_xyzi
+from stages.ingest.values import check_camera, check_fix
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +70,7 @@ def read_bags(paths: Sequence[Path], topics: TopicMap, config: IngestConfig) -> 
     for p in paths:
         if not Path(p).exists():
             raise InputNotFoundError(f"bag not found: {p}")
+        check_bag_path(Path(p))
     where = ", ".join(str(p) for p in paths)
     errors = _reader_errors()
     reader = AnyReader([Path(p) for p in paths], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
@@ -155,14 +158,18 @@ def _dispatch(col: Collector, role: str, topic: str, msgtype: str, msg, bag_t: i
             raise InputDataError(f"{where}: topic {topic}: CameraInfo field K = {K.tolist()} is not a valid "
                                  f"intrinsic matrix")
         D = np.asarray(msg.d if hasattr(msg, "d") else msg.D, dtype=np.float64).reshape(-1)
-        col.set_camera({"camera_frame": msg.header.frame_id, "width_px": int(msg.width), "height_px": int(msg.height),
-                        "fx_px": float(K[0]), "fy_px": float(K[4]), "cx_px": float(K[2]), "cy_px": float(K[5]),
-                        "distortion_model": msg.distortion_model or "none", "distortion": D.tolist()})
+        col.set_camera(check_camera({
+            "camera_frame": msg.header.frame_id, "width_px": int(msg.width), "height_px": int(msg.height),
+            "fx_px": float(K[0]), "fy_px": float(K[4]), "cx_px": float(K[2]), "cy_px": float(K[5]),
+            "distortion_model": msg.distortion_model or "none", "distortion": D.tolist()},
+            f"{where}: topic {topic}: CameraInfo"))
     elif role == "gnss":
         cov = np.asarray(msg.position_covariance, dtype=np.float64).reshape(-1)
-        col.add_row("gnss", role, _stamp(msg.header, bag_t),
-                    (float(msg.latitude), float(msg.longitude), float(msg.altitude), int(msg.status.status),
-                     int(msg.status.service), cov.tolist(), int(msg.position_covariance_type)))
+        stamp = _stamp(msg.header, bag_t)
+        lat, lon, alt = float(msg.latitude), float(msg.longitude), float(msg.altitude)
+        check_fix(lat, lon, alt, f"{where}: topic {topic}: NavSatFix at stamp {stamp} ns")
+        col.add_row("gnss", role, stamp, (lat, lon, alt, int(msg.status.status), int(msg.status.service),
+                                          cov.tolist(), int(msg.position_covariance_type)))
     elif role in ("poses", "raw_vio"):
         pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
         p, q = pose.position, pose.orientation

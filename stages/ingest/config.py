@@ -122,9 +122,9 @@ class IngestConfig(StageConfig):
     min_frames_with_pose_share: float = Field(0.5, ge=0, le=1)
     """ingest fails when a smaller share of the frames has a pose within pose_tolerance_ns [-] (frames
     without a pose are not mapped)"""
-    frames_per_row_group: int = 64
+    frames_per_row_group: int = Field(64, ge=1)
     """frames per Parquet row group: the unit a detect partition reads [frames]"""
-    scans_per_row_group: int = 10
+    scans_per_row_group: int = Field(10, ge=1)
     """LiDAR scans per Parquet row group [scans]"""
-    max_gap_report_s: float = 1.0
+    max_gap_report_s: float = Field(1.0, gt=0)
     """gaps between consecutive messages of a topic longer than this are listed in the report [s]"""

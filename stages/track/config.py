@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from stages.config import StageConfig
+from stages.config import StageConfig, require_ordered
 
 TrackerName = Literal["points", "hungarian", "sort", "bytetrack", "cotracker3"]
 
@@ -48,6 +48,12 @@ class MotionPriorConfig(StageConfig):
     gate_px: float = Field(34.0, gt=0)
     """a flow that takes a track further than this from its anchor (the expected position) is rejected
     [px at the reference width]: it follows an occluding leaf or a neighbour (the match radius)"""
+
+
+    @model_validator(mode="after")
+    def _depths_ordered(self) -> MotionPriorConfig:
+        require_ordered(self, "min_depth_m", "max_depth_m", "m")
+        return self
 
 
 class PointsConfig(StageConfig):
@@ -152,6 +158,11 @@ class ByteTrackConfig(StageConfig):
     """a lost track is kept this many frames for re-association [frames] (ByteTrack: 30 at 30 fps)"""
     fuse_score: bool = True
     """multiply IoU by the detection score in the first association (ByteTrack's MOT17 setting)"""
+
+    @model_validator(mode="after")
+    def _thresholds_ordered(self) -> ByteTrackConfig:
+        require_ordered(self, "low_threshold", "track_threshold", "score", strict=False)
+        return self
 
 
 class CoTracker3Config(StageConfig):

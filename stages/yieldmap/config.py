@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from stages.config import StageConfig
+from stages.config import OrderedRange, StageConfig
 
 
 class DensityConfig(StageConfig):
@@ -23,8 +23,9 @@ class DensityConfig(StageConfig):
 
     @model_validator(mode="after")
     def _ordered(self) -> "DensityConfig":
-        if self.min_kg_m3 > self.max_kg_m3:
-            raise ValueError(f"density range is empty: min_kg_m3 {self.min_kg_m3} > max_kg_m3 {self.max_kg_m3}")
+        if not self.min_kg_m3 < self.max_kg_m3:
+            raise ValueError(f"density range is reversed or empty: min_kg_m3 {self.min_kg_m3} >= max_kg_m3 "
+                             f"{self.max_kg_m3} [kg/m^3]")
         return self
 
 
@@ -148,7 +149,7 @@ class SizeConfig(StageConfig):
     """per-view size model: ``perspective`` inverts the exact silhouette of a sphere seen off the optical axis;
     ``paper`` is eq. 32-33, ``D = w z / fx``, its on-axis limit (it over-sizes fruit away from the image centre:
     by 10 % at 25 deg and 35 % at 45 deg off-axis)"""
-    plausible_radius_mm: tuple[float, float] = (20.0, 60.0)
+    plausible_radius_mm: OrderedRange = (20.0, 60.0)
     """measured radii outside this range (fruit of 40-120 mm diameter) are not an apple's size: boxes merged over a
     cluster or cut by leaves; such landmarks keep their count and take the imputed radius [mm]"""
     border_px: float | None = Field(2.0, ge=0)
