@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"orchard: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("orchard: interrupted", file=sys.stderr)
+        print("orchard: interrupted; finished stages are kept, the interrupted one left nothing", file=sys.stderr)
         return 130
     except Exception:  # a bug: the whole traceback, and a status that says so (the module docstring)
         return _bug()

@@ -9,12 +9,17 @@ from pathlib import Path
 from pipeline.errors import RunNameError
 
 RUN_NAME = re.compile(r"[A-Za-z0-9_-]+")
+MAX_RUN_NAME = 100
+"""longest run name [characters]: it becomes file names (``<RUN>.yaml``, ``<RUN>.lock``), at most 255 bytes"""
 
 
 def check_run_name(name: str) -> str:
     """Return ``name`` if it is a valid run name, else raise :class:`RunNameError` (no path traversal)."""
     if not isinstance(name, str) or not RUN_NAME.fullmatch(name):
-        raise RunNameError(f"invalid run name {name!r}: use letters, digits, '_' and '-' only ([A-Za-z0-9_-]+)")
+        shown = repr(name) if len(repr(name)) <= 60 else repr(name)[:57] + "..."
+        raise RunNameError(f"invalid run name {shown}: use letters, digits, '_' and '-' only ([A-Za-z0-9_-]+)")
+    if len(name) > MAX_RUN_NAME:
+        raise RunNameError(f"invalid run name {name[:20]!r}... ({len(name)} characters): at most {MAX_RUN_NAME}")
     return name
 
 
