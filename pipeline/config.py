@@ -6,6 +6,7 @@ mistyped key is an error naming the file and the key, never a silent default.
 
 from __future__ import annotations
 
+import re
 from typing import TypeVar
 
 import yaml
@@ -109,8 +110,7 @@ def validate_section(model: type[M], data: object, where: str) -> M:
         return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors(include_url=False)[0]
-        loc = ".".join(str(p) for p in err["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
-        loc = clip(loc)
+        loc = ".".join(_key(p) for p in err["loc"] if not (isinstance(p, str) and p in _UNION_TAGS))
         if err["type"] == "extra_forbidden":
             msg = f"unknown key '{loc}'"
         else:
@@ -120,6 +120,14 @@ def validate_section(model: type[M], data: object, where: str) -> M:
 
 
 _UNION_TAGS = {"bag", "folder", "synthetic"}
+_KEY = re.compile(r"[A-Za-z0-9_-]{1,60}")
+
+
+def _key(part: object) -> str:
+    """A key or index of an error's location as shown: a name-like key as it is, anything else (a line of a
+    file that is not a config, such as ``user:hash:...``) only by its length."""
+    text = str(part)
+    return text if _KEY.fullmatch(text) else f"<a key of {len(text)} characters>"
 
 
 def dump_config(cfg: RunConfig) -> str:
