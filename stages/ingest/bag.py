@@ -119,14 +119,19 @@ def _read_open(reader, where: str, topics: TopicMap, config: IngestConfig, error
         except errors as exc:
             raise BagReadError(f"{where}: bag is truncated or corrupt while reading messages: {exc}") from exc
         conn, bag_t, raw = item
-        role = conn_role[conn.id]
-        try:
-            msg = reader.deserialize(raw, conn.msgtype)
-        except errors as exc:
-            raise BagReadError(f"{where}: cannot deserialize a {conn.msgtype} message on {conn.topic} "
-                               f"at bag time {bag_t} ns: {exc}") from exc
-        yield from _dispatch(col, role, conn.topic, conn.msgtype, msg, bag_t, where)
+        msg = decode_message(reader, raw, conn.msgtype, conn.topic, bag_t, where, errors)
+        yield from _dispatch(col, conn_role[conn.id], conn.topic, conn.msgtype, msg, bag_t, where)
     yield from col.finish([str(p) for p in reader.paths])
+
+
+def decode_message(reader, raw: bytes, msgtype: str, topic: str, bag_t: int, where: str, errors):
+    """The message ``raw`` of type ``msgtype`` deserialised by ``reader`` (an open AnyReader); ``errors`` (see
+    :func:`_reader_errors`) become :class:`BagReadError` naming the bag, topic and bag time."""
+    try:
+        return reader.deserialize(raw, msgtype)
+    except errors as exc:
+        raise BagReadError(f"{where}: cannot deserialize a {msgtype} message on {topic} at bag time {bag_t} ns: "
+                           f"{exc}") from exc
 
 
 def _dispatch(col: Collector, role: str, topic: str, msgtype: str, msg, bag_t: int, where: str):

@@ -75,11 +75,11 @@ def read_intrinsics(path: Path) -> dict:
         for line in text.splitlines():
             m = re.match(r"\s*(\w+)\s*[:=]\s*([-+0-9.eE]+)", line)
             if m:
-                vals[m.group(1).lower()] = float(m.group(2))
+                vals[m.group(1).lower()] = _number(m.group(2), path, m.group(1))
     else:
         nums = text.split()
         if len(nums) >= 6:
-            vals = dict(zip(keys, map(float, nums[:6])))
+            vals = {k: _number(v, path, k) for k, v in zip(keys, nums[:6])}
     missing = [k for k in keys if k not in vals]
     if missing:
         raise InputDataError(f"{path}: intrinsics file lacks {missing}; expected 'fx fy cx cy width height'")
@@ -87,6 +87,13 @@ def read_intrinsics(path: Path) -> dict:
                          "height_px": image_side(vals["height"], str(path), "height"),
                          "fx_px": vals["fx"], "fy_px": vals["fy"], "cx_px": vals["cx"], "cy_px": vals["cy"],
                          "distortion_model": "none", "distortion": []}, str(path))
+
+
+def _number(text: str, path: Path, key: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise InputDataError(f"{path}: intrinsics {_short(key, 30)} = {_short(text, 30)} is not a number") from None
 
 
 def _csv_rows(path: Path, required: list[str]) -> Iterator[tuple[int, dict]]:

@@ -35,6 +35,10 @@ def decode_xyzi(msg, where: str) -> tuple[np.ndarray, np.ndarray]:
     data = np.asarray(msg.data, dtype=np.uint8)
     if step <= 0 or data.size < n * step:
         raise InputDataError(f"{where}: PointCloud2 data has {data.size} bytes, expected {n} points x {step} bytes")
+    for name, fmt, off in zip(names, formats, offsets):
+        if off + np.dtype(fmt).itemsize > step:
+            raise InputDataError(f"{where}: PointCloud2 field {name!r} at byte offset {off} ({np.dtype(fmt).name}) "
+                                 f"does not fit a point of point_step {step} bytes")
     dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
     rec = np.frombuffer(data[: n * step].tobytes(), dtype=dt, count=n)
     xyz = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float32)
