@@ -116,7 +116,8 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, id=c.id) for c in CASES])
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=pytest.mark.fault(
+    item=0, case=f"{c.id} -> one line naming it, exit 1, earlier artifacts identical")) for c in CASES])
 def test_bad_input_is_one_clear_line(case: Case, request):
     p = request.getfixturevalue("husky_project" if case.needs_bag else "project")
     if case.after_good_run:
@@ -132,6 +133,7 @@ def test_bad_input_is_one_clear_line(case: Case, request):
         assert case.then(p)
 
 
+@pytest.mark.fault(item=7, case="an unexpected exception (a bug) -> its traceback and exit 2")
 def test_a_bug_shows_its_traceback_and_exits_2(project, monkeypatch, capsys):
     """Known errors exit 1 with one line; anything else is a bug: its traceback and status 2."""
     import pipeline.cli as cli

@@ -6,6 +6,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -33,6 +34,7 @@ def _files(root: Path) -> dict[str, str]:
             if p.is_file() and ".locks" not in p.parts}
 
 
+@pytest.mark.fault(item=1, case="clean --stage <any string> -> nothing outside the run's folders changes")
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(stage=st.one_of(st.sampled_from(["..", "../other", "/", "/tmp", "ingest/..", "../../outside", ".", "",
                                         "yield", "sim", "georef"]), st.text(max_size=20)))
@@ -53,6 +55,7 @@ def test_clean_touches_nothing_outside_the_named_stage(stage):
         shutil.rmtree(root)
 
 
+@pytest.mark.fault(item=1, case="clean --stage ../other -> one line naming the stages, exit 1")
 def test_an_unknown_stage_is_one_line_naming_the_stages(project):
     _project(project.root)
     rc, _, err = project.cli("clean", "demo", "--stage", "../other")

@@ -9,6 +9,7 @@ from schemas.errors import StageError
 from tests.worlds.boom import make_runner
 
 
+@pytest.mark.fault(item=0, case="a stage fails halfway -> previous artifacts and manifest byte-identical")
 def test_failing_stage_leaves_previous_outputs_untouched(husky_project):
     p = husky_project
     make_runner(p, None).run(RunOptions(only=("ingest", "boom")))
@@ -23,6 +24,7 @@ def test_failing_stage_leaves_previous_outputs_untouched(husky_project):
     assert make_runner(p, None).check("boom").ok
 
 
+@pytest.mark.fault(item=0, case="the bag truncated in place -> one line, previous ingest kept")
 def test_failing_ingest_keeps_previous_ingest(husky_project):
     p = husky_project
     assert p.cli("run", "husky")[0] == 0

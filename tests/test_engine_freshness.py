@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from tests.conftest import HUSKY_RUN
 
 
@@ -38,6 +40,7 @@ def test_georef_parameter_change_reruns_georef_only(husky_project):
     assert p.manifest("husky", "georef")["params"]["min_displacement_m"] == 2.0
 
 
+@pytest.mark.fault(item=14, case="forced ingest alone -> georef stale until rerun")
 def test_forced_ingest_leaves_georef_stale_until_rerun(husky_project):
     p = husky_project
     assert p.cli("run", "husky")[0] == 0
@@ -56,6 +59,7 @@ def test_forced_ingest_leaves_georef_stale_until_rerun(husky_project):
     assert p.manifest("husky", "georef")["inputs"]["gnss"]["build"] == mid["ingest"]
 
 
+@pytest.mark.fault(item=0, case="an artifact edited on disk -> the stage shows stale")
 def test_modified_output_is_detected_without_hashing_and_by_verify(husky_project):
     p = husky_project
     assert p.cli("run", "husky")[0] == 0

@@ -13,6 +13,7 @@ from tests.conftest import Project
 TINY_GEOREF_ONLY = "ingest:\n  source:\n    kind: synthetic\n"
 
 
+@pytest.mark.fault(item=3, case="a second run or clean during a run -> one line naming pid and start, exit 1")
 def test_a_second_run_fails_at_once_naming_the_holder(husky_project: Project):
     p = husky_project
     before = p.snapshot("husky") if (p.root / "data" / "artifacts" / "husky").exists() else {}
@@ -29,6 +30,7 @@ def test_a_second_run_fails_at_once_naming_the_holder(husky_project: Project):
     assert after == before
 
 
+@pytest.mark.fault(item=3, case="the lock holder crashes -> the lock is released")
 def test_the_lock_is_released_when_the_holder_ends(husky_project: Project):
     p = husky_project
     with pytest.raises(RuntimeError):
@@ -37,6 +39,7 @@ def test_the_lock_is_released_when_the_holder_ends(husky_project: Project):
     assert p.cli("run", "husky", "--only", "ingest")[0] == 0
 
 
+@pytest.mark.fault(item=14, case="one-stage rerun -> downstream shown stale, deliverables named older")
 def test_stages_built_from_a_stale_stage_are_stale_and_a_partial_run_says_so(husky_project: Project):
     """After rerunning ingest alone, georef is stale (its input was rebuilt); a stage downstream of a stale
     one would be 'upstream ... is stale'; the command ends by saying the deliverables are older."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pyarrow as pa
+import pytest
 
 from pipeline.store import ArtifactStore
 from schemas.table import Column, TableSchema
@@ -10,6 +11,7 @@ from schemas.table import Column, TableSchema
 ROWS = TableSchema("rows", "test table", (Column("k", pa.int32(), "a number"),))
 
 
+@pytest.mark.fault(item=8, case="data/artifacts/<RUN> is a symlink -> tables, JSON and files commit")
 def test_tables_json_and_files_commit_through_a_linked_run_folder(tmp_path):
     disk = tmp_path / "other_disk" / "demo"
     disk.mkdir(parents=True)

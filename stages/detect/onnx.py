@@ -82,7 +82,7 @@ class OnnxDetector:
             raise ConfigError("detect.backend is 'onnx' but detect.onnx.model_path is not set (path of a .onnx file)")
         path = Path(oc.model_path).expanduser()
         if not path.is_file():
-            raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found")
+            raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found (or not a regular file)")
         self.where = str(path)
         self.run = RUNTIMES[oc.runtime](str(path), oc.threads)
         log.info("onnx detector: %s on %s, input %d px, class %d", path.name, oc.runtime, oc.input_size, oc.class_id)

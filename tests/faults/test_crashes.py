@@ -51,7 +51,7 @@ def test_fifo_as_bag_does_not_hang(done: Done):
     # a subprocess, so a hang is a failed test (timeout) rather than a stuck session; its start-up costs ~3 s
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     res = subprocess.run([sys.executable, "-m", "pipeline.cli", "run", "husky", "--root", str(done.p.root)],
-                         capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+                         capture_output=True, text=True, timeout=120, env=env, cwd=ROOT, check=False)
     line = one_line(res.returncode, res.stderr)
     assert "pipe.bag" in line and "FIFO" in line
     assert done.unchanged()

@@ -64,7 +64,7 @@ def test_render_workers_die_with_their_parent():
 
 @pytest.mark.fault(item=12, case="the studio's pool passes its pid to every worker's initialiser")
 def test_the_studio_pool_watches_its_parent(monkeypatch):
-    import sim.studio as studio
+    from sim import studio
 
     seen = {}
 

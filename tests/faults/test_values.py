@@ -64,8 +64,15 @@ def test_impossible_config_value_is_refused(done: Done, text, extra, fragments):
 def test_each_field_class_refuses_and_accepts():
     from pydantic import BaseModel, ValidationError
 
-    from stages.config import (FiniteFloat, LatitudeDeg, LongitudeDeg, OrderedRange, PositiveFiniteFloat,
-                               ProjectedEpsg, StageConfig)
+    from stages.config import (
+        FiniteFloat,
+        LatitudeDeg,
+        LongitudeDeg,
+        OrderedRange,
+        PositiveFiniteFloat,
+        ProjectedEpsg,
+        StageConfig,
+    )
 
     class M(BaseModel):
         finite: FiniteFloat = 0.0
@@ -133,7 +140,7 @@ def _folder(root, *, intrinsics="256 256 128 80 256 160\n", pose_rows=None, gnss
     t0 = 1_700_000_000_000_000_000
     stamps = [t0 + i * 100_000_000 for i in range(3)]
     (root / "frames").mkdir(parents=True)
-    ok, jpg = cv2.imencode(".jpg", np.zeros((4, 4, 3), np.uint8))
+    jpg = cv2.imencode(".jpg", np.zeros((4, 4, 3), np.uint8))[1]
     for name in frame_names or [f"{s}.jpg" for s in stamps]:
         (root / "frames" / name).write_bytes(jpg.tobytes())
     (root / "intrinsics.txt").write_text(intrinsics)
