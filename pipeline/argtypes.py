@@ -35,6 +35,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def non_negative_int(text: str) -> int:
+    """An integer of at least 0 (a seed; a worker count where 0 means 'one per core')."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text[:40]!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
 def finite_float(low: float | None = None, high: float | None = None) -> Callable[[str], float]:
     """A type accepting a finite float within ``[low, high]`` (either bound may be open: ``None``)."""
 

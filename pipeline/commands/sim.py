@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import get_args
 
+from pipeline.argtypes import finite_float, non_negative_int, positive_int
+
 EPILOG = """examples:
   orchard sim tiny --out /tmp/sim-tiny --preview
   orchard sim demo --out /tmp/sim-demo --seed 3 --format mcap
@@ -28,22 +30,22 @@ def register(subparsers) -> None:
                               epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("preset", choices=sorted(presets), metavar="PRESET", help=f"one of {', '.join(presets)}")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (bag + truth/)")
-    p.add_argument("--seed", type=int, default=0, help="random seed: same preset and seed, same bytes (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed: same preset and seed, same bytes (default 0)")
     p.add_argument("--format", dest="fmt", choices=("ros1", "mcap", "sqlite3"), default="ros1",
                    help="ROS 1 .bag (default) or a ROS 2 bag folder with MCAP or sqlite3 storage")
     p.add_argument("--preview", action="store_true", help="also write DIR/preview.png")
-    p.add_argument("--width", type=int, metavar="PX", help="override the image width (keeps the field of view)")
-    p.add_argument("--height", type=int, metavar="PX", help="override the image height")
-    p.add_argument("--fps", type=float, help="override the camera frame rate")
-    p.add_argument("--duration", type=float, metavar="S", help="stop the recording after S seconds")
-    p.add_argument("--recording-seed", type=int, metavar="N",
+    p.add_argument("--width", type=positive_int, metavar="PX", help="override the image width (keeps the field of view)")
+    p.add_argument("--height", type=positive_int, metavar="PX", help="override the image height")
+    p.add_argument("--fps", type=finite_float(1e-3), help="override the camera frame rate")
+    p.add_argument("--duration", type=finite_float(1e-3), metavar="S", help="stop the recording after S seconds")
+    p.add_argument("--recording-seed", type=non_negative_int, metavar="N",
                    help="seed of the drive and the sensor noise (default: --seed, which fixes the orchard)")
-    p.add_argument("--days-after", type=float, metavar="DAYS",
+    p.add_argument("--days-after", type=finite_float(0.0), metavar="DAYS",
                    help="the same orchard DAYS later: fruit grown, some dropped, fewer leaves, the sun moved")
-    p.add_argument("--clock-shift", type=float, metavar="H", help="start H hours later in the day")
+    p.add_argument("--clock-shift", type=finite_float(), metavar="H", help="start H hours later in the day")
     p.add_argument("--far-end", action="store_true", help="drive the corridors in reverse order from the far end")
     p.add_argument("--reverse-rows", action="store_true", help="drive every corridor the other way")
-    p.add_argument("--workers", type=int, default=0, metavar="N",
+    p.add_argument("--workers", type=non_negative_int, default=0, metavar="N",
                    help="rendering processes (default: one per core, at most two)")
     p.set_defaults(func=cmd_sim)
 

@@ -184,3 +184,17 @@ def test_read_only_lock_folder(done: Done, monkeypatch):
     line = one_line(*done.p.cli("run", "husky", "--force")[::2])
     assert "Read-only file system" in line and "husky.lock" in line
     assert done.unchanged()
+
+
+@pytest.mark.parametrize("text,args,fragment", [
+    pytest.param(t, a, f, id=t.split(" ->")[0], marks=pytest.mark.fault(item=7, case=t)) for t, a, f in [
+        ("sim --workers -3 -> one line, exit 1, nothing written", ["--workers", "-3"], "at least 0, got -3"),
+        ("sim --fps nan -> one line, exit 1, nothing written", ["--fps", "nan"], "finite"),
+    ]])
+def test_malformed_sim_option(project: Project, text, args, fragment):
+    from pipeline.cli import main
+
+    out = project.root / "twin"
+    rc = main(["sim", "tiny", "--out", str(out), *args])  # sim takes no --root
+    assert fragment in one_line(rc, project.capsys.readouterr().err)
+    assert not out.exists()
