@@ -60,9 +60,8 @@ def test_impossible_config_value_is_refused(done: Done, text, extra, fragments):
 
 # --- field classes: each shared type refuses what it must and keeps what it must -------------------------------
 
-@pytest.mark.fault(item=6, case="field classes: finite floats, latitude, longitude, ordered range, projected EPSG")
-def test_each_field_class_refuses_and_accepts():
-    from pydantic import BaseModel, ValidationError
+def _field_models():
+    from pydantic import BaseModel
 
     from stages.config import (
         FiniteFloat,
@@ -87,17 +86,36 @@ def test_each_field_class_refuses_and_accepts():
         pair: tuple[float, float] = (0.0, 0.0)
         opt: float | None = None
 
-    refused = [("finite", math.nan), ("finite", math.inf), ("positive", 0.0), ("positive", math.inf),
-               ("lat", 90.0001), ("lat", -91), ("lon", 180.5), ("span", (2.0, 1.0)), ("span", (1.0, 1.0)),
-               ("span", (0.0, math.nan)), ("epsg", 4326), ("epsg", 0)]
-    for field, value in refused:
+    return M, S
+
+
+# field class -> (model, field, refused values, accepted values: the edges are true values)
+FIELD_CLASSES = {
+    "FiniteFloat": ("M", "finite", [math.nan, math.inf, -math.inf], [-1e300, 0.0, 1e300]),
+    "PositiveFiniteFloat": ("M", "positive", [0.0, -1e-9, math.inf, math.nan], [1e-300, 1e300]),
+    "LatitudeDeg": ("M", "lat", [90.0001, -91.0, 999.0, math.nan], [-90.0, 0.0, 90.0]),
+    "LongitudeDeg": ("M", "lon", [180.5, -180.0001, math.inf], [-180.0, 180.0]),
+    "OrderedRange": ("M", "span", [(2.0, 1.0), (1.0, 1.0), (0.0, math.nan), (-math.inf, 0.0)], [(-1.0, 1e-9)]),
+    "ProjectedEpsg": ("M", "epsg", [4326, 4979, 0, -32722, 999999], [32722, 3857, 31982]),
+    "StageConfig float": ("S", "x", [math.nan, math.inf], [-1.5, 2.0]),
+    "StageConfig tuple of floats": ("S", "pair", [(0.0, -math.inf), (math.nan, 0.0)], [(1.0, -1.0)]),
+    "StageConfig optional float": ("S", "opt", [math.inf, math.nan], [None, 0.25]),
+}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.fault(
+    item=6, case=f"field class {n}: impossible values refused, true edge values kept")) for n in FIELD_CLASSES])
+def test_field_class(name):
+    from pydantic import ValidationError
+
+    models = dict(zip("MS", _field_models()))
+    model, field, refused, accepted = FIELD_CLASSES[name]
+    for value in refused:
         with pytest.raises(ValidationError):
-            M(**{field: value})
-    M(finite=-1e300, positive=1e-300, lat=-90, lon=180, span=(-1.0, 1e-9), epsg=3857)  # edges are true values
-    for kwargs in ({"x": math.nan}, {"pair": (0.0, -math.inf)}, {"opt": math.inf}):
-        with pytest.raises(ValidationError, match="finite"):
-            S(**kwargs)
-    assert S(opt=None).opt is None
+            models[model](**{field: value})
+    for value in accepted:
+        got = getattr(models[model](**{field: value}), field)
+        assert got == (tuple(value) if isinstance(value, tuple) else value)
 
 
 # --- recordings --------------------------------------------------------------------------------------------------
