@@ -37,8 +37,8 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = Parser(prog="orchard", description="Orchard yield-mapping pipeline.",
-                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = Parser(prog="orchard", description="Orchard yield-mapping pipeline.", epilog=EPILOG,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     ap.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -53,8 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="rerun the selected stages even if up to date")
     p.add_argument("--downstream", action="store_true", help="with --only: also the stages depending on it")
     p.add_argument("--verify", action="store_true", help="re-hash artifacts instead of comparing size/mtime")
-    p.add_argument("--scheduler", type=scheduler, metavar="ADDR", help="threads (default), processes, synchronous, local-cluster, "
-                   "or a Dask scheduler address such as tcp://host:8786")
+    p.add_argument("--scheduler", type=scheduler, metavar="ADDR", help="threads (default), processes, synchronous, "
+                   "local-cluster, or a Dask scheduler address such as tcp://host:8786")
     p.add_argument("--workers", type=positive_int, metavar="N", help="Dask workers (default: CPU count)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _common(p)
@@ -220,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"orchard: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("orchard: interrupted; finished stages are kept, the interrupted one left nothing", file=sys.stderr)
+        print("orchard: interrupted; finished stages are kept, the interrupted one left nothing",
+              file=sys.stderr)
         return 130
     except Exception:  # a bug: the whole traceback, and a status that says so (the module docstring)
         return _bug()

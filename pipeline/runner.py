@@ -297,9 +297,9 @@ class Runner:
             staging.abort()
             if exc.errno not in STORAGE_ERRNOS:
                 raise
-            raise ArtifactError(f"stage {spec.name}: cannot write its outputs: {exc.strerror}"
-                                f"{f': {exc.filename}' if exc.filename else ''}; the previous artifacts are "
-                                f"unchanged") from exc
+            raise ArtifactError(f"stage {spec.name}: {exc.strerror}{f': {exc.filename}' if exc.filename else ''}; "
+                                f"its partial outputs were discarded and the previous artifacts are unchanged"
+                                ) from exc
         except BaseException:
             staging.abort()
             raise

@@ -89,9 +89,8 @@ class DaskMap:
 
     def client(self):
         if self._client is None:
-            from distributed import Client, LocalCluster
-
             import dask
+            from distributed import Client, LocalCluster
 
             name, workers = self.spec.resolved()
             timeout = dask.config.get("distributed.comm.timeouts.connect")
@@ -104,7 +103,8 @@ class DaskMap:
                     self._client = Client(name, timeout=timeout)
             except (OSError, TimeoutError, ValueError) as exc:
                 self.close()
-                what = "start a local Dask cluster" if name == "local-cluster" else f"reach the Dask scheduler {name}"
+                what = ("start a local Dask cluster" if name == "local-cluster"
+                        else f"reach the Dask scheduler {name}")
                 raise SchedulerError(f"cannot {what} within {timeout}: {type(exc).__name__}: "
                                      f"{' '.join(str(exc).split())[:200]}") from None
             log.info("dask: connected to %s", self._client.scheduler.address)

@@ -157,7 +157,8 @@ def _failing_writes(monkeypatch, exc: BaseException) -> None:
 def test_disk_fails_during_a_stage(done: Done, monkeypatch, code, text):
     _failing_writes(monkeypatch, OSError(code, text, "data/artifacts/husky/.staging/x/imu.parquet"))
     line = one_line(*done.p.cli("run", "husky", "--force")[::2])
-    assert f"stage ingest: cannot write its outputs: {text}" in line and "previous artifacts are unchanged" in line
+    assert f"stage ingest: {text}: data/artifacts/husky/.staging/x/imu.parquet" in line
+    assert "previous artifacts are unchanged" in line
     assert done.unchanged()  # nor a staging folder left
 
 
