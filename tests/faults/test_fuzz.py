@@ -39,7 +39,8 @@ faster and draw more); ORCHARD_FUZZ_EXAMPLES=2000 for a longer local run"""
 
 
 def _messages() -> list[tuple[str, int, bytes]]:
-    """Two valid messages of every role (and of the raw image topic, as role ``image_raw``), serialised."""
+    """Two valid messages of every role (and of the raw image topic, as role ``image_raw``), serialised: 8x8
+    frames as CameraInfo says, each with a pose at its stamp (a usable recording, above any usable-share floor)."""
     import cv2
 
     from sim.bag import Messages
@@ -60,8 +61,8 @@ def _messages() -> list[tuple[str, int, bytes]]:
                 twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
                                                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)),
                 covariance=np.zeros(36)))
-        raw = T["sensor_msgs/msg/Image"](header=m.header(t, "cam"), height=2, width=2, encoding="rgb8",
-                                         is_bigendian=0, step=6, data=np.zeros(12, np.uint8))
+        raw = T["sensor_msgs/msg/Image"](header=m.header(t, "cam"), height=8, width=8, encoding="rgb8",
+                                         is_bigendian=0, step=24, data=np.zeros(192, np.uint8))
         msgs = {"image": m.image(t, jpeg), "camera_info": m.camera_info(t, cam),
                 "gnss": m.navsatfix(t, np.array([-28.5, -51.0, 700.0]), 0, 1, np.eye(3).reshape(-1)),
                 "poses": pose, "raw_vio": odom,
@@ -91,16 +92,15 @@ def _write_bag(path: Path, messages: list[tuple[str, int, bytes]]) -> None:
             w.write(conns[role], t, raw)
 
 
-def _ingest(path: Path, raw_image: bool = False) -> None:
-    """Read the bag at ``path`` to the end (every output and the report)."""
+def _ingest(path: Path, raw_image: bool = False) -> dict:
+    """Read the bag at ``path`` to the end (every output); its ingest report."""
     from stages.ingest.bag import read_bags
 
     topics = {role: topic for role, (topic, _) in ROLES.items()}
     if raw_image:
         topics["image"] = RAW_IMAGE[0]
     cfg = IngestConfig(source=BagSource(paths=(str(path),), topics=TopicMap(**topics)))
-    for _ in read_bags([path], cfg.source.topics, cfg):
-        pass
+    return dict(read_bags([path], cfg.source.topics, cfg))["ingest_report"]
 
 
 def _only_pipeline_errors(fn, *args) -> None:
@@ -118,11 +118,14 @@ BASE = _BASE_BAG.read_bytes()
 
 def test_the_unmutated_inputs_are_read():
     """The fuzz starts from inputs that ingest reads without error (else every mutation would fail early)."""
-    _ingest(_BASE_BAG)
-    _ingest(_BASE_BAG, raw_image=True)
+    for raw_image in (False, True):
+        report = _ingest(_BASE_BAG, raw_image)
+        assert report["frames"]["total"] == 2 and report["frames"]["with_pose"] == 2
+        assert all(report["topics"][role]["kept"] == 2 for role in ("gnss", "poses", "raw_vio", "imu", "lidar"))
     root = _WORK / "folder-base"
     _write_folder(root, POSES, GNSS, INTRINSICS)
-    _read_folder(root)
+    report = _read_folder(root)
+    assert report["frames"]["total"] == 3 and report["frames"]["with_pose"] == 3
 
 
 flips = st.lists(st.tuples(st.integers(0, len(BASE) - 1), st.integers(0, 255)), min_size=1, max_size=12)
@@ -205,20 +208,26 @@ TOKENS = ["nan", "inf", "-inf", "-1", "0", "1e23", "1" + "0" * 25, "922337203685
 
 
 def _write_folder(root: Path, poses: str | bytes, gnss: str | bytes, intrinsics: str | bytes) -> None:
+    """The folder recording: three 256x160 JPEG frames at the pose stamps, and the three text files."""
     import shutil
+
+    import cv2
 
     shutil.rmtree(root, ignore_errors=True)
     (root / "frames").mkdir(parents=True)
+    jpeg = cv2.imencode(".jpg", np.zeros((160, 256, 3), np.uint8))[1].tobytes()
+    for i in range(3):
+        (root / "frames" / f"{T0 + i * 100_000_000}.jpg").write_bytes(jpeg)
     for name, text in (("poses.csv", poses), ("gnss.csv", gnss), ("intrinsics.txt", intrinsics)):
         (root / name).write_bytes(text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass"))
 
 
-def _read_folder(root: Path) -> None:
+def _read_folder(root: Path) -> dict:
+    """Read the folder recording at ``root`` to the end; its ingest report."""
     from stages.ingest.folder import read_folder
 
     src = FolderSource(root=str(root))
-    for _ in read_folder(root, src, IngestConfig(source=src)):
-        pass
+    return dict(read_folder(root, src, IngestConfig(source=src)))["ingest_report"]
 
 
 def _mutated_text(text: str, data) -> str | bytes:
