@@ -199,3 +199,14 @@ def test_malformed_sim_option(project: Project, text, args, fragment):
     rc = main(["sim", "tiny", "--out", str(out), *args])  # sim takes no --root
     assert fragment in one_line(rc, project.capsys.readouterr().err)
     assert not out.exists()
+
+
+@pytest.mark.fault(item=7, case="a file given as the folder source's root -> one line: must be a folder")
+def test_file_as_folder_root(project: Project):
+    raw = project.root / "data" / "raw" / "f"
+    raw.mkdir(parents=True)
+    (raw / "rec").write_text("not a folder")
+    project.write_run("f", "ingest:\n  source:\n    kind: folder\n    root: rec\n")
+    line = one_line(*project.cli("run", "f", "--only", "ingest")[::2])
+    assert "rec" in line and "must be a folder" in line
+    assert not (project.root / "data" / "artifacts" / "f" / "ingest").exists()
