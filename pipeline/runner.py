@@ -382,8 +382,13 @@ class Runner:
                 else:
                     shutil.copy2(src, tmp)
                 os.replace(tmp, dst)
-            except BaseException:  # a full disk, an interrupt: no half-copied hidden file stays behind
+            except BaseException as exc:  # a full disk, an interrupt: no half-copied hidden file stays behind
                 _remove(tmp)
+                if isinstance(exc, OSError) and exc.errno in STORAGE_ERRNOS:
+                    raise ArtifactError(
+                        f"stage {spec.name}: its artifacts are committed, but publishing {dst.name} into "
+                        f"{self.paths.rel(self.paths.reports)}/ failed: {exc.strerror}; the deliverable there is "
+                        f"the previous one (the next run publishes it again)") from exc
                 raise
 
     def provenance(self) -> dict:

@@ -113,7 +113,12 @@ def test_full_disk_while_publishing_leaves_no_temporary_file(done: Done, monkeyp
 
     monkeypatch.setattr(shutil, "copy2", full_disk)
     line = one_line(*done.p.cli("run", "husky", "--only", "deliver", "--force")[::2])
-    assert "stage deliver" in line and "publishing them into reports/husky/ failed: No space left" in line
+    assert "stage deliver" in line and "publishing note.txt into reports/husky/ failed: No space left" in line
     assert done.leftovers() == [] and note.read_bytes() == published
     # the stage committed before publishing failed; every other stage's artifacts are as they were
     assert {k: v for k, v in done.p.snapshot("husky").items() if not k.startswith("deliver/")} == done.before
+    monkeypatch.undo()  # the disk has room again, and the real DAG is back: deliver is declared again below
+    monkeypatch.setattr("pipeline.graph.DAG", dag_with_deliver())
+    assert done.p.cli("run", "husky", "--only", "deliver")[0] == 0
+    committed = done.p.stage_dir("husky", "deliver") / done.p.manifest("husky", "deliver")["outputs"]["note"]["file"]
+    assert note.stat().st_mtime_ns == committed.stat().st_mtime_ns  # the next run published the committed note
