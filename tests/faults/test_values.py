@@ -223,3 +223,31 @@ def test_impossible_command_line_value_is_refused(project, text, args, fragments
     for f in fragments:
         assert f in line, (f, line)
     assert not (project.root / "data").exists()
+
+
+@pytest.mark.parametrize("width,fx,fragment", [
+    pytest.param(0, 256.0, "intrinsics width = 0 px", id="width-0",
+                 marks=pytest.mark.fault(item=6, case="bag CameraInfo width 0 -> refused at ingest, topic named")),
+    pytest.param(256, math.inf, "not a valid intrinsic matrix", id="fx-inf",
+                 marks=pytest.mark.fault(item=6, case="bag CameraInfo K with Inf -> refused at ingest")),
+])
+def test_bag_camera_info_that_cannot_be_true(done: Done, width, fx, fragment):
+    from types import SimpleNamespace
+
+    from rosbags.rosbag1 import Writer
+
+    from sim.bag import Messages
+
+    m = Messages(ros1=True)
+    cam = SimpleNamespace(K=np.array([[fx, 0, 128], [0, 256, 80], [0, 0, 1]]), fx=fx, fy=256.0, cx=128.0, cy=80.0,
+                          width=width, height=160)
+    bag = done.p.root / "data" / "raw" / "husky" / "cam.bag"
+    with Writer(bag) as w:
+        c = w.add_connection("/cam/info", "sensor_msgs/msg/CameraInfo", typestore=m.ts)
+        w.write(c, 1_700_000_000_000_000_000, m.serialize(m.camera_info(1_700_000_000_000_000_000, cam),
+                                                          "camera_info"))
+    done.p.write_run("husky", "ingest:\n  source:\n    kind: bag\n    paths: [cam.bag]\n"
+                              "    topics: {camera_info: /cam/info}\n")
+    line = one_line(*done.p.cli("run", "husky")[::2])
+    assert "stage ingest" in line and "cam.bag" in line and "/cam/info" in line and fragment in line, line
+    assert done.unchanged()
