@@ -152,13 +152,14 @@ FOLDER_RUN = "ingest:\n  source:\n    kind: folder\n    root: rec\n"
 
 
 def _folder(root, *, intrinsics="256 256 128 80 256 160\n", pose_rows=None, gnss_rows=None, frame_names=None):
-    """A folder recording: three 4x4 JPEG frames, intrinsics, three poses and three GNSS fixes (all overridable)."""
+    """A folder recording: three 256x160 JPEG frames (the intrinsics' size), intrinsics, three poses at the
+    frames' stamps and three GNSS fixes (all overridable)."""
     import cv2
 
     t0 = 1_700_000_000_000_000_000
     stamps = [t0 + i * 100_000_000 for i in range(3)]
     (root / "frames").mkdir(parents=True)
-    jpg = cv2.imencode(".jpg", np.zeros((4, 4, 3), np.uint8))[1]
+    jpg = cv2.imencode(".jpg", np.zeros((160, 256, 3), np.uint8))[1]
     for name in frame_names or [f"{s}.jpg" for s in stamps]:
         (root / "frames" / name).write_bytes(jpg.tobytes())
     (root / "intrinsics.txt").write_text(intrinsics)
