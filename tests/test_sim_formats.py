@@ -72,11 +72,13 @@ def _check_stream(msgs: list, res) -> None:
 
 def test_ros1_bag_with_rosbags_rosbag1_reader(bags):
     from rosbags.rosbag1 import Reader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     res = bags["ros1"]
     assert res.bag.suffix == ".bag" and res.bag.is_file()
     ts = get_typestore(Stores.ROS1_NOETIC)
+    # rosbags' Noetic store has geometry_msgs but not tf2_msgs: declare /tf_static's type as ROS defines it
+    ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     with Reader(res.bag) as r:
         msgs = [(c.topic, c.msgtype, t, ts.deserialize_ros1(raw, c.msgtype)) for c, t, raw in r.messages()]
     _check_stream(msgs, res)

@@ -129,6 +129,8 @@ def test_malformed_option(done: Done, text, args, fragments):
 @pytest.mark.fault(item=7, case="an unreachable tcp:// scheduler -> one line within the connect timeout")
 def test_unreachable_scheduler(done: Done):
     import dask
+    import distributed  # noqa: F401  (its config defaults must exist before the override, or leaving the
+    # override would delete the whole 'distributed' section that the import adds inside it)
 
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):  # Dask's own setting bounds the wait
         line = one_line(*done.p.cli("run", "husky", "--force", "--scheduler", "tcp://127.0.0.1:9")[::2])
