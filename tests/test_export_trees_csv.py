@@ -46,7 +46,8 @@ def test_trees_csv_lists_every_tree_with_grades_that_add_up_to_its_count(tmp_pat
 
 
 def test_layout_labels_cannot_become_spreadsheet_formulas_or_control_characters():
-    from stages.export.trees_csv import safe_text
+    # the one CSV sanitiser that trees.csv writes its labels through
+    from stages.export.sanitise import csv_text as safe_text
 
     assert safe_text('=HYPERLINK("http://x")') == "'=HYPERLINK(\"http://x\")"
     assert [safe_text(v) for v in ("+1", "-2", "@a", "T\x1b[31m1\x01", "3-4")] == ["'+1", "'-2", "'@a", "T[31m1",

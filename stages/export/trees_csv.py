@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.export.base import ExportBundle
+from stages.export.sanitise import csv_text
 
 log = logging.getLogger(__name__)
 
@@ -49,15 +50,6 @@ def _fmt(v, decimals: int | None = None) -> str:
             return ""
         return f"{v:.{decimals}f}" if decimals is not None else f"{v:.6g}"
     return str(v)
-
-
-_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
-
-
-def safe_text(v: str) -> str:
-    """A user string for a spreadsheet cell: no control characters, no leading formula character."""
-    v = _CONTROL.sub("", str(v))
-    return "'" + v if v[:1] in ("=", "+", "-", "@") else v
 
 
 def grade_counts(apples, tree_ids: np.ndarray) -> tuple[list[str], np.ndarray]:
@@ -92,7 +84,7 @@ class TreesCsvExporter:
             w = csv.writer(fh)
             w.writerow([*TREE_COLUMNS, *(f"grade_{g}" for g in labels), *LOAD_COLUMNS])
             for rec, gc in zip(records, counts):
-                rec = {**rec, "row": rec["row_id"], "tree": int(rec["tree_id"]) % 10000, "name": safe_text(rec["name"])}
+                rec = {**rec, "row": rec["row_id"], "tree": int(rec["tree_id"]) % 10000, "name": csv_text(rec["name"])}
                 w.writerow([_fmt(rec.get(c), _DECIMALS.get(c)) for c in TREE_COLUMNS] + [int(v) for v in gc]
                            + [_fmt(rec.get(c)) for c in LOAD_COLUMNS])
         log.info("export: wrote %s (%d trees)", Path(path).name, len(records))
