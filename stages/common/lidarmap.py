@@ -109,16 +109,18 @@ def voxel_grid(cloud: ScanCloud, voxel_m: float) -> LidarMap:
 
 
 def remove_outliers(m: LidarMap, neighbours: int, std_ratio: float) -> LidarMap:
-    """Open3D's statistical outlier removal: a point whose mean distance to its ``neighbours`` nearest
-    neighbours exceeds the map's mean by ``std_ratio`` standard deviations is dropped."""
-    import open3d as o3d
+    """Statistical outlier removal (Rusu et al. 2008, as Open3D's ``remove_statistical_outlier``): a point
+    whose mean distance to its ``neighbours`` nearest points (itself included) exceeds the map's mean by
+    ``std_ratio`` sample standard deviations is dropped. SciPy's exact KD-tree keeps it the same on every
+    run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344)."""
+    from scipy.spatial import cKDTree
 
-    if len(m.xyz) <= neighbours:
+    k = int(neighbours)
+    if len(m.xyz) <= k:
         return m
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(m.xyz))
-    _, kept = pcd.remove_statistical_outlier(nb_neighbors=int(neighbours), std_ratio=float(std_ratio))
-    mask = np.zeros(len(m.xyz), bool)
-    mask[np.asarray(kept, np.int64)] = True
+    dist, _ = cKDTree(m.xyz).query(m.xyz, k=k, workers=-1)
+    mean = dist.reshape(len(m.xyz), -1).mean(1)
+    mask = mean < mean.mean() + float(std_ratio) * mean.std(ddof=1)
     out = m.take(mask)
     return LidarMap(out.xyz, out.n_raw, out.scan_id, out.point_index, m.raw_points, int((~mask).sum()))
 

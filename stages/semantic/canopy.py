@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas.semantic import MapClass
+from stages.common.dbscan import dbscan
 
 TRUNK_BAND_M = (0.1, 0.45)
 """heights above ground searched for trunks [m]: under the palmette canopy (it starts about 0.5 m up)"""
@@ -49,15 +50,11 @@ class Trees:
 def find_trees(xyz: np.ndarray, height: np.ndarray, along: np.ndarray) -> Trees:
     """Trunks of non-ground points ``xyz (N, 3)`` with heights above ground ``height (N,)`` [m]; ``along (2,)``
     the row direction."""
-    import open3d as o3d
-
     band = (height >= TRUNK_BAND_M[0]) & (height <= TRUNK_BAND_M[1])
     p = xyz[band]
     if len(p) < TRUNK_MIN_POINTS:
         return Trees(np.zeros((0, 3)), np.zeros(0, np.int64))
-    flat = np.c_[p[:, :2], np.zeros(len(p))]
-    lab = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(flat)).cluster_dbscan(
-        eps=TRUNK_EPS_M, min_points=TRUNK_MIN_POINTS))
+    lab = dbscan(p[:, :2], TRUNK_EPS_M, TRUNK_MIN_POINTS)
     ok = lab >= 0
     if not ok.any():
         return Trees(np.zeros((0, 3)), np.zeros(0, np.int64))

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stages.common.dbscan import dbscan
 from stages.semantic.config import ClusterConfig
 
 
@@ -21,16 +22,14 @@ class Clusters:
 
 
 def fruit_clusters(xyz: np.ndarray, config: ClusterConfig) -> Clusters:
-    """Clusters of fruit points ``xyz (F, 3)`` [m, ENU]: Open3D DBSCAN (``eps_m``, ``min_points``), then the
-    radius gate ``min_radius_m <= radius <= max_radius_m``."""
-    import open3d as o3d
+    """Clusters of fruit points ``xyz (F, 3)`` [m, ENU]: DBSCAN (``eps_m``, ``min_points``), then the radius
+    gate ``min_radius_m <= radius <= max_radius_m``."""
 
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     none = Clusters(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64))
     if len(xyz) < config.min_points:
         return none
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
-    lab = np.asarray(pcd.cluster_dbscan(eps=config.eps_m, min_points=config.min_points, print_progress=False))
+    lab = dbscan(xyz, config.eps_m, config.min_points)
     ok = lab >= 0
     if not ok.any():
         return none
