@@ -481,3 +481,43 @@ def test_seqinfo_ini_describes_the_mot_sequence(deliverables):
                                                            w.camera.column("height_px")[0].as_py())
     dt = np.median(np.diff(np.sort(w.frame_poses.column("stamp_ns").to_numpy()))) / 1e9
     assert int(seq["frameRate"]) == round(1 / dt)
+
+
+def test_ogr_reads_the_layout_files_row_and_tree_ids_and_the_fruitless_trees_from_the_geopackage(tmp_path):
+    """A grower's layout CSV (3 planned rows of 6 trees; the third row and tree 1-4 bear no fruit) comes back
+    through GDAL with the plan's ids: every planned tree, its count that of the apples truly on it, zeros kept."""
+    import csv
+    import math
+
+    from stages.common.frames import RunFrames
+    from stages.yieldmap.config import RowsConfig
+
+    _require(shutil.which("ogr2ogr") is not None, "ogr2ogr (Debian gdal-bin)")
+    w = make_world(rows=2, trees_per_row=6, apples_per_tree=4.0, seed=63)
+    th = math.radians(w.azimuth_deg)
+    along = np.array([math.sin(th), math.cos(th)])
+    trunks = w.row_starts[:, None, :] + np.arange(6)[None, :, None] * along  # the world plants 1 m apart
+    plan = np.concatenate([trunks, (2 * trunks[1] - trunks[0])[None]])  # a third row one spacing beyond
+    f = RunFrames.from_origin(w.georef.origin, w.georef.crs_epsg)
+    with open(tmp_path / "layout.csv", "w", newline="") as fh:
+        out = csv.writer(fh)
+        out.writerow(["row", "tree", "x", "y"])
+        for r in range(3):
+            g = f.enu_to_wgs84(np.column_stack([plan[r], np.zeros(6)]))
+            out.writerows([r + 1, t + 1, f"{g[t, 1]:.9f}", f"{g[t, 0]:.9f}"] for t in range(6))
+    keep = w.true_tree != 10004
+    y = yield_map(w.landmarks_refined.filter(keep), w.observations, w.poses_refined, w.camera, w.georef,
+                  layout=tmp_path / "layout.csv", config=YieldConfig(rows=RowsConfig()))
+    files = export(y["apples"], y["grid"], y["rows"], y["trees"], w.poses_refined, w.frame_poses, w.tracks, w.georef,
+                   y["yield_summary"], w.camera, config=ExportConfig(), workdir=tmp_path / "out", run_name="plan")
+    r = subprocess.run(["ogr2ogr", "-f", "CSV", "/vsistdout/", str(files["gpkg"]), "trees", "-select",
+                        "row_id,tree_id,name,count"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    got = {int(row["tree_id"]): (int(row["row_id"]), row["name"], int(row["count"]))
+           for row in csv.DictReader(r.stdout.splitlines())}
+    true_count = {int(k): int(n) for k, n in zip(*np.unique(w.true_tree[keep], return_counts=True), strict=True)}
+    want = {rr * 10000 + t: (rr, f"{rr}-{t}", true_count.get(rr * 10000 + t, 0)) for rr in (1, 2, 3) for t in range(1, 7)}
+    # apples hang 0.15 m (sd) around their trunk and trees are 1 m apart: half a spacing is 3.3 sd, so at most
+    # about 0.1 % of apples (two-sided tail) land on a neighbour; with ~50 apples, the counts match exactly
+    assert got == want
+    assert got[10004][2] == 0 and all(got[30000 + t][2] == 0 for t in range(1, 7))

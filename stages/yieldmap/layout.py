@@ -174,7 +174,8 @@ def _orientation(d: np.ndarray, p: np.ndarray, names: list[str] | None) -> float
 
 def _trees_on_rows(xy: np.ndarray, tree_row: np.ndarray, rows: RowSet, names: list[str] | None,
                    trunk_mm: np.ndarray | None, path: Path) -> TreeSet:
-    """Tree ids ``row_id * 10000 + number`` (the label when whole, else the position from the row's start)."""
+    """Tree ids ``row_id * 10000 + number`` (the label when whole, else the position from the row's start) and
+    names ``<row label>-<tree label>``."""
     ids = np.zeros(len(xy), np.int64)
     for r in range(rows.n):
         members = np.flatnonzero(tree_row == r)
@@ -190,7 +191,9 @@ def _trees_on_rows(xy: np.ndarray, tree_row: np.ndarray, rows: RowSet, names: li
         else:
             number = np.arange(1, len(order) + 1, dtype=np.int64)
         ids[order] = int(rows.row_id[r]) * 10000 + number
-    tnames = [names[i] if names is not None else f"{rows.row_id[tree_row[i]]}-{ids[i] % 10000}" for i in range(len(xy))]
+    # a tree's name: its row's label and its own, as a crew reads them on the tags ("R2-7"; unlabelled: "2-7")
+    tnames = [f"{rows.names[tree_row[i]]}-{names[i].strip()}" if names is not None
+              else f"{rows.row_id[tree_row[i]]}-{ids[i] % 10000}" for i in range(len(xy))]
     log.info("layout %s: %d trees on %d rows", path, len(xy), rows.n)
     order = np.lexsort((ids,))
     trunk = None if trunk_mm is None else np.asarray(trunk_mm, float)[order]
