@@ -10,6 +10,7 @@ torch = pytest.importorskip("torch")
 from stages.placerec.config import PlacerecConfig
 from stages.placerec.learned import (
     build_model,
+    canonical_yaw,
     describe_learned,
     load_model,
     save_weights,
@@ -94,3 +95,21 @@ def test_top_k_triplet_with_few_or_no_negatives():
     loss = top_k_triplet(D, torch.tensor([0, 3]), torch.tensor([1, 2]), neg, margin=0.5, k=5)
     assert float(loss) == pytest.approx(0.1 - 0.3 + 0.5)
     assert float(top_k_triplet(D, torch.tensor([3]), torch.tensor([2]), neg[1:], margin=0.5, k=5)) == 0.0
+
+
+@pytest.mark.parametrize("deg", [0.0, 37.0, 180.0, 251.0])
+def test_a_yawed_scan_gets_the_same_descriptor(deg):
+    """canonical_yaw undoes any yaw (the principal axis is a line, the fold maps a half turn onto itself), so a
+    network fed the same sampled points gives the same descriptor; float32 rounding of the rotated points
+    (~1e-7 relative on 20 m) leaves the unit descriptors equal to ~1e-5."""
+    rng = np.random.default_rng(4)
+    # an elongated, asymmetric scene: a row along x, a post on one side (so only the fold makes a half turn equal)
+    p = np.r_[rng.normal(0, 1, (600, 3)) * [6.0, 1.0, 0.5], rng.normal(0, 0.1, (60, 3)) + [4.0, 2.0, 1.0]]
+    a = np.radians(deg)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    q = p @ R.T
+    np.testing.assert_allclose(canonical_yaw(q), canonical_yaw(p), atol=1e-9)
+    model = build_model("scdce3d", **ARCH).eval()
+    cfg = PlacerecConfig(descriptor="scdce3d", points_per_scan=256)
+    np.testing.assert_allclose(describe_learned([q.astype(np.float32)], cfg, model=model),
+                               describe_learned([p.astype(np.float32)], cfg, model=model), atol=1e-5)

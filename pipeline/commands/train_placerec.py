@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 EPILOG = """examples:
-  orchard train-placerec                                   (orchards 1000-1003, both models, 200 steps)
+  orchard train-placerec                                   (orchards 1000-1003, both models, 2000 steps)
   orchard train-placerec --seeds 1000 1001 --steps 50 --out /tmp/weights --cache /tmp/twins
 
 Each orchard seed (>= 1000: never the demo's, calib's or tiny's orchards, never an evaluation orchard of
@@ -20,15 +20,17 @@ MIN_TRAINING_SEED = 1000
 
 
 def register(subparsers) -> None:
+    from stages.placerec.train import TrainSettings
+
     p = subparsers.add_parser("train-placerec", help="train the learned place descriptors on twin orchards",
                               epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001, 1002, 1003], metavar="N",
                    help="orchard seeds to train on (each >= 1000)")
     p.add_argument("--preset", default="demo", help="sim preset of the orchards (default demo)")
     p.add_argument("--models", nargs="+", default=["scdce3d", "mean_pool"], choices=("scdce3d", "mean_pool"))
-    p.add_argument("--steps", type=int, default=200, help="optimiser steps per model")
-    p.add_argument("--points", type=int, default=10_000, help="points per scan (the paper's 10k)")
-    p.add_argument("--lr", type=float, default=1e-4, help="AdamW learning rate (the paper's 1e-4)")
+    p.add_argument("--steps", type=int, default=TrainSettings.steps, help="optimiser steps per model")
+    p.add_argument("--points", type=int, default=TrainSettings.points, help="points per scan")
+    p.add_argument("--lr", type=float, default=TrainSettings.lr, help="AdamW initial learning rate")
     p.add_argument("--seed", type=int, default=0, help="training seed (batches, yaw, sampling, initial weights)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="weights folder (default: stages/placerec/weights, the committed ones)")

@@ -15,13 +15,12 @@ clusters are the connected components of the core points, and every label is a p
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 
 def dbscan(points: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     """Labels ``(N,)`` int64 of ``points (N, D)``: clusters 0, 1, ... by lowest member index; -1 noise."""
+    from scipy.spatial import cKDTree  # SciPy loads in ~0.5 s: not at import, which every CLI call pays
+
     p = np.asarray(points, np.float64)
     n = len(p)
     labels = np.full(n, -1, np.int64)
@@ -39,6 +38,9 @@ def dbscan(points: np.ndarray, eps: float, min_points: int) -> np.ndarray:
 
 def _core_components(pairs: np.ndarray, core: np.ndarray, n: int) -> np.ndarray:
     """Component of each core point, renumbered 0, 1, ... in the order of its lowest core point."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     both = pairs[core[pairs[:, 0]] & core[pairs[:, 1]]]
     graph = coo_matrix((np.ones(len(both), np.int8), (both[:, 0], both[:, 1])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)

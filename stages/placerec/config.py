@@ -65,7 +65,7 @@ class PlacerecConfig(StageConfig):
     weights: str | None = None
     """weights of a learned descriptor (torch state dict); unset: the committed
     stages/placerec/weights/<descriptor>.pt"""
-    points_per_scan: int = Field(10_000, ge=16)
+    points_per_scan: int = Field(4096, ge=16)
     """points a learned descriptor reads per scan, sampled deterministically (the paper's 10k) [count]"""
     scan_context: ScanContextConfig = ScanContextConfig()
     """Scan Context bins and re-ranking"""

@@ -10,8 +10,9 @@ statistics are projected by their own linear layers and concatenated (Eq. 7). De
 The mean-pooling baseline (PointNetVLAD-like, without NetVLAD's clusters) has the same backbone without the
 channel enhancement and pools by the mean only.
 
-Points are the scan's returns within ``max_range_m`` (the Scan Context radius), scaled by it, and sampled to
-``points_per_scan`` (with replacement when the scan has fewer).
+Points are the scan's returns within ``max_range_m`` (the Scan Context radius), turned into a yaw-free frame
+(:func:`canonical_yaw`: not in the paper, whose drives keep one heading; a later date's reversed drive needs
+it), scaled by the range, and sampled to ``points_per_scan`` (with replacement when the scan has fewer).
 """
 
 from __future__ import annotations
@@ -118,12 +119,31 @@ def build_model(kind: str, channels: int = 32, dim: int = 128, hidden: int = 16)
     raise ConfigError(f"placerec.descriptor {kind!r}: no such learned descriptor (scdce3d, mean_pool)")
 
 
+def canonical_yaw(p: np.ndarray) -> np.ndarray:
+    """Points ``p (N, 3)`` in a yaw-free frame: rotated so that the XY principal axis (along the row, in an
+    orchard) is x, then folded by ``(x, y) -> (|x|, y sign x)``.
+
+    The axis is a line, known up to a half turn, and the fold maps a point and its half-turned copy to the same
+    point, so a scan and the same scan yawed by any angle give the same input (a drive reversed between dates
+    is a half turn). Scan Context gets the same invariance by searching its column shifts.
+    """
+    q = p[:, :2] - p[:, :2].mean(0)
+    cxx, cyy, cxy = (q[:, 0] ** 2).mean(), (q[:, 1] ** 2).mean(), (q[:, 0] * q[:, 1]).mean()
+    a = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # the principal axis' angle, modulo a half turn
+    c, s = np.cos(a), np.sin(a)
+    x, y = c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]
+    sign = np.where(x < 0, -1.0, 1.0).astype(p.dtype)
+    return np.stack([x * sign, y * sign, p[:, 2]], 1).astype(p.dtype)
+
+
 def prepare(points: np.ndarray, n: int, max_range_m: float, rng: np.random.Generator) -> np.ndarray:
-    """``(3, n)`` float32 network input: returns within range, scaled by it, sampled to ``n``."""
+    """``(3, n)`` float32 network input: returns within range in the :func:`canonical_yaw` frame, scaled by the
+    range, sampled to ``n``."""
     p = np.asarray(points, np.float32)
     p = p[np.isfinite(p).all(1) & (np.hypot(p[:, 0], p[:, 1]) < max_range_m)]
     if not len(p):
         return np.zeros((3, n), np.float32)
+    p = canonical_yaw(p)
     idx = rng.choice(len(p), n, replace=len(p) < n)
     return (p[idx] / np.float32(max_range_m)).T.copy()
 

@@ -37,13 +37,15 @@ class TrainingSet:
 class TrainSettings:
     """The paper's settings unless noted."""
 
-    steps: int = 300
-    """optimiser steps (the paper: 50 epochs with early stopping on a GPU; here a CPU budget) [count]"""
+    steps: int = 2000
+    """optimiser steps, the learning rate cosine-annealed to 0 over them (the paper: 50 epochs with early
+    stopping on a GPU; here a CPU budget) [count]"""
     places: int = 8
     """anchors per batch (each with its positive: 2x scans per batch) [count]"""
-    points: int = 10_000
-    """points per scan [count]"""
-    lr: float = 1e-4
+    points: int = 4096
+    """points per scan (the paper's 10k is for a denser LiDAR: a 16-beam twin scan holds ~5,000) [count]"""
+    lr: float = 1e-3
+    """AdamW's initial learning rate (10x the paper's 1e-4: a 2,000-step CPU budget, not 50 epochs)"""
     weight_decay: float = 5e-4
     margin: float = 0.5
     top_k: int = 5
@@ -113,6 +115,7 @@ def train(kind: str, data: TrainingSet, s: TrainSettings = TrainSettings()):
     classes = int(data.segment.max()) + 1
     head = torch.nn.Sequential(torch.nn.Linear(s.arch["dim"], 64), torch.nn.ReLU(), torch.nn.Linear(64, classes))
     opt = torch.optim.AdamW(list(model.parameters()) + list(head.parameters()), lr=s.lr, weight_decay=s.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(s.steps, 1))  # lr -> 0 over the budget
     pos = _positives(data, s.positive_m)
     usable = np.flatnonzero((pos >= 0) & (data.segment >= 0))
     by_orchard = {o: usable[data.orchard[usable] == o] for o in np.unique(data.orchard[usable])}
@@ -143,6 +146,7 @@ def train(kind: str, data: TrainingSet, s: TrainSettings = TrainSettings()):
         opt.zero_grad()
         loss.backward()
         opt.step()
+        sched.step()
         history.append((float(l_t.detach()), float(l_s.detach())))
         if step % 25 == 0 or step + 1 == s.steps:
             lt, ls = np.mean(history[-25:], axis=0)
