@@ -8,6 +8,7 @@ ground. It follows rolling terrain, which a single plane cannot. The baseline is
 
 from __future__ import annotations
 
+import logging
 import os
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stages.config import StageConfig
+
+log = logging.getLogger(__name__)
 
 
 class CsfConfig(StageConfig):
@@ -51,6 +54,34 @@ def _quiet_stdout():
         os.close(devnull)
 
 
+@contextmanager
+def _one_openmp_thread(module_file: str):
+    """Run the CSF extension's OpenMP loops on one thread, in this thread only.
+
+    Its cloth settles differently on 1 and 2 threads (the demo's map: other ground masks), so the ground and
+    every stage after it would depend on the machine's core count and on Dask's one-thread workers.
+    ``omp_set_num_threads`` on the package's own libgomp sets the calling thread's OpenMP setting; the previous
+    value is restored after. When no libgomp of the package's is found, nothing is changed (logged).
+    """
+    import ctypes
+    import glob
+
+    # the wheel's CSF.py sits in site-packages beside the libgomp that auditwheel vendored for its extension
+    libs = sorted(glob.glob(os.path.join(os.path.dirname(module_file), "cloth_simulation_filter.libs", "libgomp*.so*")))
+    try:
+        gomp = ctypes.CDLL(libs[0] if libs else "libgomp.so.1")
+        before = int(gomp.omp_get_max_threads())
+    except (OSError, AttributeError):
+        log.warning("CSF: no libgomp found to pin to one thread; the ground may depend on the core count")
+        yield
+        return
+    gomp.omp_set_num_threads(1)
+    try:
+        yield
+    finally:
+        gomp.omp_set_num_threads(before)
+
+
 def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
     """Boolean ground mask ``(N,)`` of ENU points ``xyz (N, 3)`` [m] by the Cloth Simulation Filter."""
     import CSF
@@ -70,7 +101,7 @@ def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
     # the package centres nothing itself: subtracting the mean keeps float32 internals precise
     csf.setPointCloud(xyz - xyz.mean(0))
     ground, off = CSF.VecInt(), CSF.VecInt()
-    with _quiet_stdout():
+    with _quiet_stdout(), _one_openmp_thread(CSF.__file__):
         csf.do_filtering(ground, off, False)
     mask[np.asarray(ground, np.int64)] = True
     return mask

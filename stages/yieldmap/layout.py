@@ -172,6 +172,18 @@ def _orientation(d: np.ndarray, p: np.ndarray, names: list[str] | None) -> float
     return 1.0 if (d[1] if abs(d[1]) >= abs(d[0]) else d[0]) >= 0 else -1.0
 
 
+def _tree_names(labels: list[str] | None, row_labels: list[str], row_ids: list[str], ids: np.ndarray) -> list[str]:
+    """A tree's name as a crew reads it on the tags: the layout's tree label when the labels are unique in the
+    block ("T1.7"), its row's label and its own when they repeat from row to row ("R2-7"), and without labels
+    the row id and number ("2-7")."""
+    if labels is None:
+        return [f"{r}-{i % 10000}" for r, i in zip(row_ids, ids.tolist(), strict=True)]
+    bare = [v.strip() for v in labels]
+    if len(set(bare)) == len(bare):
+        return bare
+    return [f"{r}-{v}" for r, v in zip(row_labels, bare, strict=True)]
+
+
 def _trees_on_rows(xy: np.ndarray, tree_row: np.ndarray, rows: RowSet, names: list[str] | None,
                    trunk_mm: np.ndarray | None, path: Path) -> TreeSet:
     """Tree ids ``row_id * 10000 + number`` (the label when whole, else the position from the row's start) and
@@ -191,9 +203,7 @@ def _trees_on_rows(xy: np.ndarray, tree_row: np.ndarray, rows: RowSet, names: li
         else:
             number = np.arange(1, len(order) + 1, dtype=np.int64)
         ids[order] = int(rows.row_id[r]) * 10000 + number
-    # a tree's name: its row's label and its own, as a crew reads them on the tags ("R2-7"; unlabelled: "2-7")
-    tnames = [f"{rows.names[tree_row[i]]}-{names[i].strip()}" if names is not None
-              else f"{rows.row_id[tree_row[i]]}-{ids[i] % 10000}" for i in range(len(xy))]
+    tnames = _tree_names(names, [rows.names[r] for r in tree_row], [f"{rows.row_id[r]}" for r in tree_row], ids)
     log.info("layout %s: %d trees on %d rows", path, len(xy), rows.n)
     order = np.lexsort((ids,))
     trunk = None if trunk_mm is None else np.asarray(trunk_mm, float)[order]
