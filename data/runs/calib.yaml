@@ -44,3 +44,14 @@ yieldmap:
     # diameter sd 7 mm on a mean of 80 mm, CV 0.0875), not measured from its truth; the summary then also gives
     # the grade distribution with the measurement noise removed
     fruit_cv: 0.0875
+semantic:
+  # the demo's semantic settings (data/runs/demo.yaml), so that the calibration twin scores the configuration
+  # the demo runs
+  fusion:
+    frame_stride: 3
+    box_mask: box
+  grid:
+    relabel: unlabelled
+  completion:
+    enabled: true
+    trunk_height_m: 0.5

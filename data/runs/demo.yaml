@@ -58,3 +58,10 @@ semantic:
     # the paper relabels every point of a dominated column, which at 1 m erases fruit and wood (1-2 % of a canopy
     # column); relabelling only the points without camera evidence keeps them. Tuning twin: mIoU 35.5 -> 38.3 %
     relabel: unlabelled
+  completion:
+    # most map points lie outside every frame's view (the row's far face, the next row, the canopy's inside
+    # hidden by the depth check) and stayed unlabelled, a miss of every class; they take their labelled
+    # neighbours' vote, wood below 0.5 m (the clear trunk), else the height band's prior counted from this run's
+    # camera labels. Tuning twin (semtune, seed 1001): mIoU 43.4 -> 58.0 % (unlabelled 152k -> 0 of 435k points)
+    enabled: true
+    trunk_height_m: 0.5

@@ -19,3 +19,13 @@ track:
     max_undetected_frames: 4
 refine:
   landmark_prior_sigma_m: 1.0
+semantic:
+  # the demo's semantic settings (data/runs/demo.yaml), so that this twin tunes the configuration the demo runs
+  fusion:
+    frame_stride: 3
+    box_mask: box
+  grid:
+    relabel: unlabelled
+  completion:
+    enabled: true
+    trunk_height_m: 0.5

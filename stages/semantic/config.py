@@ -115,6 +115,9 @@ class FusionConfig(StageConfig):
     box_mask: Literal["fruit_pixels", "box"] = "fruit_pixels"
     """which pixels of a detection box carry its fruit evidence: those the segmenter calls fruit (the paper's
     box-prompted mask) or the whole box, left to the 3D box constraint to cut to the fruit"""
+    box_excludes_pixels: bool = True
+    """a point that gets a detection's fruit evidence in a frame gets no wood/leaf pixel evidence from that frame
+    (the paper labels a point from the one mask it falls in); False: both add up"""
     min_box_depth_m: float = Field(0.5, gt=0)
     """D3D = max(W3D, this) [m] (paper Eq. 8: 0.5 m)"""
     frame_stride: int = Field(1, ge=1)
@@ -150,6 +153,25 @@ class SmoothConfig(StageConfig):
     """neighbours per point [-]"""
     majority: float = Field(0.6, gt=0.5, le=1)
     """a boundary point takes its neighbours' majority class only above this share [-] (paper: 60 %)"""
+
+
+class CompletionConfig(StageConfig):
+    """Labels for the map points no camera labelled (:mod:`stages.semantic.completion`): not in the paper, which
+    leaves them unlabelled, so off by default."""
+
+    enabled: bool = False
+    """fill the points still unlabelled after the column grid (neighbour vote, trunk zone, height prior)"""
+    k: int = Field(16, ge=1)
+    """labelled neighbours that vote for an unlabelled point [-]"""
+    radius_m: float = Field(0.2, gt=0)
+    """only labelled neighbours this close vote [m] (a few 2 cm voxels: the same leaf cluster or branch)"""
+    trunk_height_m: float | None = Field(None, gt=0)
+    """unlabelled points lower than this above the ground are wood [m] (the clear trunk below the first
+    branches); None: no trunk zone"""
+    height_bin_m: float = Field(0.2, gt=0)
+    """height band of the class prior above the ground [m]"""
+    min_band_points: int = Field(50, ge=1)
+    """a band with fewer camera-labelled points uses the whole map's prior [-]"""
 
 
 class ClusterConfig(StageConfig):
@@ -209,6 +231,8 @@ class SemanticConfig(StageConfig):
     """projection and log-odds fusion"""
     grid: GridConfig = GridConfig()
     """multi-scale column-grid refinement"""
+    completion: CompletionConfig = CompletionConfig()
+    """labels for the points no camera labelled, after the grid and before the smoothing"""
     smooth: SmoothConfig = SmoothConfig()
     """KNN boundary smoothing"""
     clusters: ClusterConfig = ClusterConfig()

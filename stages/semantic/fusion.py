@@ -6,7 +6,9 @@ kept. The depth check keeps a point only when it is within ``depth_tolerance_m``
 z-buffer cell, so points behind a leaf get nothing. Evidence then adds ``log(s / (1 - s))`` of the clamped
 confidence ``s`` (Eq. 11) to one class per point:
 
-- a pixel the segmenter calls wood or leaf adds its own confidence to that class;
+- a pixel the segmenter calls wood or leaf adds its own confidence to that class, unless the point carries a
+  detection's fruit evidence in the same frame (``box_excludes_pixels``: one mask per point, as the paper's
+  box-prompted instance masks);
 - a detection box adds its score to *fruit* for the points on fruit pixels of the box (its mask) that lie in
   its 3D box (Eq. 7-10): depth ``Z_center`` the median depth of the box's central region,
   ``W3D = Z w / fx``, ``H3D = Z h / fy``, ``D3D = max(W3D, 0.5 m)``, centred at Eq. 9.
@@ -42,17 +44,18 @@ class Steps:
 class ColumnIndex:
     """Map points sorted into XY columns of ``cell_m`` so a frame reads only the points near its camera.
 
-    ``xyz (M, 3)`` [m, ENU] in the original order; ``order (M,)`` point indices sorted by cell; ``sorted_xyz
-    (3, M)`` the coordinates in that order, one contiguous array per axis (a frame's candidates are a few
-    contiguous runs of it, read without a random gather); ``start (nx * ny + 1,)`` where each cell's points
-    begin in ``order``; ``origin (2,)`` [m].
+    ``xyz (M, 3)`` [m, ENU] in the original order; ``order (M,)`` point indices sorted by cell; ``local (3, M)
+    float32`` the coordinates in that order relative to ``origin3``, one contiguous row per axis (a frame's
+    candidates are a few contiguous runs of it, copied without a random gather; float32 keeps 10 um at 100 m
+    and halves the memory traffic); ``start (nx * ny + 1,)`` where each cell's points begin in ``order``;
+    ``origin3 (3,)`` [m] the map's lower corner (its XY is the grid's origin).
     """
 
     xyz: np.ndarray
     order: np.ndarray
-    sorted_xyz: np.ndarray
+    local: np.ndarray
     start: np.ndarray
-    origin: np.ndarray
+    origin3: np.ndarray
     cell_m: float
     nx: int
     ny: int
@@ -60,74 +63,129 @@ class ColumnIndex:
     @classmethod
     def build(cls, xyz: np.ndarray, cell_m: float) -> ColumnIndex:
         xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-        origin = xyz[:, :2].min(0) if len(xyz) else np.zeros(2)
-        ij = np.floor((xyz[:, :2] - origin) / cell_m).astype(np.int64) if len(xyz) else np.zeros((0, 2), np.int64)
+        origin3 = xyz.min(0) if len(xyz) else np.zeros(3)
+        ij = np.floor((xyz[:, :2] - origin3[:2]) / cell_m).astype(np.int64) if len(xyz) else np.zeros((0, 2), int)
         nx, ny = (int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1) if len(xyz) else (1, 1)
         key = ij[:, 0] * ny + ij[:, 1]
         order = np.argsort(key, kind="stable")
         start = np.searchsorted(key[order], np.arange(nx * ny + 1))
-        return cls(xyz, order, np.ascontiguousarray(xyz[order].T), start, origin, float(cell_m), nx, ny)
+        local = np.ascontiguousarray((xyz[order] - origin3).T, dtype=np.float32)
+        return cls(xyz, order, local, start, origin3, float(cell_m), nx, ny)
 
-    def within(self, lo_xy: np.ndarray, hi_xy: np.ndarray) -> np.ndarray:
-        """Positions in ``order`` of the points in the columns that meet the XY box ``[lo_xy, hi_xy]`` [m] (a
-        superset of the points inside it), increasing."""
-        lo = np.floor((np.asarray(lo_xy) - self.origin) / self.cell_m).astype(int)
-        hi = np.floor((np.asarray(hi_xy) - self.origin) / self.cell_m).astype(int)
-        lo = np.maximum(lo, 0)
-        hi = np.minimum(hi, [self.nx - 1, self.ny - 1])
-        if (hi < lo).any():
-            return np.zeros(0, np.int64)
-        # each map column (fixed x cell) of the window is one contiguous run of the sorted order
-        ix = np.arange(lo[0], hi[0] + 1)
-        a = self.start[ix * self.ny + lo[1]]
-        b = self.start[ix * self.ny + hi[1] + 1]
-        lengths = b - a
-        if not lengths.sum():
-            return np.zeros(0, np.int64)
-        offs = np.repeat(a - np.r_[0, np.cumsum(lengths)[:-1]], lengths)
-        return np.arange(lengths.sum()) + offs
+    def runs(self, footprint_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(first, stop)`` positions in ``order`` of the runs of points in the columns that meet the convex
+        hull of ``footprint_xy (P, 2)`` [m]: one run per x column of cells, its y cells cut to the hull's span
+        over that column (a superset of the points above the hull)."""
+        p = (np.asarray(footprint_xy, np.float64) - self.origin3[:2]) / self.cell_m
+        x_lo, x_hi = max(int(np.floor(p[:, 0].min())), 0), min(int(np.floor(p[:, 0].max())), self.nx - 1)
+        if x_hi < x_lo:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        y_lo, y_hi = _hull_span_per_strip(p, np.arange(x_lo, x_hi + 2, dtype=np.float64))
+        ix = np.arange(x_lo, x_hi + 1)
+        lo = np.maximum(np.floor(y_lo), 0).astype(np.int64)
+        hi = np.minimum(np.floor(y_hi), self.ny - 1).astype(np.int64)
+        ok = np.isfinite(y_lo) & (hi >= lo)
+        ix, lo, hi = ix[ok], lo[ok], hi[ok]
+        first, stop = self.start[ix * self.ny + lo], self.start[ix * self.ny + hi + 1]
+        keep = stop > first
+        return first[keep], stop[keep]
+
+
+def _hull_span_per_strip(p: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least and largest y of the convex hull of ``p (P, 2)`` within each strip ``bounds[s] <= x <= bounds[s+1]``.
+
+    The extremes of a convex polygon cut by a strip lie on its vertices inside the strip or where its edges
+    cross the strip's two lines; every segment between two points of ``p`` lies in the hull, so crossing all of
+    them (not only the hull's edges) gives the same extremes."""
+    i, j = np.triu_indices(len(p), 1)
+    x0, y0, x1, y1 = p[i, 0], p[i, 1], p[j, 0], p[j, 1]
+    dx = np.where(x1 != x0, x1 - x0, 1.0)
+    t = (bounds[:, None] - x0) / dx
+    cross = (x1 != x0) & (t >= 0) & (t <= 1)
+    y = np.where(cross, y0 + t * (y1 - y0), np.nan)
+    line_lo = np.where(cross.any(1), np.nanmin(np.where(cross, y, np.inf), 1), np.inf)
+    line_hi = np.where(cross.any(1), np.nanmax(np.where(cross, y, -np.inf), 1), -np.inf)
+    lo = np.minimum(line_lo[:-1], line_lo[1:])
+    hi = np.maximum(line_hi[:-1], line_hi[1:])
+    strip = np.floor(p[:, 0] - bounds[0]).astype(np.int64)
+    inside = (strip >= 0) & (strip < len(lo))
+    np.minimum.at(lo, strip[inside], p[inside, 1])
+    np.maximum.at(hi, strip[inside], p[inside, 1])
+    return np.where(np.isfinite(lo), lo, np.nan), hi
 
 
 @dataclass(frozen=True)
 class FrameView:
     """The map points visible in one frame: ``idx (n,)`` map indices, ``uv (n, 2)`` [px], ``Xc (n, 3)`` [m,
-    optical frame]."""
+    optical frame], both float32."""
 
     idx: np.ndarray
     uv: np.ndarray
     Xc: np.ndarray
 
 
-def candidates(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray,
-               max_depth_m: float) -> np.ndarray:
-    """Map points in the columns under the camera's view frustum cut at ``max_depth_m``: the XY bounding box
-    of the camera centre and the image corners' rays at that depth."""
+def footprint(K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray, max_depth_m: float) -> np.ndarray:
+    """XY [m, ENU] of the view frustum's corners cut at ``max_depth_m``: the camera centre and the image
+    corners' rays at that depth (the frustum's XY shadow is their convex hull)."""
     corners = np.array([[0, 0], [K.width, 0], [0, K.height], [K.width, K.height]], np.float64)
     rays = np.c_[(corners[:, 0] - K.cx) / K.fx, (corners[:, 1] - K.cy) / K.fy, np.ones(4)] * max_depth_m
-    xy = np.vstack([centre[:2], (rays @ R_wc.T)[:, :2] + centre[:2]])
-    return index.within(xy.min(0), xy.max(0))
+    return np.vstack([centre[:2], (rays @ R_wc.T)[:, :2] + centre[:2]])
+
+
+def candidates(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray,
+               max_depth_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Runs ``(first, stop)`` of the map points in the columns under the camera's view frustum cut at
+    ``max_depth_m`` (per-frame culling with the column index)."""
+    return index.runs(footprint(K, R_wc, centre, max_depth_m))
+
+
+def n_candidates(runs: tuple[np.ndarray, np.ndarray]) -> int:
+    """Points in the runs of :func:`candidates`."""
+    return int((runs[1] - runs[0]).sum())
 
 
 def view(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray, cfg: FusionConfig,
-         depth_check: bool, pos: np.ndarray | None = None) -> FrameView:
+         depth_check: bool, runs: tuple[np.ndarray, np.ndarray] | None = None) -> FrameView:
     """Project the map into one frame: Z > 0 (and within max_depth_m), inside the image, and (with the depth
-    check) not hidden behind a nearer point of the same z-buffer cell; ``pos`` the candidates when known."""
-    pos = candidates(index, K, R_wc, centre, cfg.max_depth_m) if pos is None else pos
-    d = [index.sorted_xyz[k, pos] - centre[k] for k in range(3)]
-    # Eq. 5 as three axis sums (an (n, 3) @ (3, 3) product is several times slower in NumPy)
-    z = d[0] * R_wc[0, 2] + d[1] * R_wc[1, 2] + d[2] * R_wc[2, 2]
-    front = np.flatnonzero((z > 0) & (z <= cfg.max_depth_m))
-    d = [a[front] for a in d]
-    z = z[front]
-    x = d[0] * R_wc[0, 0] + d[1] * R_wc[1, 0] + d[2] * R_wc[2, 0]
-    y = d[0] * R_wc[0, 1] + d[1] * R_wc[1, 1] + d[2] * R_wc[2, 1]
-    u = K.fx * x / z + K.cx
-    v = K.fy * y / z + K.cy
-    inside = np.flatnonzero((u >= 0) & (u < K.width) & (v >= 0) & (v < K.height))
-    keep = front[inside]
-    x, y, z, u, v = x[inside], y[inside], z[inside], u[inside], v[inside]
-    seen = FrameView(index.order[pos[keep]], np.stack([u, v], 1), np.stack([x, y, z], 1))
+    check) not hidden behind a nearer point of the same z-buffer cell; ``runs`` the candidates when known.
+
+    Eq. 5-6 in homogeneous form on float32 rows: ``(u z, v z, z) = K R^T (p - c)``, one fused multiply-add row
+    per output written into preallocated buffers, and the image test ``0 <= u z < W z`` needs no division; only
+    the points that pass are divided by z."""
+    first, stop = candidates(index, K, R_wc, centre, cfg.max_depth_m) if runs is None else runs
+    if not len(first):
+        return FrameView(np.zeros(0, np.int64), np.zeros((0, 2), np.float32), np.zeros((0, 3), np.float32))
+    spans = list(zip(first.tolist(), stop.tolist()))
+    P = np.concatenate([index.local[:, a:b] for a, b in spans], axis=1)
+    order = np.concatenate([index.order[a:b] for a, b in spans])
+    Rt = np.asarray(R_wc, np.float64).T
+    KR = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1.0]]) @ Rt
+    t = -KR @ (np.asarray(centre, np.float64) - index.origin3)
+    uz, vz, z = (_affine_row(P, KR[r], t[r]) for r in range(3))
+    ok = (z > 0) & (z <= np.float32(cfg.max_depth_m))
+    ok &= uz >= 0
+    ok &= uz < z * np.float32(K.width)
+    ok &= vz >= 0
+    ok &= vz < z * np.float32(K.height)
+    keep = np.flatnonzero(ok)
+    z = z[keep]
+    u = np.minimum(uz[keep] / z, np.float32(np.nextafter(np.float32(K.width), 0)))
+    v = np.minimum(vz[keep] / z, np.float32(np.nextafter(np.float32(K.height), 0)))
+    x = (u - np.float32(K.cx)) * z / np.float32(K.fx)
+    y = (v - np.float32(K.cy)) * z / np.float32(K.fy)
+    seen = FrameView(order[keep], np.stack([u, v], 1), np.stack([x, y, z], 1))
     return depth_filter(seen, K, cfg) if depth_check else seen
+
+
+def _affine_row(P: np.ndarray, row: np.ndarray, t: float) -> np.ndarray:
+    """``row . P + t`` over the columns of ``P (3, n) float32``, in one output buffer and one temporary."""
+    out = np.multiply(P[0], np.float32(row[0]))
+    tmp = np.multiply(P[1], np.float32(row[1]))
+    out += tmp
+    np.multiply(P[2], np.float32(row[2]), out=tmp)
+    out += tmp
+    out += np.float32(t)
+    return out
 
 
 def depth_filter(v: FrameView, K: Intrinsics, cfg: FusionConfig) -> FrameView:
@@ -136,11 +194,12 @@ def depth_filter(v: FrameView, K: Intrinsics, cfg: FusionConfig) -> FrameView:
         return v
     c = cfg.zbuffer_cell_px
     cols = (K.width + c - 1) // c
-    cell = (v.uv[:, 1] // c).astype(np.int64) * cols + (v.uv[:, 0] // c).astype(np.int64)
+    inv = np.float32(1.0 / c)
+    cell = (v.uv[:, 1] * inv).astype(np.int32) * cols + (v.uv[:, 0] * inv).astype(np.int32)
     z = v.Xc[:, 2]
-    zmin = np.full(cols * ((K.height + c - 1) // c), np.inf)
+    zmin = np.full(cols * ((K.height + c - 1) // c), np.inf, z.dtype)  # same dtype: ufunc.at's fast path
     np.minimum.at(zmin, cell, z)
-    vis = np.flatnonzero(z <= zmin[cell] + cfg.depth_tolerance_m)
+    vis = np.flatnonzero(z <= zmin[cell] + z.dtype.type(cfg.depth_tolerance_m))
     return FrameView(v.idx[vis], v.uv[vis], v.Xc[vis])
 
 
@@ -183,9 +242,8 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
     vi = np.clip(v.uv[:, 1].astype(np.int64), 0, K.height - 1)
     cls = masks.cls[vi, ui]
     conf = masks.confidence[vi, ui]
-    rows = [np.flatnonzero((cls == MapClass.WOOD) | (cls == MapClass.LEAF))]
-    cols = [cls[rows[0]].astype(np.int64) - 1]
-    inc = [quantised_logodds(conf[rows[0]], cfg)]
+    rows, cols, inc = [], [], []
+    in_box = np.zeros(len(cls), bool)
     if len(boxes):
         by_u = np.argsort(v.uv[:, 0], kind="stable")
         u_sorted = v.uv[by_u, 0]
@@ -195,9 +253,17 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
             r = box_members(v, boxes[j], K, cfg, steps.box_constraint, by_u, u_sorted)
             if cfg.box_mask == "fruit_pixels":
                 r = r[fruit_px[r]]
+            in_box[r] = True
             rows.append(r)
             cols.append(np.full(len(r), N_FUSED - 1, np.int64))
             inc.append(np.full(len(r), box_inc[j], np.int64))
+    pixel = (cls == MapClass.WOOD) | (cls == MapClass.LEAF)
+    if cfg.box_excludes_pixels:
+        pixel &= ~in_box
+    px = np.flatnonzero(pixel)
+    rows.insert(0, px)
+    cols.insert(0, cls[px].astype(np.int64) - 1)
+    inc.insert(0, quantised_logodds(conf[px], cfg))
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(inc)
 
 

@@ -35,6 +35,7 @@ from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
 from stages.semantic import canopy as cn
 from stages.semantic.clusters import fruit_clusters
+from stages.semantic.completion import complete
 from stages.semantic.config import SemanticConfig
 from stages.semantic.consistency import grid_refine, knn_smooth
 from stages.semantic.extrinsic import resolve_extrinsic
@@ -148,10 +149,10 @@ def _finite(v: float) -> float:
     return float(v) if np.isfinite(v) else -1.0
 
 
-def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, config: SemanticConfig
+def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, config: SemanticConfig
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
-    and the ablation's labels by step name."""
+    and the ablation's labels by step name. ``height (M,)`` [m] above the ground (for the completion)."""
     q = config.fusion.logodds_quantum
     fused = {}
     for name in parts[0] if parts else variants(config):
@@ -168,6 +169,8 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, config: Semantic
         labels = grid_refine(xyz, labels, g.resolutions_m, g.gamma, g.relabel == "unlabelled")
     if config.ablation:
         ablation["grid"] = labels.copy()
+    if config.completion.enabled:
+        labels = complete(xyz, labels, height, config.completion)
     if config.smooth.enabled:
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority)
     return labels, L.astype(np.float64) * q, n_obs, ablation
@@ -204,13 +207,13 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
     parts = pmap(fn, tasks) if tasks else []
     clock.lap("fusion")
-    labels, L, n_obs, ablation = label_map(parts, xyz, config)
+    ground_h = GroundHeight.from_ground(lm.xyz[is_ground], 0.5, xyz[:, :2])
+    height = ground_h.above(xyz)
+    labels, L, n_obs, ablation = label_map(parts, xyz, height, config)
     clock.lap("refinement")
 
     cls = np.full(len(lm.xyz), int(MapClass.GROUND), np.int8)
     cls[above] = labels
-    ground_h = GroundHeight.from_ground(lm.xyz[is_ground], 0.5, xyz[:, :2])
-    height = ground_h.above(xyz)
     along = cn.row_direction(poses.centre)
     trees = cn.find_trees(xyz, height, along)
     canopy = cn.canopy_metrics(xyz, height, labels, trees, along, config.canopy.tree_radius_m, config.canopy.voxel_m)
