@@ -91,8 +91,11 @@ def bench_projection(n_points: int, n_frames: int) -> dict:
 
 
 def score(run: str, points, clusters, canopy) -> dict:
-    """The semantic map of ``run`` against its twin's truth: label IoU per ablation step, fruit clusters against
-    the apples in the map (count error per row and block, matching within 5 cm), canopy errors."""
+    """The semantic map of ``run`` against its twin's truth: label IoU per ablation step (the completion's row
+    recomputed from the grid's labels), over the points the camera saw, fruit clusters against the apples in the
+    map (count error per row and block, matching within 5 cm), canopy errors."""
+    from pipeline.config import load_run_config
+    from pipeline.runs import RunPaths
     from schemas.reports.georef import GeorefReport
     from stages.semantic import evaluate as ev
 
@@ -101,7 +104,19 @@ def score(run: str, points, clusters, canopy) -> dict:
     origin = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text()).origin.as_tuple()
     true, obj = ev.point_truth(points, truth)
     cs = ev.cluster_score(clusters, points, obj, true, truth, origin)
-    return {"ablation_iou_pct": ev.ablation(points, true),
+    steps = ev.ablation(points, true)
+    completion = load_run_config(RunPaths(ROOT, run)).semantic.completion
+    steps = {**{k: v for k, v in steps.items() if k != "smoothing"},
+             "completion": ev.iou(ev.completed_labels(points, completion), true), "smoothing": steps["smoothing"]}
+    completed = {s: ev.iou(ev.completed_labels(points, completion, s), true) for s in ("projection", "depth_check",
+                                                                                        "box_3d")}
+    n_obs = points.column("n_observations").to_numpy()
+    ground = points.column("class_id").to_numpy() == 0
+    return {"ablation_iou_pct": steps,
+            "ablation_completed_iou_pct": {**completed, "grid": steps["completion"], "smoothing": steps["smoothing"]},
+            "observed_iou_pct": ev.observed_iou(points, true),
+            "non_ground_points": int((~ground).sum()), "observed_points": int((n_obs > 0).sum()),
+            "unlabelled_points": int((points.column("class_id").to_numpy() < 0).sum()),
             "clusters": {"per_row": cs.per_row, "block": cs.block,
                          "block_count_error_pct": ev.count_error_pct(*cs.block),
                          "row_count_error_pct": {r: ev.count_error_pct(*v) for r, v in cs.per_row.items()},

@@ -7,11 +7,13 @@ each such point takes, in turn:
 
 1. the most common label of the labelled points among its ``k`` nearest within ``radius_m`` (a spatial prior:
    a hidden point next to labelled ones is most likely what they are);
-2. ``wood`` when it lies lower than ``trunk_height_m`` above the ground (the clear trunk below a trained tree's
-   first branches), when that height is set;
-3. the most common label of the camera-labelled points in its height band of ``height_bin_m`` above the ground
+2. the most common label of the camera-labelled points in its height band of ``height_bin_m`` above the ground
    (the class prior of this very run, conditioned on height; the whole map's prior for a band with fewer than
    ``min_band_points`` labelled points).
+
+Then, when ``trunk_height_m`` is set, every point lower than that above the ground that is not fruit becomes
+``wood``: a trained tree's clear trunk below its first branches carries no leaves, and the camera, which sees
+the trunk against the leaves behind it, calls it leaf more often than not.
 
 Nothing here reads truth: the prior is counted from the fused labels of the same run.
 """
@@ -34,9 +36,10 @@ def complete(xyz: np.ndarray, labels: np.ndarray, height: np.ndarray, config: Co
         return out
     camera = out.copy()
     out = neighbour_vote(xyz, out, config.k, config.radius_m)
+    out = height_prior(out, camera, height, config.height_bin_m, config.min_band_points)
     if config.trunk_height_m is not None:
-        out[(out == UNLABELLED) & (height < config.trunk_height_m)] = int(MapClass.WOOD)
-    return height_prior(out, camera, height, config.height_bin_m, config.min_band_points)
+        out[(height < config.trunk_height_m) & (out != MapClass.FRUIT)] = int(MapClass.WOOD)
+    return out
 
 
 def neighbour_vote(xyz: np.ndarray, labels: np.ndarray, k: int, radius_m: float) -> np.ndarray:

@@ -166,8 +166,8 @@ class CompletionConfig(StageConfig):
     radius_m: float = Field(0.2, gt=0)
     """only labelled neighbours this close vote [m] (a few 2 cm voxels: the same leaf cluster or branch)"""
     trunk_height_m: float | None = Field(None, gt=0)
-    """unlabelled points lower than this above the ground are wood [m] (the clear trunk below the first
-    branches); None: no trunk zone"""
+    """points lower than this above the ground that are not fruit become wood [m] (the clear trunk below the
+    first branches); None: no trunk zone"""
     height_bin_m: float = Field(0.2, gt=0)
     """height band of the class prior above the ground [m]"""
     min_band_points: int = Field(50, ge=1)

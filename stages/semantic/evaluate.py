@@ -9,6 +9,11 @@
 - *canopy*: each LiDAR tree matched to the nearest true trunk within 0.5 m; height error against the tree's
   true height, width error against its row's canopy thickness.
 
+- *completion*: the ablation's extra row, the grid's labels (``class_grid``) completed as the stage does before
+  its smoothing, so that the completion's share and the smoothing's share of the final labels are told apart;
+- *observed*: the same IoU over the points the camera could label (ground, and the non-ground points seen in at
+  least one frame), which tells the fusion's accuracy apart from the map's coverage.
+
 Truth positions are ENU at the scene's own origin; they are moved into the run's ENU frame through WGS84.
 """
 
@@ -25,6 +30,7 @@ from schemas.semantic import MapClass
 from stages.common.frames import Origin, parse_origin, reframe
 from stages.common.labels_eval import ablation, iou, point_truth
 from stages.common.matching import greedy_match
+from stages.semantic.config import CompletionConfig
 
 
 def truth_to_run(xyz: np.ndarray, truth: Path, run_origin: Origin) -> np.ndarray:
@@ -65,6 +71,27 @@ def cluster_score(clusters: pa.Table, points: pa.Table, obj: np.ndarray, true_cl
                         len(ia) / max(len(axyz), 1))
 
 
+def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "grid") -> np.ndarray:
+    """MapClass ``(M,)`` of every map point after the ablation's ``step`` (column ``class_<step>``) and the
+    completion; ``grid`` gives the stage's labels before its KNN smoothing."""
+    from stages.semantic.completion import complete
+    from stages.semantic.stage import heights_above_ground
+
+    cls = points.column(f"class_{step}").to_numpy().copy()
+    xyz = np.stack([points.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    ground = points.column("class_id").to_numpy() == MapClass.GROUND
+    if config.enabled:
+        cls[~ground] = complete(xyz[~ground], cls[~ground], heights_above_ground(xyz[ground], xyz[~ground]), config)
+    return cls
+
+
+def observed_iou(points: pa.Table, true: np.ndarray) -> dict[str, float]:
+    """Per-class IoU [%] of the final labels over the ground and the non-ground points seen in a frame."""
+    cls = points.column("class_id").to_numpy()
+    seen = (cls == MapClass.GROUND) | (points.column("n_observations").to_numpy() > 0)
+    return iou(cls[seen], true[seen])
+
+
 def count_error_pct(pred: int, true: int) -> float:
     """Paper Eq. 17: ``|N_p - N_t| / N_t`` [%]."""
     return 100.0 * abs(pred - true) / true if true else float("nan")
@@ -99,5 +126,5 @@ def ground_score(points: pa.Table, true: np.ndarray, is_plane: np.ndarray) -> di
             "csf_recall": float(100.0 * (csf & g).sum() / max(g.sum(), 1))}
 
 
-__all__ = ["SceneClass", "ablation", "canopy_score", "cluster_score", "count_error_pct", "ground_score", "iou",
-           "point_truth", "truth_to_run"]
+__all__ = ["SceneClass", "ablation", "canopy_score", "cluster_score", "completed_labels", "count_error_pct",
+           "ground_score", "iou", "observed_iou", "point_truth", "truth_to_run"]

@@ -57,6 +57,13 @@ log = logging.getLogger(__name__)
 
 COLUMN_CELL_M = 0.5
 """XY column size of the index a frame reads its nearby map points from [m]"""
+GROUND_CELL_M = 0.5
+"""XY cell of the local ground height that points' heights are measured from [m]"""
+
+
+def heights_above_ground(ground_xyz: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """Height ``(N,)`` [m] of ``xyz (N, 3)`` above the median ground of its ``GROUND_CELL_M`` cell."""
+    return GroundHeight.from_ground(ground_xyz, GROUND_CELL_M, xyz[:, :2]).above(xyz)
 
 
 def variants(config: SemanticConfig) -> dict[str, Steps]:
@@ -207,8 +214,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
     parts = pmap(fn, tasks) if tasks else []
     clock.lap("fusion")
-    ground_h = GroundHeight.from_ground(lm.xyz[is_ground], 0.5, xyz[:, :2])
-    height = ground_h.above(xyz)
+    height = heights_above_ground(lm.xyz[is_ground], xyz)
     labels, L, n_obs, ablation = label_map(parts, xyz, height, config)
     clock.lap("refinement")
 
