@@ -153,6 +153,8 @@ class SmoothConfig(StageConfig):
     """neighbours per point [-]"""
     majority: float = Field(0.6, gt=0.5, le=1)
     """a boundary point takes its neighbours' majority class only above this share [-] (paper: 60 %)"""
+    threads: int = Field(2, ge=1)
+    """threads of the neighbour search [-] (each query is exact and independent: the labels do not depend on it)"""
 
 
 class CompletionConfig(StageConfig):
@@ -160,11 +162,7 @@ class CompletionConfig(StageConfig):
     leaves them unlabelled, so off by default."""
 
     enabled: bool = False
-    """fill the points still unlabelled after the column grid (neighbour vote, trunk zone, height prior)"""
-    k: int = Field(16, ge=1)
-    """labelled neighbours that vote for an unlabelled point [-]"""
-    radius_m: float = Field(0.2, gt=0)
-    """only labelled neighbours this close vote [m] (a few 2 cm voxels: the same leaf cluster or branch)"""
+    """fill the points still unlabelled after the column grid (height-band prior, trunk zone)"""
     trunk_height_m: float | None = Field(None, gt=0)
     """points lower than this above the ground that are not fruit become wood [m] (the clear trunk below the
     first branches); None: no trunk zone"""

@@ -81,7 +81,7 @@ def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "gr
     xyz = np.stack([points.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     ground = points.column("class_id").to_numpy() == MapClass.GROUND
     if config.enabled:
-        cls[~ground] = complete(xyz[~ground], cls[~ground], heights_above_ground(xyz[ground], xyz[~ground]), config)
+        cls[~ground] = complete(cls[~ground], heights_above_ground(xyz[ground], xyz[~ground]), config)
     return cls
 
 

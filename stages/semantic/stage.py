@@ -177,9 +177,9 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
     if config.ablation:
         ablation["grid"] = labels.copy()
     if config.completion.enabled:
-        labels = complete(xyz, labels, height, config.completion)
+        labels = complete(labels, height, config.completion)
     if config.smooth.enabled:
-        labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority)
+        labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
     return labels, L.astype(np.float64) * q, n_obs, ablation
 
 
