@@ -136,3 +136,38 @@ def test_labels_depend_neither_on_frame_order_nor_on_partitioning(seed, order_se
     L1, n1 = reduce(parts[::-1], len(xyz))
     assert (L0 == L1).all() and (n0 == n1).all()
     assert (argmax_labels(L0) == argmax_labels(L1)).all()
+
+
+def _project_all(xyz: np.ndarray, R_wc: np.ndarray, centre: np.ndarray):
+    """Eq. 5-6 in float64 for every point, no culling: the reference the stage's culled float32 view must match."""
+    Xc = (xyz - centre) @ R_wc
+    z = Xc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = K.fx * Xc[:, 0] / z + K.cx, K.fy * Xc[:, 1] / z + K.cy
+    ok = (z > 0) & (z <= CFG.max_depth_m) & (u >= 0) & (u < K.width) & (v >= 0) & (v < K.height)
+    return ok, u, v
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), yaw=st.floats(-np.pi, np.pi), pitch=st.floats(-0.4, 0.4),
+       cell=st.sampled_from([0.3, 0.5, 1.0]))
+def test_the_culled_float32_view_keeps_every_point_a_full_projection_sees(seed, yaw, pitch, cell):
+    # any heading and a tilted camera, map 100 m from the ENU origin; the culling only skips columns outside the
+    # frustum's XY shadow, so the points in the image are those of a float64 projection of the whole map. Float32
+    # coordinates (relative to the map's corner, under 12 m here) carry ~12 m * 6e-8 = 7e-7 m of rounding, so u,v
+    # differ by under fx * 7e-7 / z_min(0.05 m) ~ 1.4e-3 px; points that close to the image's edge may differ
+    rng = np.random.default_rng(seed)
+    centre = np.array([100.0, 50.0, 1.0])
+    xyz = centre + np.c_[rng.uniform(-6, 6, 3000), rng.uniform(-6, 6, 3000), rng.uniform(-1.5, 1.5, 3000)]
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    fwd = np.array([cy * cp, sy * cp, sp])
+    right = np.array([sy, -cy, 0.0])
+    R_wc = np.stack([right, np.cross(fwd, right), fwd], 1)  # columns: optical x, y (down), z in ENU
+    ok, u, v = _project_all(xyz, R_wc, centre)
+    edge = ok & ((np.minimum(u, K.width - u) < 2e-3) | (np.minimum(v, K.height - v) < 2e-3))
+    got = view(ColumnIndex.build(xyz, cell), K, R_wc, centre, CFG, False)
+    want = np.flatnonzero(ok & ~edge)
+    assert set(want) <= set(got.idx.tolist()) <= set(np.flatnonzero(ok).tolist())
+    pos = np.searchsorted(np.sort(got.idx), want)
+    srt = np.argsort(got.idx)
+    assert np.allclose(got.uv[srt][pos], np.c_[u[want], v[want]], atol=2e-3)

@@ -46,17 +46,49 @@ def grid_refine(xyz: np.ndarray, labels: np.ndarray, resolutions_m, gamma: float
 
 
 def knn_smooth(xyz: np.ndarray, labels: np.ndarray, k: int, majority: float, workers: int = 1) -> np.ndarray:
-    """Labels after one pass of KNN boundary smoothing (Eq. 14)."""
+    """Labels after one pass of KNN boundary smoothing (Eq. 14).
+
+    Only the points that may be on a boundary are searched: :func:`interior` proves the rest have ``k``
+    neighbours of their own label alone, so the result is the same as searching every point."""
     from scipy.spatial import cKDTree
 
     labels = np.asarray(labels, np.int8)
     if len(labels) <= k:
         return labels.copy()
-    _, nn = cKDTree(xyz).query(xyz, k=k + 1, workers=workers)
-    nl = labels[nn[:, 1:]]
+    todo = np.flatnonzero(~interior(xyz, labels, k))
+    if not len(todo):
+        return labels.copy()
+    _, nn = cKDTree(xyz).query(xyz[todo], k=k + 1, workers=workers)
+    own = labels[todo]
+    nl = labels[nn[:, 1:]]  # the first is the point itself
     counts = np.stack([(nl == c).sum(1) for c in range(N_CLASSES)], 1)
-    boundary = (nl != labels[:, None]).any(1)
+    boundary = (nl != own[:, None]).any(1)
     best = counts.argmax(1)
     share = counts.max(1) / k
     change = boundary & (share > majority)
-    return np.where(change, best.astype(np.int8), labels)
+    out = labels.copy()
+    out[todo[change]] = best[change].astype(np.int8)
+    return out
+
+
+def interior(xyz: np.ndarray, labels: np.ndarray, k: int, cell_m: float = 0.15) -> np.ndarray:
+    """Points ``(N,) bool`` whose ``k`` nearest neighbours all share their label, proven without a search.
+
+    With cubes of side ``s``: a cube holding at least ``k + 1`` points puts each of its points' ``k``-th
+    neighbour within the cube's diagonal ``s sqrt(3) < 2 s``, so inside the 5 x 5 x 5 cubes around it (whose
+    faces are at least ``2 s`` away); if those 125 cubes hold one label only, so do the ``k`` neighbours."""
+    from scipy.ndimage import maximum_filter
+
+    ijk = np.floor((xyz - xyz.min(0)) / cell_m).astype(np.int64) + 2
+    shape = tuple(int(v) for v in ijk.max(0) + 3)
+    if np.prod(shape, dtype=np.float64) > 2e8:  # a map too large for a dense grid: search every point
+        return np.zeros(len(labels), bool)
+    flat = np.ravel_multi_index(ijk.T, shape)
+    count = np.bincount(flat, minlength=int(np.prod(shape)))
+    kinds = np.zeros(count.shape, np.uint8)  # bit c + 1 set: a point of label c (-1 ... 3) in the cube
+    np.bitwise_or.at(kinds, flat, (1 << (labels.astype(np.int64) + 1)).astype(np.uint8))
+    mixed = np.zeros(count.shape, np.uint8)
+    for bit in range(N_CLASSES + 1):
+        present = maximum_filter(((kinds >> bit) & 1).reshape(shape), size=5, mode="constant").ravel()
+        mixed += present
+    return (count[flat] >= k + 1) & (mixed[flat] == 1)
