@@ -76,3 +76,12 @@ def test_interior_points_are_found_in_a_dense_block_of_one_label():
     inner = interior(xyz, labels, 10)
     assert not inner[np.linalg.norm(xyz, axis=1) < 0.3].any()
     assert inner[(xyz >= 0.75).all(1)].all()
+
+
+def test_the_ground_band_takes_back_what_the_cloth_bridged():
+    # a furrow point 5 cm below and one 8 cm above the local ground: ground; a trunk point at 0.3 m: wood
+    h = np.array([-0.05, 0.08, 0.3])
+    lab = np.array([UNLABELLED, MapClass.LEAF, MapClass.LEAF], np.int8)
+    out = complete(lab, h, CompletionConfig(enabled=True, trunk_height_m=0.5, ground_height_m=0.1,
+                                            min_band_points=1))
+    assert out.tolist() == [MapClass.GROUND, MapClass.GROUND, MapClass.WOOD]

@@ -55,3 +55,4 @@ semantic:
   completion:
     enabled: true
     trunk_height_m: 0.5
+    ground_height_m: 0.1

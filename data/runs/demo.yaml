@@ -60,8 +60,10 @@ semantic:
     relabel: unlabelled
   completion:
     # most map points lie outside every frame's view (the row's far face, the next row, the canopy's inside
-    # hidden by the depth check) and stayed unlabelled, a miss of every class; they take their labelled
-    # neighbours' vote, wood below 0.5 m (the clear trunk), else the height band's prior counted from this run's
-    # camera labels. Tuning twin (semtune, seed 1001): mIoU 43.4 -> 58.0 % (unlabelled 152k -> 0 of 435k points)
+    # hidden by the depth check) and stayed unlabelled, a miss of every class: they take the most common camera
+    # label of their height band; every non-fruit point below 0.5 m is wood (the clear trunk) and below 0.1 m
+    # ground (furrows the cloth filter bridged). Tuned on the twins, not on this one: semtune (seed 1001) mIoU
+    # 43.4 -> 60.4 %, calib (seed 1) 41.7 -> 55.4 % (bench.semantic --score: the ablation's completion row)
     enabled: true
     trunk_height_m: 0.5
+    ground_height_m: 0.1

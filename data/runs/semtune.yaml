@@ -29,3 +29,4 @@ semantic:
   completion:
     enabled: true
     trunk_height_m: 0.5
+    ground_height_m: 0.1

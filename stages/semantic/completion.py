@@ -14,6 +14,10 @@ Then, when ``trunk_height_m`` is set, every point lower than that above the grou
 ``wood``: a trained tree's clear trunk below its first branches carries no leaves, and the camera, which sees
 the trunk against the leaves behind it, calls it leaf more often than not.
 
+Last, when ``ground_height_m`` is set, every non-fruit point lower than that above the local ground (the median
+of the CSF's ground points in its cell) becomes ``ground``: the cloth, stiff by design, bridges furrows and
+slopes and leaves their points above it, where the trunk zone would call them wood.
+
 Nothing here reads truth: the prior is counted from the fused labels of the same run.
 """
 
@@ -36,6 +40,8 @@ def complete(labels: np.ndarray, height: np.ndarray, config: CompletionConfig) -
     out = height_prior(out, height, config.height_bin_m, config.min_band_points)
     if config.trunk_height_m is not None:
         out[(height < config.trunk_height_m) & (out != MapClass.FRUIT)] = int(MapClass.WOOD)
+    if config.ground_height_m is not None:
+        out[(height < config.ground_height_m) & (out != MapClass.FRUIT)] = int(MapClass.GROUND)
     return out
 
 

@@ -162,10 +162,13 @@ class CompletionConfig(StageConfig):
     leaves them unlabelled, so off by default."""
 
     enabled: bool = False
-    """fill the points still unlabelled after the column grid (height-band prior, trunk zone)"""
+    """fill the points still unlabelled after the column grid (height-band prior, trunk zone, ground band)"""
     trunk_height_m: float | None = Field(None, gt=0)
     """points lower than this above the ground that are not fruit become wood [m] (the clear trunk below the
     first branches); None: no trunk zone"""
+    ground_height_m: float | None = Field(None, gt=0)
+    """non-fruit points lower than this above the local ground become ground [m] (what the cloth filter
+    bridged over); None: the CSF's ground only"""
     height_bin_m: float = Field(0.2, gt=0)
     """height band of the class prior above the ground [m]"""
     min_band_points: int = Field(50, ge=1)
