@@ -16,7 +16,7 @@ from stages.report.markup import table
 COLOURS = {0: "#96704a", 1: "#783c14", 2: "#28aa28", 3: "#e6141e", -1: "#a0a0a0"}
 NAMES = {0: "ground", 1: "wood", 2: "leaf", 3: "fruit", -1: "unlabelled"}
 STEP_LABELS = {"projection": "projection only", "depth_check": "+ depth check", "box_3d": "+ 3D box constraint",
-               "grid": "+ multi-scale grid", "smoothing": "+ KNN smoothing"}
+               "grid": "+ multi-scale grid", "smoothing": "+ completion (when on), KNN smoothing"}
 
 
 def top_view(points: pa.Table, dpi: int, max_points: int) -> str:
@@ -56,8 +56,9 @@ def ablation_table(points: pa.Table, truth: Path | None) -> str:
     res = ablation(points, true)
     body = [(STEP_LABELS[s], *(f"{res[s][k]:.1f}" for k in ("ground", "wood", "leaf", "fruit", "miou")))
             for s in ABLATION_STEPS]
-    return ("<p>Label IoU [%] of the map's points against the twin's per-return labels (paper 004: 74.33 % "
-            "mIoU):</p>" + table(("fusion", "ground", "wood", "leaf", "fruit", "mIoU"), body))
+    return ("<p>Label IoU [%] of the map's points against the twin's per-return labels; a point left unlabelled "
+            "counts as a miss of its class. (Paper 004's 74.33 % mIoU is its 2D segmenter's pixel score on its "
+            "image test set, Table 1, not a score of the 3D map.)</p>" + table(("fusion", "ground", "wood", "leaf", "fruit", "mIoU"), body))
 
 
 def section(points: pa.Table | None, s: YieldSummary, truth: Path | None, dpi: int, max_points: int) -> str:

@@ -149,32 +149,42 @@ def view(index: ColumnIndex, K: Intrinsics, R_wc: np.ndarray, centre: np.ndarray
     """Project the map into one frame: Z > 0 (and within max_depth_m), inside the image, and (with the depth
     check) not hidden behind a nearer point of the same z-buffer cell; ``runs`` the candidates when known.
 
-    Eq. 5-6 in homogeneous form on float32 rows: ``(u z, v z, z) = K R^T (p - c)``, one fused multiply-add row
-    per output written into preallocated buffers, and the image test ``0 <= u z < W z`` needs no division; only
-    the points that pass are divided by z."""
+    Eq. 5-6 in homogeneous form on float32 rows: ``(u z, v z, z) = K R^T (p - c)``, one multiply-add row per
+    output, read in place from each run of the index (no copy of the candidates), and the image test
+    ``0 <= u z < W z`` needs no division; only the points that pass are divided by z and gathered."""
     first, stop = candidates(index, K, R_wc, centre, cfg.max_depth_m) if runs is None else runs
-    if not len(first):
-        return FrameView(np.zeros(0, np.int64), np.zeros((0, 2), np.float32), np.zeros((0, 3), np.float32))
-    spans = list(zip(first.tolist(), stop.tolist()))
-    P = np.concatenate([index.local[:, a:b] for a, b in spans], axis=1)
-    order = np.concatenate([index.order[a:b] for a, b in spans])
-    Rt = np.asarray(R_wc, np.float64).T
-    KR = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1.0]]) @ Rt
+    KR = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1.0]]) @ np.asarray(R_wc, np.float64).T
     t = -KR @ (np.asarray(centre, np.float64) - index.origin3)
-    uz, vz, z = (_affine_row(P, KR[r], t[r]) for r in range(3))
-    ok = (z > 0) & (z <= np.float32(cfg.max_depth_m))
-    ok &= uz >= 0
-    ok &= uz < z * np.float32(K.width)
-    ok &= vz >= 0
-    ok &= vz < z * np.float32(K.height)
-    keep = np.flatnonzero(ok)
-    z = z[keep]
-    u = np.minimum(uz[keep] / z, np.float32(np.nextafter(np.float32(K.width), 0)))
-    v = np.minimum(vz[keep] / z, np.float32(np.nextafter(np.float32(K.height), 0)))
+    rows = [(KR[r].astype(np.float32), np.float32(t[r])) for r in range(3)]
+    limits = np.float32(cfg.max_depth_m), np.float32(K.width), np.float32(K.height)
+    parts = [_project_run(index.local[:, a:b], rows, limits) for a, b in zip(first.tolist(), stop.tolist())]
+    idx = np.concatenate([index.order[a:][p[0]] for a, p in zip(first.tolist(), parts)]) if parts else \
+        np.zeros(0, np.int64)
+    uz, vz, z = (np.concatenate([p[k] for p in parts]) if parts else np.zeros(0, np.float32) for k in (1, 2, 3))
+    u = np.minimum(uz / z, np.nextafter(limits[1], np.float32(0)))
+    v = np.minimum(vz / z, np.nextafter(limits[2], np.float32(0)))
+    if depth_check:
+        vis = visible(u, v, z, K, cfg)
+        idx, u, v, z = idx[vis], u[vis], v[vis], z[vis]
     x = (u - np.float32(K.cx)) * z / np.float32(K.fx)
     y = (v - np.float32(K.cy)) * z / np.float32(K.fy)
-    seen = FrameView(order[keep], np.stack([u, v], 1), np.stack([x, y, z], 1))
-    return depth_filter(seen, K, cfg) if depth_check else seen
+    return FrameView(idx, np.stack([u, v], 1), np.stack([x, y, z], 1))
+
+
+def _project_run(P: np.ndarray, rows, limits) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(kept, u z, v z, z)`` of the points of one run ``P (3, n) float32`` in front and inside the image."""
+    uz, vz, z = (_affine_row(P, r, t) for r, t in rows)
+    max_depth, width, height = limits
+    ok = z > 0
+    ok &= z <= max_depth
+    ok &= uz >= 0
+    ok &= vz >= 0
+    edge = np.multiply(z, width)
+    ok &= uz < edge
+    np.multiply(z, height, out=edge)
+    ok &= vz < edge
+    keep = np.flatnonzero(ok)
+    return keep, uz[keep], vz[keep], z[keep]
 
 
 def _affine_row(P: np.ndarray, row: np.ndarray, t: float) -> np.ndarray:
@@ -192,15 +202,20 @@ def depth_filter(v: FrameView, K: Intrinsics, cfg: FusionConfig) -> FrameView:
     """The points of ``v`` within ``depth_tolerance_m`` of the nearest point on their z-buffer cell."""
     if not len(v.idx):
         return v
+    vis = visible(v.uv[:, 0], v.uv[:, 1], v.Xc[:, 2], K, cfg)
+    return FrameView(v.idx[vis], v.uv[vis], v.Xc[vis])
+
+
+def visible(u: np.ndarray, v: np.ndarray, z: np.ndarray, K: Intrinsics, cfg: FusionConfig) -> np.ndarray:
+    """Indices of the points ``(u, v)`` [px] at depth ``z`` [m] within ``depth_tolerance_m`` of the nearest
+    point on their z-buffer cell of ``zbuffer_cell_px``."""
     c = cfg.zbuffer_cell_px
     cols = (K.width + c - 1) // c
     inv = np.float32(1.0 / c)
-    cell = (v.uv[:, 1] * inv).astype(np.int32) * cols + (v.uv[:, 0] * inv).astype(np.int32)
-    z = v.Xc[:, 2]
+    cell = (v * inv).astype(np.int32) * cols + (u * inv).astype(np.int32)
     zmin = np.full(cols * ((K.height + c - 1) // c), np.inf, z.dtype)  # same dtype: ufunc.at's fast path
     np.minimum.at(zmin, cell, z)
-    vis = np.flatnonzero(z <= zmin[cell] + z.dtype.type(cfg.depth_tolerance_m))
-    return FrameView(v.idx[vis], v.uv[vis], v.Xc[vis])
+    return np.flatnonzero(z <= zmin[cell] + z.dtype.type(cfg.depth_tolerance_m))
 
 
 def quantised_logodds(confidence: np.ndarray, cfg: FusionConfig) -> np.ndarray:
