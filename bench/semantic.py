@@ -111,7 +111,7 @@ def score(run: str, points, clusters, canopy) -> dict:
     completed = {s: ev.iou(ev.completed_labels(points, completion, s), true) for s in ("projection", "depth_check",
                                                                                         "box_3d")}
     n_obs = points.column("n_observations").to_numpy()
-    ground = points.column("class_id").to_numpy() == 0
+    ground = ev.csf_ground(points)
     return {"ablation_iou_pct": steps,
             "ablation_completed_iou_pct": {**completed, "grid": steps["completion"], "smoothing": steps["smoothing"]},
             "observed_iou_pct": ev.observed_iou(points, true),

@@ -67,3 +67,11 @@ semantic:
     enabled: true
     trunk_height_m: 0.5
     ground_height_m: 0.1
+  clusters:
+    # the paper's 30 points and 3 cm least radius are for a dense coloured map; at 2 cm voxels an apple the LiDAR
+    # saw holds about 14 points of this map, so DBSCAN at 5 cm / 30 points finds a few percent of them. Chosen on
+    # the twins, not on this one: semtune 18 -> 47 clusters for 425 mapped apples (precision 0.89 -> 0.74, recall
+    # 0.04 -> 0.08); calib 105 -> 305 for 1557 (count error 93 -> 80 %, precision 0.41 -> 0.30, recall 0.03 -> 0.06)
+    eps_m: 0.03
+    min_points: 8
+    min_radius_m: 0.02

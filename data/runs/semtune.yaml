@@ -30,3 +30,7 @@ semantic:
     enabled: true
     trunk_height_m: 0.5
     ground_height_m: 0.1
+  clusters:
+    eps_m: 0.03
+    min_points: 8
+    min_radius_m: 0.02

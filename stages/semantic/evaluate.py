@@ -79,7 +79,7 @@ def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "gr
 
     cls = points.column(f"class_{step}").to_numpy().copy()
     xyz = np.stack([points.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
-    ground = points.column("class_id").to_numpy() == MapClass.GROUND
+    ground = csf_ground(points)
     if config.enabled:
         cls[~ground] = complete(cls[~ground], heights_above_ground(xyz[ground], xyz[~ground]), config)
     return cls
@@ -88,8 +88,15 @@ def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "gr
 def observed_iou(points: pa.Table, true: np.ndarray) -> dict[str, float]:
     """Per-class IoU [%] of the final labels over the ground and the non-ground points seen in a frame."""
     cls = points.column("class_id").to_numpy()
-    seen = (cls == MapClass.GROUND) | (points.column("n_observations").to_numpy() > 0)
+    seen = csf_ground(points) | (points.column("n_observations").to_numpy() > 0)
     return iou(cls[seen], true[seen])
+
+
+def csf_ground(points: pa.Table) -> np.ndarray:
+    """The map points ``(M,) bool`` the cloth filter called ground (the fusion's input; the final ``class_id``
+    also holds the completion's ground band): the ablation columns hold ground there and fused labels (-1 to 3,
+    never ground) elsewhere."""
+    return points.column("class_projection").to_numpy() == MapClass.GROUND
 
 
 def count_error_pct(pred: int, true: int) -> float:
@@ -117,8 +124,9 @@ def canopy_score(canopy: pa.Table, truth: Path, run_origin: Origin) -> dict[str,
 
 
 def ground_score(points: pa.Table, true: np.ndarray, is_plane: np.ndarray) -> dict[str, float]:
-    """Ground IoU [%] of CSF (the map's ground labels) and of the plane baseline mask, against the truth."""
-    csf = points.column("class_id").to_numpy() == MapClass.GROUND
+    """Ground IoU [%] of CSF (before the completion's ground band) and of the plane baseline mask, against the
+    truth."""
+    csf = csf_ground(points)
     g = true == MapClass.GROUND
     f = lambda m: 100.0 * (m & g).sum() / max((m | g).sum(), 1)
     return {"csf_iou": float(f(csf)), "plane_iou": float(f(is_plane)),
@@ -126,5 +134,5 @@ def ground_score(points: pa.Table, true: np.ndarray, is_plane: np.ndarray) -> di
             "csf_recall": float(100.0 * (csf & g).sum() / max(g.sum(), 1))}
 
 
-__all__ = ["SceneClass", "ablation", "canopy_score", "cluster_score", "completed_labels", "count_error_pct",
+__all__ = ["SceneClass", "ablation", "canopy_score", "cluster_score", "completed_labels", "count_error_pct", "csf_ground",
            "ground_score", "iou", "observed_iou", "point_truth", "truth_to_run"]
