@@ -182,7 +182,7 @@ def bench_demo(run: str) -> dict:
     paths = RunPaths(ROOT, run)
     art = ROOT / "data" / "artifacts" / run
     cfg = load_run_config(paths).semantic
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     work = Path("/tmp") / f"bench-semantic-{run}"
     work.mkdir(exist_ok=True)
     out = semantic(TableRef(str(art / "ingest" / "lidar.parquet"), sensors.LIDAR),
@@ -192,8 +192,9 @@ def bench_demo(run: str) -> dict:
                    pq.read_table(art / "ingest" / "camera.parquet"), pq.read_table(art / "ingest" / "transforms.parquet"),
                    pq.read_table(art / "ingest" / "sensor_frames.parquet"), config=cfg, workdir=work)
     wall = time.perf_counter() - t
+    cpu = time.process_time() - c
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
-    return {"wall_s": wall, "peak_rss_gb": peak_gb, "report": out["semantic_report"],
+    return {"wall_s": wall, "cpu_s": cpu, "peak_rss_gb": peak_gb, "report": out["semantic_report"],
             **score(run, out["semantic_points"], out["fruit_clusters"], out["canopy"])}
 
 
