@@ -58,3 +58,20 @@ semantic:
     # the paper relabels every point of a dominated column, which at 1 m erases fruit and wood (1-2 % of a canopy
     # column); relabelling only the points without camera evidence keeps them. Tuning twin: mIoU 35.5 -> 38.3 %
     relabel: unlabelled
+  completion:
+    # most map points lie outside every frame's view (the row's far face, the next row, the canopy's inside
+    # hidden by the depth check) and stayed unlabelled, a miss of every class: they take the most common camera
+    # label of their height band; every non-fruit point below 0.5 m is wood (the clear trunk) and below 0.1 m
+    # ground (furrows the cloth filter bridged). Tuned on the twins, not on this one: semtune (seed 1001) mIoU
+    # 43.4 -> 60.4 %, calib (seed 1) 41.7 -> 55.4 % (bench.semantic --score: the ablation's completion row)
+    enabled: true
+    trunk_height_m: 0.5
+    ground_height_m: 0.1
+  clusters:
+    # the paper's 30 points and 3 cm least radius are for a dense coloured map; at 2 cm voxels an apple the LiDAR
+    # saw holds about 14 points of this map, so DBSCAN at 5 cm / 30 points finds a few percent of them. Chosen on
+    # the twins, not on this one: semtune 18 -> 47 clusters for 425 mapped apples (precision 0.89 -> 0.74, recall
+    # 0.04 -> 0.08); calib 105 -> 305 for 1557 (count error 93 -> 80 %, precision 0.41 -> 0.30, recall 0.03 -> 0.06)
+    eps_m: 0.03
+    min_points: 8
+    min_radius_m: 0.02
