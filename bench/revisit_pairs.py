@@ -107,12 +107,12 @@ def select_pairs(T_wc: np.ndarray, sets: dict[int, set[int]], eligible: np.ndarr
         pairs += [Pair(a, a + g, f"corridor gap {g}", _overlap(sets, a, a + g)) for a in cand]
     found = []
     for a in rng.permutation(np.flatnonzero(labelled))[:200]:
+        if len(found) >= reviews:
+            break
         far = [b for b in np.flatnonzero(eligible) if abs(b - a) >= 100]
         ov = np.array([_overlap(sets, int(a), b) for b in far])
         if len(ov) and ov.max() > 0:
             found.append(Pair(int(a), int(far[int(ov.argmax())]), "re-view", float(ov.max())))
-        if len(found) == reviews:
-            break
     return pairs + found
 
 
@@ -190,7 +190,7 @@ class RunData:
 
 
 def evaluate(art: Path, config: RevisitConfig, gaps: list[int], per_gap: int, reviews: int, seed: int,
-             scale_points: str, max_offset_ms: float) -> dict:
+             scale_points: str, max_offset_ms: float, methods: tuple[str, ...] = METHODS) -> dict:
     truth = art / "simulate/work/truth"
     cams = Poses.from_table(read_truth(truth, "camera_poses"))
     T_wc = np.stack([_T(R, c) for R, c in zip(cams.R_wc, cams.centre)])
@@ -211,7 +211,7 @@ def evaluate(art: Path, config: RevisitConfig, gaps: list[int], per_gap: int, re
         pts_a = data.points_a(p.a, xa, Sa)
         row = {"a": p.a, "b": p.b, "kind": p.kind, "overlap": p.overlap, "bin": _bin(p.overlap),
                "baseline_m": float(np.linalg.norm(T_true[:3, 3]))}
-        for m in METHODS:
+        for m in methods:
             t0 = time.perf_counter()
             if m == "sift":
                 res = (relative_pose_sift(img_a, img_b, mask_a, mask_b, data.K, pts_a, config)
@@ -231,18 +231,18 @@ def evaluate(art: Path, config: RevisitConfig, gaps: list[int], per_gap: int, re
                       "inliers": res.inliers, "ms": ms}
         rows.append(row)
         log.info("%s %d-%d overlap %.2f: %s", p.kind, p.a, p.b, p.overlap,
-                 {m: (row[m].get("success"), round(row[m].get("rot_deg", np.nan), 2)) for m in METHODS})
-    return {"run": art.name, "config": config.model_dump(), "scale_points": scale_points, "pairs": rows,
-            "summary": summarise(rows)}
+                 {m: (row[m].get("success"), round(row[m].get("rot_deg", np.nan), 2)) for m in methods})
+    return {"run": art.name, "config": config.model_dump(), "scale_points": scale_points, "methods": list(methods),
+            "pairs": rows, "summary": summarise(rows, methods)}
 
 
-def summarise(rows: list[dict]) -> dict:
+def summarise(rows: list[dict], methods: tuple[str, ...]) -> dict:
     out: dict = {}
     for name in [b[0] for b in BINS] + ["all"]:
         sel = [r for r in rows if name == "all" or r["bin"] == name]
         out[name] = {"pairs": len(sel), "median_baseline_m": float(np.median([r["baseline_m"] for r in sel]))
                      if sel else float("nan")}
-        for m in METHODS:
+        for m in methods:
             ans = [r[m] for r in sel if r[m]["ok"]]
             out[name][m] = {
                 "success": float(np.mean([r[m].get("success", False) for r in sel])) if sel else float("nan"),
@@ -260,13 +260,13 @@ def markdown(res: dict) -> str:
              ("| overlap | pairs | median baseline [m] | method | success | answered | median rot err [deg] | "
               "median trans err [m] | ms/pair |"), "| --- " * 9 + "|"]
     for name, s in res["summary"].items():
-        for m in METHODS:
+        for m in res["methods"]:
             r = s[m]
             lines.append(f"| {name} | {s['pairs']} | {s['median_baseline_m']:.2f} | {NAMES[m]} | {r['success']:.2f} | "
                          f"{r['answered']} | {r['median_rot_deg']:.2f} | {r['median_trans_m']:.3f} | {r['ms']:.0f} |")
     reasons: dict[str, int] = {}
     for r in res["pairs"]:
-        if not r["sift"]["ok"]:
+        if "sift" in r and not r["sift"]["ok"]:
             key = r["sift"]["reason"].split(" (")[0].lstrip("0123456789 ")
             reasons[key] = reasons.get(key, 0) + 1
     lines += ["", "SIFT failures by reason: " + (", ".join(f"{k}: {v}" for k, v in sorted(reasons.items())) or "none")]
@@ -286,12 +286,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scale-points", choices=("lidar", "landmarks"), default="lidar")
     ap.add_argument("--config", default="{}", help="RevisitConfig overrides as JSON, e.g. '{\"mask_margin_px\": 20}'")
+    ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     ap.add_argument("--json", type=Path, help="write the per-pair results here")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = RevisitConfig.model_validate(json.loads(args.config))
     res = evaluate(args.artifacts / args.run, config, args.gaps, args.per_gap, args.reviews, args.seed,
-                   args.scale_points, args.max_offset_ms)
+                   args.scale_points, args.max_offset_ms, tuple(args.methods))
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))
     print(markdown(res))

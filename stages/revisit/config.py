@@ -11,11 +11,16 @@ from stages.config import StageConfig
 class RevisitConfig(StageConfig):
     """Paper 002 (Liu et al., Sensors 2025, §2.5-2.6) where it gives a value; the cited source otherwise."""
 
-    ratio: float = Field(0.8, gt=0, lt=1)
+    ratio: float = Field(0.9, gt=0, lt=1)
     """Lowe's ratio test: keep a match whose nearest descriptor distance is below this share of the second
-    nearest (Lowe, IJCV 2004: 0.8; paper 002 names the test, not a value) [ratio]"""
-    mask_margin_px: float = Field(0.0, ge=0)
-    """grow each detection box by this margin on every side when it becomes a mask [px]"""
+    nearest [ratio]. Paper 002 names the test, not a value; Lowe (IJCV 2004) uses 0.8. Chosen on calib
+    (`python -m bench.revisit_pairs --run calib --methods sift --gaps 1 2 3 4 5 --per-gap 8 --max-offset-ms 100
+    --reviews 0`, 40 pairs, margin 30 px): success 0.03 (0.7), 0.07 (0.8), 0.15 (0.9)"""
+    mask_margin_px: float = Field(30.0, ge=0)
+    """grow each detection box by this margin on every side when it becomes a mask [px]. Paper 002 keeps the
+    mask itself; the twin's apple boxes (median 14 px) hold too few SIFT keypoints. Chosen on calib (same
+    command, ratio 0.8): success 0.00 (0 px), 0.03 (10), 0.07 (30); with ratio 0.9 and depth_radius_px 4:
+    0.20 (30), 0.23 (60), 0.25 (the whole image)"""
     min_matches: int = Field(8, ge=5)
     """ratio-test matches inside both masks needed to estimate E (the paper's eight-point minimum) [count]"""
     confidence: float = Field(0.999, gt=0, lt=1)
@@ -29,9 +34,10 @@ class RevisitConfig(StageConfig):
     """RANSAC inlier threshold tau on the point-to-epipolar-line distance (paper 002: tau = 1.0) [px]"""
     min_inliers: int = Field(8, ge=5)
     """essential-matrix inliers that also pass recoverPose's cheirality check, needed for success [count]"""
-    depth_radius_px: float = Field(2.0, gt=0)
+    depth_radius_px: float = Field(4.0, gt=0)
     """an inlier keypoint of frame a takes the depth of the nearest masked 3D point projecting within this
-    distance (paper 002 §2.4 accumulates depth per pixel; 2 px allows for the point cloud's sparsity) [px]"""
+    distance [px] (paper 002 §2.4 accumulates depth per pixel; a 16-beam scan is sparser: on calib, ratio 0.9
+    and margin 30 px, success 0.15 at 2 px, 0.20 at 4 px)"""
     min_scale_points: int = Field(3, ge=1)
     """inlier keypoints with a 3D point needed for the metric scale (§2.6 uses two corners) [count]"""
     lidar_voxel_m: float = Field(0.1, gt=0)
