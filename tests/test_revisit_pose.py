@@ -66,11 +66,16 @@ def test_matched_points_give_rotation_and_metric_translation():
     assert _rot_err_deg(R_est, R) < math.degrees(3 * 0.3 / world.K.fx)
     assert inl.sum() >= 0.7 * 200 and not (inl & bad).sum() > 0.02 * 200  # the 1 px threshold keeps few outliers
     depth = keypoint_depths(world.K, X_a, np.ones((world.K.height, world.K.width), bool), uv_a[inl], 2.0)
-    s, n = metric_scale(world.K, R_est, t_unit, uv_a[inl], uv_b[inl], depth)
-    assert n >= 100
+    s, n, spread = metric_scale(world.K, R_est, t_unit, uv_a[inl], uv_b[inl], depth)
+    assert n >= 100 and spread < RevisitConfig().max_scale_spread
     # the direction is known to ~ sigma Z / (f B) = 0.3 * 5 / (400 * 0.4) = 0.009 rad per match and the
     # scale to the same share; 3 per-match sigmas of the baseline bound the metric error: 3 * 0.009 * 0.4 m
     assert np.linalg.norm(s * t_unit - t) < 3 * 0.3 * 5.0 / (world.K.fx * 0.4) * 0.4
+    # pixel noise alone spreads the per-point scales by about sigma Z / (f B) of the scale (<= 0.009 here); a
+    # rotation 5 deg off moves each point by ~0.09 rad x 4 m = 0.35 m, so its scales disagree beyond 3x that
+    noise = 3 * 0.3 * 5.0 / (world.K.fx * 0.4)
+    _, _, wrong = metric_scale(world.K, world.rot_y(5.0) @ R_est, t_unit, uv_a[inl], uv_b[inl], depth)
+    assert spread < noise < wrong
 
 
 def test_sift_on_two_rendered_views_recovers_the_motion():

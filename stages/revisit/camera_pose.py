@@ -89,9 +89,13 @@ def relative_pose_sift(img_a: np.ndarray, img_b: np.ndarray, mask_a: np.ndarray,
         return RelativePose.failed(f"{int(inl.sum())} essential-matrix inliers in front of both cameras "
                                    f"(need {config.min_inliers})", int(inl.sum()))
     depth = keypoint_depths(K, points_a, mask_a, uv_a[inl], config.depth_radius_px)
-    s, n = metric_scale(K, R, t_unit, uv_a[inl], uv_b[inl], depth)
+    s, n, spread = metric_scale(K, R, t_unit, uv_a[inl], uv_b[inl], depth)
     if n < config.min_scale_points or not s > 0:
         return RelativePose(R, np.full(3, np.nan), int(inl.sum()), False,
                             f"{n} inliers on masked 3D points (need {config.min_scale_points}), scale {s:.3g} m")
-    log.debug("revisit: %d matches, %d inliers, %d scale points, scale %.3f m", len(uv_a), inl.sum(), n, s)
+    if not spread <= config.max_scale_spread:  # the points disagree on the scale: a wrong (R, t) fits them all badly
+        return RelativePose(R, s * t_unit, int(inl.sum()), False,
+                            f"scale spread {spread:.2f} over {n} points (at most {config.max_scale_spread:g})")
+    log.debug("revisit: %d matches, %d inliers, %d scale points, scale %.3f m (spread %.2f)", len(uv_a),
+              inl.sum(), n, s, spread)
     return RelativePose(R, s * t_unit, int(inl.sum()), True)

@@ -38,8 +38,15 @@ class RevisitConfig(StageConfig):
     """an inlier keypoint of frame a takes the depth of the nearest masked 3D point projecting within this
     distance [px] (paper 002 §2.4 accumulates depth per pixel; a 16-beam scan is sparser: on calib, ratio 0.9
     and margin 30 px, success 0.15 at 2 px, 0.20 at 4 px)"""
-    min_scale_points: int = Field(3, ge=1)
-    """inlier keypoints with a 3D point needed for the metric scale (§2.6 uses two corners) [count]"""
+    min_scale_points: int = Field(15, ge=1)
+    """inlier keypoints with a 3D point needed for the metric scale [count] (§2.6 uses two corners of a known
+    plane; here the points also vote on the answer: see max_scale_spread)"""
+    max_scale_spread: float = Field(0.15, gt=0)
+    """largest median absolute deviation of the per-point scales over their median [ratio]: the 3D points of a
+    right (R, t) agree on one scale, a wrong one's do not. Chosen with min_scale_points on calib (the answers
+    of `bench.revisit_pairs --run calib --methods sift` with and without `--gaps 1 2 3 4 5 --per-gap 8
+    --max-offset-ms 100 --reviews 0`, 30 answers): the 8 within 2 deg / 10 % had spreads 0.02-0.14 on 16-178
+    points; of the 22 wrong ones, those below 0.15 had at most 14 points"""
     lidar_voxel_m: float = Field(0.1, gt=0)
     """voxel size of the scans before ICP and FPFH [m]"""
     normal_radius_m: float = Field(0.3, gt=0)

@@ -37,11 +37,12 @@ def keypoint_depths(K: Intrinsics, points_a: np.ndarray, mask_a: np.ndarray, uv_
 
 
 def metric_scale(K: Intrinsics, R: np.ndarray, t_unit: np.ndarray, uv_a: np.ndarray, uv_b: np.ndarray,
-                 depth_a: np.ndarray) -> tuple[float, int]:
-    """The median scale ``s`` [m] of ``t = s t_unit`` over the keypoint pairs with a depth, and their count."""
+                 depth_a: np.ndarray) -> tuple[float, int, float]:
+    """The median scale ``s`` [m] of ``t = s t_unit`` over the keypoint pairs with a depth, their count, and the
+    spread of the per-point scales: median absolute deviation / |median| (0 when every point agrees)."""
     ok = np.isfinite(depth_a) & (depth_a > 0)
     if not ok.any():
-        return float("nan"), 0
+        return float("nan"), 0, float("nan")
     X_a = pixel_rays(K, uv_a[ok]) * depth_a[ok, None]
     x_b = pixel_rays(K, uv_b[ok])
     bt = np.cross(x_b, t_unit)                      # x_b × t_hat
@@ -49,6 +50,8 @@ def metric_scale(K: Intrinsics, R: np.ndarray, t_unit: np.ndarray, uv_a: np.ndar
     denom = np.einsum("ij,ij->i", bt, bt)
     good = denom > 1e-12                            # a ray along t_hat carries no scale
     if not good.any():
-        return float("nan"), 0
+        return float("nan"), 0, float("nan")
     s = -np.einsum("ij,ij->i", bt[good], bRX[good]) / denom[good]
-    return float(np.median(s)), int(good.sum())
+    med = float(np.median(s))
+    spread = float(np.median(np.abs(s - med)) / abs(med)) if med != 0 else float("inf")
+    return med, int(good.sum()), spread
