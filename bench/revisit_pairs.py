@@ -31,6 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before open3d loads: one thread
 import argparse
 import json
 import logging
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,8 +135,9 @@ class RunData:
         sid, first = np.unique(ids.column("scan_id").to_numpy(), return_index=True)
         self.scan_id, self.scan_stamp = sid, ids.column("stamp_ns").to_numpy()[first]
         self.lidar_path = ing / "lidar.parquet"
+        camera_frame = pq.read_table(ing / "camera.parquet").column("camera_frame")[0].as_py()
         self.T_cl, _ = resolve_extrinsic(pq.read_table(ing / "transforms.parquet"),
-                                         pq.read_table(ing / "sensor_frames.parquet"), self.K_frame(ing),
+                                         pq.read_table(ing / "sensor_frames.parquet"), camera_frame,
                                          SemanticConfig(), None)
         self.fused = Poses.from_table(pq.read_table(ing / "poses_fused.parquet"))
         self.scale_points = scale_points
@@ -144,10 +146,6 @@ class RunData:
             obs = pq.read_table(art / "refine/observations_refined.parquet").to_pandas()
             self.lm, self.obs = lm, obs[obs.inlier]
             self.refined = Poses.from_table(pq.read_table(art / "refine/poses_refined.parquet"))
-
-    @staticmethod
-    def K_frame(ing: Path) -> str:
-        return pq.read_table(ing / "camera.parquet").column("camera_frame")[0].as_py()
 
     def image(self, f: int) -> np.ndarray:
         r = self.frames.slice(f, 1).to_pylist()[0]
@@ -267,7 +265,7 @@ def markdown(res: dict) -> str:
     reasons: dict[str, int] = {}
     for r in res["pairs"]:
         if "sift" in r and not r["sift"]["ok"]:
-            key = r["sift"]["reason"].split(" (")[0].lstrip("0123456789 ")
+            key = re.sub(r"(?<!\w)[0-9.]+(?!\w) ?", "", r["sift"]["reason"].split(" (")[0]).strip()
             reasons[key] = reasons.get(key, 0) + 1
     lines += ["", "SIFT failures by reason: " + (", ".join(f"{k}: {v}" for k, v in sorted(reasons.items())) or "none")]
     return "\n".join(lines)
