@@ -20,6 +20,8 @@ call, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)), on a machine that ma
 
     nice -n 10 python -m bench.revisit_pairs --run calib
     nice -n 10 python -m bench.revisit_pairs --run demo --json /tmp/revisit_demo.json
+    nice -n 10 python -m bench.revisit_pairs --run calib --gaps 2 3 4 5 --per-gap 8 --max-offset-ms 100 --reviews 0
+        (short baselines, where SIFT still matches: any frame, the scans bridged by <= 50 ms of fused odometry)
 """
 
 from __future__ import annotations
