@@ -23,6 +23,7 @@ from pipeline.dag import STAGE_ALIASES
 from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths, available_runs
 from pipeline.yamlsafe import clip, excerpt, load_config_yaml, read_config_text
+from stages.branches.config import BranchesConfig
 from stages.detect.config import DetectConfig
 from stages.export.config import ExportConfig
 from stages.georef.config import GeorefConfig
@@ -64,6 +65,8 @@ class RunConfig(BaseModel):
     """refine: factor-graph refinement of poses and landmarks (GTSAM)"""
     semantic: SemanticConfig = SemanticConfig()
     """semantic: labelled LiDAR map, fruit clusters, canopy metrics, occupancy grid (paper 004)"""
+    branches: BranchesConfig = BranchesConfig()
+    """branches: branch capsules and their clearance to the vehicle's swept volume (paper 000)"""
     yieldmap: YieldConfig = Field(YieldConfig(), validation_alias=AliasChoices("yieldmap", "yield"))
     """yieldmap: radius, mass and intervals; grid, row and tree totals; former name ``yield`` accepted"""
     export: ExportConfig = ExportConfig()

@@ -9,6 +9,7 @@ from pipeline.config import RunConfig
 from pipeline.dag import Dag, Input, Output, StageSpec
 from pipeline.errors import ConfigError, InputNotFoundError
 from pipeline.runs import RunPaths
+from schemas import branches as br
 from schemas import georef as gs
 from schemas import landmarks as ls
 from schemas import perception as ps
@@ -200,6 +201,13 @@ STAGES = [
                  Output("occupancy", "table", sem.OCCUPANCY),
                  Output("semantic_report", "json", "schemas.reports.semantic:SemanticReport"),
                  Output("semantic_map_ply", "file", publish=True)),
+    ),
+    StageSpec(
+        name="branches", enabled=_has_camera, func="stages.branches:branches",
+        inputs=(Input("semantic.semantic_points", "semantic_points", lazy=True),
+                Input("refine.poses_refined", "poses_refined")),
+        outputs=(Output("branch_capsules", "table", br.CAPSULES),
+                 Output("branches_report", "json", "schemas.reports.branches:BranchesReport")),
     ),
     StageSpec(
         name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,

@@ -10,7 +10,7 @@ import pytest
 from tests.conftest import ROOT, Project
 
 STAGES = ["simulate", "ingest", "georef", "placerec", "detect", "track", "triangulate", "refine", "semantic",
-          "yieldmap", "export", "report"]
+          "branches", "yieldmap", "export", "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "yield_map.kmz", "yield_map.pdf", "yield_map.png", "mass.tif",
                 "landmarks.ply", "summary.csv", "trees.csv", "tracks_mot.txt", "seqinfo.ini", "trajectory_fused.tum",
                 "trajectory_refined.tum", "report.html", "semantic_map.ply", "occupancy.tif"]

@@ -1,0 +1,112 @@
+"""Parameters of the branches stage: geometry tokens, capsules, the vehicle's swept volume (paper 000)."""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from stages.config import StageConfig
+
+
+class TokenConfig(StageConfig):
+    """Geometry tokens: adaptive cells, their neighbourhoods and covariance eigen-features (paper 000 Eq. 2-3)."""
+
+    near_cell_m: float = Field(0.024, gt=0)
+    """cell side below ``near_range_m`` from the drive [m] (issue 15: 24 mm)"""
+    far_cell_m: float = Field(0.048, gt=0)
+    """cell side beyond ``far_range_m`` [m] (issue 15: 48 mm); linear in range between the two"""
+    near_range_m: float = Field(0.8, ge=0)
+    """range up to which cells are ``near_cell_m`` [m] (issue 15: 0.8 m)"""
+    far_range_m: float = Field(3.0, gt=0)
+    """range from which cells are ``far_cell_m`` [m] (issue 15: 3 m)"""
+    neighbours: int = Field(32, ge=4)
+    """most neighbours of a token's covariance [-] (paper: 32)"""
+    radius_cells: float = Field(3.0, gt=0)
+    """neighbours lie within this many of the token's own cell sides [-]: 3 cells (72 mm near) span a
+    branch's cross-section and enough of its length for the principal direction"""
+    coarse_factor: int = Field(4, ge=1)
+    """second scale: cells this many times wider (96 mm near), whose features a token takes when they are
+    more linear than its own (a trunk is thicker than the fine neighbourhood is long); 1: one scale only [-]"""
+    min_neighbours: int = Field(6, ge=3)
+    """a token with fewer neighbours has no reliable covariance (paper: a median needs six agreeing samples)"""
+
+
+class CapsuleConfig(StageConfig):
+    """Branch-likeness, centreline segments and radii (paper 000 §Multi-Head Geometry Decoder, geometric)."""
+
+    min_linearity: float = Field(0.6, gt=0, lt=1)
+    """a token is branch-like when its linearity (λ1 - λ2) / λ1 is at least this [-]"""
+    max_scattering: float = Field(0.15, gt=0, le=1)
+    """and its scattering λ3 / λ1 at most this [-] (a leaf clump scatters)"""
+    link_cells: float = Field(2.0, gt=0)
+    """branch-like tokens closer than this many near-cell sides join one chain (DBSCAN radius) [-]"""
+    max_offset_m: float = Field(0.03, gt=0)
+    """a chain is split until each piece is straight: its tokens' RMS distance from its axis at most this [m]"""
+    min_tokens: int = Field(4, ge=2)
+    """fewest tokens of a capsule (paper: four or more anchors) [-]"""
+    min_length_m: float = Field(0.02, gt=0)
+    """fragments shorter than this are kept only within ``near_clearance_m`` of the swept volume [m]
+    (paper: 20 mm)"""
+    near_clearance_m: float = Field(0.15, gt=0)
+    """the near band of short fragments [m] (paper: 0.15 m)"""
+    max_radius_m: float = Field(0.10, gt=0)
+    """radii are clipped to this [m] (the paper's thickest branch is 94 mm across)"""
+    noise_m: float = Field(0.0, ge=0)
+    """range noise removed in quadrature from the median orthogonal distance: r = sqrt(max(d² - σ², 0)) [m]"""
+
+
+class BoxConfig(StageConfig):
+    """One box of the swept volume in the vehicle frame (x forward along the drive, y left, z up, origin on the
+    ground under the camera's trajectory point shifted by ``VehicleConfig.camera_in_vehicle_m``)."""
+
+    name: str = "vehicle"
+    """what the box is (vehicle, boom, manipulator)"""
+    min_m: tuple[float, float, float] = (-1.5, -0.7, 0.0)
+    """lower corner [m, vehicle frame]"""
+    max_m: tuple[float, float, float] = (1.0, 0.7, 2.0)
+    """upper corner [m, vehicle frame]"""
+
+    @model_validator(mode="after")
+    def _ordered(self) -> BoxConfig:
+        if any(a >= b for a, b in zip(self.min_m, self.max_m, strict=True)):
+            raise ValueError(f"box {self.name!r}: min_m {self.min_m} must be below max_m {self.max_m} on every axis")
+        return self
+
+
+class VehicleConfig(StageConfig):
+    """The swept volume: the boxes carried along the refined trajectory (paper 000 Eq. 6)."""
+
+    boxes: tuple[BoxConfig, ...] = (BoxConfig(),)
+    """vehicle, boom or manipulator boxes (default: a 2.5 x 1.4 x 2.0 m platform)"""
+    camera_in_vehicle_m: tuple[float, float, float] = (0.0, 0.15, 1.75)
+    """the trajectory's point (the camera centre) in the vehicle frame [m] (the twin's rig)"""
+    margin_m: float = Field(0.06, ge=0)
+    """safety margin m of Eq. 6 [m] (paper: 60 mm)"""
+    hazard_clearance_m: float = Field(0.0)
+    """a capsule is a hazard when its clearance d is below this [m]: 0 means the gap to the swept volume is
+    under the margin"""
+    heading_window_m: float = Field(0.5, gt=0)
+    """the drive's direction at a pose is that of the chord through the poses this far before and after [m]"""
+    sample_step_m: float = Field(0.02, gt=0)
+    """spacing of the points along a centreline at which the distance to the volume is evaluated [m]"""
+
+
+class BranchesConfig(StageConfig):
+    """Branch obstacles: geometry tokens, Morton order, capsules and clearance to the swept volume (paper 000)."""
+
+    tokens: TokenConfig = TokenConfig()
+    """the geometry tokens"""
+    capsules: CapsuleConfig = CapsuleConfig()
+    """centrelines and radii"""
+    vehicle: VehicleConfig = VehicleConfig()
+    """the vehicle's swept volume and margin"""
+    workspace_m: float = Field(3.5, gt=0)
+    """map points farther than this from the drive are cropped before tokens and Morton codes [m] (one row
+    spacing: the rows either side)"""
+    min_height_m: float = Field(0.15, ge=0)
+    """map points lower than this above the local ground are left out [m]: ground clutter that the cloth filter
+    keeps lies flat and looks linear along furrows"""
+    morton_bits: int = Field(21, ge=4, le=21)
+    """bits per axis of the Morton code b (Eq. 4) [-]; 21 fills a 63-bit integer"""
+    use_wood_labels: bool = False
+    """drop the map points the semantic stage labels leaf or fruit when it labels any point wood; otherwise
+    every non-ground point is used"""
