@@ -4,6 +4,8 @@ estimate on the same points; and (``--run``) the stage on a run's artifacts scor
     python -m bench.branches                       # speed on a synthetic 65,536-point frame
     python -m bench.branches --run calib           # + the stage on calib's artifacts, scored against truth
     python -m bench.branches --run calib --set capsules.min_linearity=0.7   # a config change (tuning on calib)
+    python -m bench.branches --run calib --true-poses   # + on a map built with the twin's true poses
+    python -m bench.branches --no-speed --ouster /tmp/branches_ouster.png   # the real Ouster row scan
 
 The paper reports 28.4 ms per 65,536-point frame on a Jetson Orin NX GPU (tokenisation 6.1 ms of it); this is
 the geometric baseline on the CPU, with no learned mixer.
@@ -18,8 +20,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
+from schemas.ground_truth import read_scene, read_truth
 from schemas.reports.georef import GeorefReport
 from schemas.semantic import SEMANTIC_POINTS
 from schemas.table import TableRef
@@ -30,6 +34,7 @@ from stages.branches import tokens as tk
 from stages.branches.capsules import fit_capsules
 from stages.branches.config import BranchesConfig
 from stages.branches.morton import morton_order
+from stages.common.frames import parse_origin
 from stages.common.poses import Poses
 
 FRAME_POINTS = 65_536
@@ -138,17 +143,158 @@ def bench_run(run: str, cfg: BranchesConfig) -> dict:
                                                             ("tokens", "capsules", "hazards")}, "scores": scores}
 
 
+def true_pose_map(run: str, out: Path) -> tuple[TableRef, pa.Table]:
+    """The semantic stage's map build (voxel grid, cloth-filter ground, outlier removal) from the run's scans
+    and the twin's TRUE camera poses, in the truth's own ENU frame, as a SEMANTIC_POINTS table at ``out``
+    (ground class 0, the rest unlabelled); and the true poses. Scoring the capsules of this map against the
+    cylinders measures the perception alone, without the refined poses' drift."""
+    from stages.common import ground as gr
+    from stages.common import lidarmap as lm
+    from stages.semantic.config import SemanticConfig
+
+    art = Path("data/artifacts") / run
+    sem = SemanticConfig()
+    t_cl = np.array(json.loads((art / "semantic" / "semantic_report.json").read_text())["fusion"]["T_camera_lidar"])
+    truth_poses = read_truth(art / "simulate" / "work" / "truth", "camera_poses")
+    lidar = pq.read_table(art / "ingest" / "lidar.parquet", columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])
+    xyz = np.stack([lidar.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    cloud = lm.scans_to_enu(lidar.column("scan_id").to_numpy(), lidar.column("stamp_ns").to_numpy(), xyz,
+                            Poses.from_table(truth_poses), t_cl, sem.map.max_pose_gap_ns, sem.map.max_range_m)
+    grid = lm.voxel_grid(cloud, sem.map.voxel_m)
+    ground = gr.csf_ground(grid.xyz, sem.ground)
+    m = lm.concat(lm.thin(grid.take(ground), sem.map.ground_voxel_m),
+                  lm.remove_outliers(grid.take(~ground), sem.map.sor_neighbours, sem.map.sor_std_ratio))
+    n_ground = len(lm.thin(grid.take(ground), sem.map.ground_voxel_m).xyz)
+    n = len(m.xyz)
+    cls = np.r_[np.zeros(n_ground, np.int8), np.full(n - n_ground, -1, np.int8)]
+    zi, zf = np.zeros(n, np.int32), np.zeros(n, np.float32)
+    cols = {"x_m": m.xyz[:, 0], "y_m": m.xyz[:, 1], "z_m": m.xyz[:, 2], "class_id": cls, "logodds_wood": zf,
+            "logodds_leaf": zf, "logodds_fruit": zf, "n_observations": zi, "n_raw": m.n_raw.astype(np.int32),
+            "scan_id": m.scan_id.astype(np.int32), "point_index": m.point_index.astype(np.int32)}
+    cols.update({c: cls for c in SEMANTIC_POINTS.names if c.startswith("class_") and c != "class_id"})
+    pq.write_table(SEMANTIC_POINTS.table(cols), out)
+    return TableRef(str(out), SEMANTIC_POINTS), truth_poses
+
+
+def bench_true_poses(run: str, cfg: BranchesConfig) -> dict:
+    """The stage on the map built with the twin's true poses, scored in the truth's frame."""
+    import tempfile
+
+    art = Path("data/artifacts") / run
+    truth = art / "simulate" / "work" / "truth"
+    with tempfile.TemporaryDirectory() as tmp:
+        ref, poses_t = true_pose_map(run, Path(tmp) / "points.parquet")
+        t0 = time.perf_counter()
+        out = st.branches(ref, poses_t, config=cfg)
+        wall = time.perf_counter() - t0
+        poses = Poses.from_table(poses_t)
+        order = np.argsort(poses.stamp_ns, kind="stable")
+        sw = cl.sweep(poses.centre[order], poses.stamp_ns[order], cfg.vehicle)
+        origin = parse_origin(read_scene(truth)["origin"], "scene.json")
+        points = ref.read(columns=["x_m", "y_m", "z_m", "scan_id", "point_index"])
+        scores = ev.score(out["branch_capsules"], points, truth, origin, sw, cfg.vehicle)
+    return {"run": run, "poses": "true", "wall_s": round(wall, 1),
+            "report": {k: out["branches_report"][k] for k in ("tokens", "capsules", "hazards")}, "scores": scores}
+
+
+OUSTER_PCD = Path("/work/shared/data/orchard_lidar_ouster/orchard.pcd")
+DRIVE_OFFSET_M = -1.75
+"""the made-up drive beside the Ouster scan's row: half a 3.5 m row spacing to its right [m]"""
+
+
+def ouster_run(pcd: Path, workdir: Path, cfg: BranchesConfig | None = None) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The stage on the real Ouster OS1-128 row scan (one scan, no poses): the semantic stage's map build
+    (2 cm voxels, outlier removal) and cloth-filter ground, and a made-up drive: 12 m along the row (the scan's
+    x axis) ``DRIVE_OFFSET_M`` to its right, at the sensor's height above the ground (the scan has no poses). Returns the
+    stage's outputs, the map points and their ground mask."""
+    from stages.common import ground as gr
+    from stages.common import lidarmap as lm
+    from stages.semantic.config import SemanticConfig
+
+    sem = SemanticConfig()
+    m = lm.build_map(lm.single_scan(lm.load_pcd(pcd)), sem.map.voxel_m, sem.map.sor_neighbours,
+                     sem.map.sor_std_ratio)
+    ground = gr.csf_ground(m.xyz, sem.ground)
+    height = float(-np.median(m.xyz[ground, 2]))
+    n = len(m.xyz)
+    cls = np.where(ground, 0, -1).astype(np.int8)
+    zi, zf = np.zeros(n, np.int32), np.zeros(n, np.float32)
+    cols = {"x_m": m.xyz[:, 0], "y_m": m.xyz[:, 1], "z_m": m.xyz[:, 2], "class_id": cls, "logodds_wood": zf,
+            "logodds_leaf": zf, "logodds_fruit": zf, "n_observations": zi, "n_raw": m.n_raw.astype(np.int32),
+            "scan_id": zi, "point_index": m.point_index.astype(np.int32)}
+    cols.update({c: cls for c in SEMANTIC_POINTS.names if c.startswith("class_") and c != "class_id"})
+    path = Path(workdir) / "ouster_points.parquet"
+    pq.write_table(SEMANTIC_POINTS.table(cols), path)
+    x = np.arange(0.0, 12.01, 0.1)
+    k = len(x)
+    poses = pa.table({"frame_id": np.arange(k, dtype=np.int64), "stamp_ns": np.arange(k, dtype=np.int64) * 10 ** 8,
+                      "x_m": x, "y_m": np.full(k, DRIVE_OFFSET_M), "z_m": np.zeros(k), "qx": np.zeros(k), "qy": np.zeros(k),
+                      "qz": np.zeros(k), "qw": np.ones(k)})
+    base = cfg or BranchesConfig()
+    cfg = base.model_copy(update={"vehicle": base.vehicle.model_copy(update={"camera_in_vehicle_m": (0.0, 0.0,
+                                                                                                     height)})})
+    out = st.branches(TableRef(str(path), SEMANTIC_POINTS), poses, config=cfg)
+    return out, m.xyz, ground
+
+
+def capsule_figure(out: dict, xyz: np.ndarray, ground: np.ndarray, png: Path) -> Path:
+    """Top and side views of the map (grey) and its capsules (coloured by clearance; hazards in red)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    t = out["branch_capsules"]
+    s, e, r, d = ev.capsule_arrays(t)
+    fig, axes = plt.subplots(2, 1, figsize=(12, 8))
+    cmap = plt.get_cmap("viridis")
+    for ax, (i, j, name) in zip(axes, ((0, 1, "top view: y [m]"), (0, 2, "side view: z [m]")), strict=True):
+        p = xyz[~ground][::3]
+        ax.scatter(p[:, i], p[:, j], s=0.2, c="0.75", rasterized=True)
+        for a, b, rad, dd in zip(s, e, r, d, strict=True):
+            colour = "red" if dd < 0 else cmap(min(max(dd / 2.0, 0.0), 1.0))
+            ax.plot([a[i], b[i]], [a[j], b[j]], color=colour, lw=1 + 2000 * rad / 20)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel(name)
+        ax.set_aspect("equal")
+    axes[0].set_title(f"branch capsules on the Ouster row scan: {t.num_rows} capsules, "
+                      f"{int(np.sum(d < 0))} hazards (red), others by clearance 0-2 m")
+    fig.tight_layout()
+    png = Path(png)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
+def bench_ouster(png: Path) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out, xyz, ground = ouster_run(OUSTER_PCD, Path(tmp))
+    capsule_figure(out, xyz, ground, png)
+    rep = out["branches_report"]
+    return {"png": str(png), "map_points": len(xyz), "ground": int(ground.sum()), "tokens": rep["tokens"],
+            "capsules": rep["capsules"], "hazards": rep["hazards"], "by_diameter_mm": rep["capsules_by_diameter_mm"]}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", help="also run the stage on this run's artifacts and score it against the twin")
     ap.add_argument("--set", action="append", default=[], help="config override key=value (dotted keys)")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
+    ap.add_argument("--ouster", type=Path, help="run on the real Ouster row scan and draw its capsules to this PNG")
+    ap.add_argument("--true-poses", action="store_true",
+                    help="with --run: also the stage on a map built with the twin's true poses (perception only)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cfg = with_overrides(BranchesConfig(), args.set)
     out = {} if args.no_speed else {"speed": bench_speed(cfg)}
     if args.run:
         out["run"] = bench_run(args.run, cfg)
+        if args.true_poses:
+            out["true_poses"] = bench_true_poses(args.run, cfg)
+    if args.ouster:
+        out["ouster"] = bench_ouster(args.ouster)
     print(json.dumps(out, indent=1))
 
 

@@ -20,9 +20,11 @@ class TokenConfig(StageConfig):
     """range from which cells are ``far_cell_m`` [m] (issue 15: 3 m)"""
     neighbours: int = Field(32, ge=4)
     """most neighbours of a token's covariance [-] (paper: 32)"""
-    radius_cells: float = Field(3.0, gt=0)
-    """neighbours lie within this many of the token's own cell sides [-]: 3 cells (72 mm near) span a
-    branch's cross-section and enough of its length for the principal direction"""
+    radius_cells: float = Field(5.0, gt=0)
+    """neighbours lie within this many of the token's own cell sides [-] (120 mm near): on the calibration
+    twin (seed 1, its map built with its true poses) 5 rather than 3 took the capsules' precision from 2.3 to
+    6.3 % and the 41-94 mm recall from 4.8 to 8.4 %; the twin's 16-beam scans cross a trunk in rings ~5 cm
+    apart, so a smaller ball sees rings, not a line"""
     coarse_factor: int = Field(4, ge=1)
     """second scale: cells this many times wider (96 mm near), whose features a token takes when they are
     more linear than its own (a trunk is thicker than the fine neighbourhood is long); 1: one scale only [-]"""
@@ -108,5 +110,6 @@ class BranchesConfig(StageConfig):
     morton_bits: int = Field(21, ge=4, le=21)
     """bits per axis of the Morton code b (Eq. 4) [-]; 21 fills a 63-bit integer"""
     use_wood_labels: bool = False
-    """drop the map points the semantic stage labels leaf or fruit when it labels any point wood; otherwise
-    every non-ground point is used"""
+    """drop the map points the semantic stage labels leaf when it labels any point wood (fruit is always
+    dropped); off by default: on the calibration twin 74 % of its wood labels are ground, and of the true
+    wood points 51 % are labelled leaf and 0.6 % wood"""

@@ -85,3 +85,31 @@ def semantic_map(xyz: np.ndarray, path: Path, class_id: np.ndarray | None = None
     cols.update({name: cls for name in SEMANTIC_POINTS.names if name.startswith("class_") and name != "class_id"})
     pq.write_table(SEMANTIC_POINTS.table(cols), path)
     return TableRef(str(path), SEMANTIC_POINTS)
+
+
+def grid_of_cylinders(n: int = 12, seed: int = 0) -> tuple[Cylinder, ...]:
+    """``n`` cylinders 20-60 mm across and 0.4-0.6 m long, axes in random directions, one per 0.7 m cell of a
+    row 1.2-1.9 m left of the drive (so that no two touch)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        centre = np.array([0.35 + 0.7 * (k % 6), 1.55, -1.0 + 0.7 * (k // 6)])
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        half = rng.uniform(0.2, 0.3) * u
+        out.append(Cylinder(tuple(centre - half), tuple(centre + half), float(rng.uniform(0.010, 0.030))))
+    return tuple(out)
+
+
+def occlude(xyz: np.ndarray, fraction: float, hole_m: float, seed: int = 0) -> np.ndarray:
+    """``xyz`` with leaf-sized holes: balls of radius ``hole_m`` around random points removed until at least
+    ``fraction`` of the points are gone (structured loss: whole stretches of a branch disappear)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    keep = np.ones(len(xyz), bool)
+    tree = cKDTree(xyz)
+    while 1 - keep.mean() < fraction:
+        centre = xyz[rng.choice(np.flatnonzero(keep))]
+        keep[tree.query_ball_point(centre, hole_m)] = False
+    return xyz[keep]
