@@ -14,7 +14,8 @@ import pyarrow as pa
 
 from schemas.table import TableSchema
 
-MODULES = ("schemas.sensors", "schemas.georef", "schemas.perception", "schemas.landmarks", "schemas.yieldmap",
+MODULES = ("schemas.sensors", "schemas.georef", "schemas.perception", "schemas.landmarks", "schemas.branches",
+           "schemas.yieldmap",
            "schemas.ground_truth")
 """the schema modules whose tables the dictionary lists, in pipeline order"""
 

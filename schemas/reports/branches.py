@@ -16,6 +16,8 @@ class TokenSection(Section):
     branch_like: int = Field(description="tokens with a line-like neighbourhood")
     median_linearity: float = Field(description="median linearity of all tokens [-]")
     wood_labels_used: bool = Field(description="leaf and fruit points were dropped by the semantic labels")
+    driven_through: int = Field(description="capsules dropped as driven over: reaching into the swept volume and "
+                                "lower than clutter_height_m (ground clutter)")
 
 
 class Approach(Section):

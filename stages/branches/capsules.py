@@ -11,8 +11,8 @@
   the confidence-weighted median; here every map point weighs the same) with the range noise removed in
   quadrature.
 
-Chains and pieces are visited in token (Morton) order, so the capsules come out in an order that depends
-only on the token set.
+The capsules come out in the Morton order of their first token (tokens are Morton-ordered, so that is the
+lowest token index of each), an order that depends only on the token set.
 """
 
 from __future__ import annotations
@@ -116,13 +116,14 @@ def fit_capsules(tok: Tokens, points: np.ndarray, cfg: CapsuleConfig, tcfg: Toke
             rows.append(_capsule(tok, points, piece, _points_of(piece, starts, counts, by_token), cfg))
     if not rows:
         return Capsules.empty()
+    rows.sort(key=lambda row: row[-1])  # by the Morton rank of each capsule's first token (ranks are unique)
     cols = list(zip(*rows))
     return Capsules(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]), np.array(cols[3], np.int64),
                     np.array(cols[4], np.int64), np.array(cols[5]), np.array(cols[6]))
 
 
 def _capsule(tok: Tokens, points: np.ndarray, piece: np.ndarray, pts: np.ndarray, cfg: CapsuleConfig) -> tuple:
-    """One capsule row: start, end, radius, tokens, points, confidence, uncertainty."""
+    """One capsule row: start, end, radius, tokens, points, confidence, uncertainty, first token."""
     c, u, rms = _axis(tok.xyz[piece])
     t = (tok.xyz[piece] - c) @ u
     pad = 0.5 * float(tok.cell_m[piece].mean())
@@ -131,4 +132,4 @@ def _capsule(tok: Tokens, points: np.ndarray, piece: np.ndarray, pts: np.ndarray
     d = float(np.median(orth)) if len(orth) else 0.0
     r = min(np.sqrt(max(d * d - cfg.noise_m ** 2, 0.0)), cfg.max_radius_m)
     conf = float(np.mean(tok.linearity[piece] * np.minimum(tok.confidence[piece], 1.0)))
-    return c + (t.min() - pad) * u, c + (t.max() + pad) * u, r, len(piece), len(pts), conf, rms
+    return c + (t.min() - pad) * u, c + (t.max() + pad) * u, r, len(piece), len(pts), conf, rms, int(piece.min())

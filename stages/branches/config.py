@@ -63,7 +63,8 @@ class BoxConfig(StageConfig):
     name: str = "vehicle"
     """what the box is (vehicle, boom, manipulator)"""
     min_m: tuple[float, float, float] = (-1.5, -0.7, 0.0)
-    """lower corner [m, vehicle frame]"""
+    """lower corner [m, vehicle frame]; from the ground up, so that what the platform drove over (grass,
+    ground the cloth filter left) lies inside the volume and is dropped as driven through"""
     max_m: tuple[float, float, float] = (1.0, 0.7, 2.0)
     """upper corner [m, vehicle frame]"""
 
@@ -107,6 +108,9 @@ class BranchesConfig(StageConfig):
     min_height_m: float = Field(0.15, ge=0)
     """map points lower than this above the local ground are left out [m]: ground clutter that the cloth filter
     keeps lies flat and looks linear along furrows"""
+    clutter_height_m: float = Field(0.4, gt=0)
+    """a capsule reaching into the swept volume whose top is lower than this above the local ground is dropped
+    as driven over (ground clutter) [m]; a higher one stays a hazard"""
     morton_bits: int = Field(21, ge=4, le=21)
     """bits per axis of the Morton code b (Eq. 4) [-]; 21 fills a 63-bit integer"""
     use_wood_labels: bool = False

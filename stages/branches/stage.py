@@ -37,8 +37,9 @@ CLOSEST = 10
 
 
 def select_points(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config: BranchesConfig
-                  ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """The map points the tokens are built from and their range [m] to the drive: not ground and at least
+                  ) -> tuple[np.ndarray, np.ndarray, bool, GroundHeight | None]:
+    """The map points the tokens are built from, their range [m] to the drive, whether the wood labels were
+    used, and the local ground height (None without ground points); the points are not ground and at least
     ``min_height_m`` above it, not fruit, not leaf when the semantic map has wood labels and ``use_wood_labels``,
     within ``workspace_m`` of the drive."""
     wood = config.use_wood_labels and bool((cls == MapClass.WOOD).any())
@@ -46,13 +47,13 @@ def select_points(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config:
     keep = ~ground & (cls != MapClass.FRUIT)
     if wood:
         keep &= cls != MapClass.LEAF
-    if ground.any():
-        floor = GroundHeight.from_ground(xyz[ground], GROUND_CELL_M, xyz[keep, :2])
+    floor = GroundHeight.from_ground(xyz[ground], GROUND_CELL_M, xyz[keep, :2]) if ground.any() else None
+    if floor is not None:
         keep[keep] = floor.above(xyz[keep]) >= config.min_height_m
     p = xyz[keep]
     rng = cKDTree(centres).query(p, workers=-1)[0] if len(centres) else np.linalg.norm(p, axis=1)
     inside = rng <= config.workspace_m
-    return p[inside], rng[inside], wood
+    return p[inside], rng[inside], wood, floor
 
 
 def map_tokens(points: np.ndarray, range_m: np.ndarray, config: BranchesConfig) -> Tokens:
@@ -61,16 +62,23 @@ def map_tokens(points: np.ndarray, range_m: np.ndarray, config: BranchesConfig) 
     return tok.take(morton_order(tok.xyz, tok.range_m, config.morton_bits))
 
 
-def capsules_with_clearance(tok: Tokens, points: np.ndarray, sw: cl.Sweep, config: BranchesConfig
-                            ) -> tuple[Capsules, np.ndarray, np.ndarray]:
-    """The kept capsules, their clearance [m] and closest-approach stamps [ns]: a fragment shorter than
-    ``min_length_m`` or with fewer than ``min_tokens`` tokens is kept only within ``near_clearance_m``."""
+def capsules_with_clearance(tok: Tokens, points: np.ndarray, sw: cl.Sweep, floor: GroundHeight | None,
+                            config: BranchesConfig
+                            ) -> tuple[Capsules, np.ndarray, np.ndarray, int]:
+    """The kept capsules, their clearance [m], closest-approach stamps [ns] and the number dropped as driven
+    through: a fragment shorter than ``min_length_m`` or with fewer than ``min_tokens`` tokens is kept only
+    within ``near_clearance_m``."""
     c = config.capsules
     caps = fit_capsules(tok, points, c, config.tokens)
     d, stamp = cl.clearance(caps.start, caps.end, caps.radius, sw, config.vehicle)
     supported = (caps.n_tokens >= c.min_tokens) & (caps.length >= c.min_length_m)
-    keep = supported | (d < c.near_clearance_m)
-    return caps.take(keep), d[keep], stamp[keep]
+    # a low capsule reaching into the swept volume is one the vehicle drove over: ground clutter the cloth
+    # filter left (on the calibration twin every map point inside the volume is true ground, 0.17-0.29 m above
+    # the ground estimate), not wood
+    top = np.maximum(floor.above(caps.start), floor.above(caps.end)) if floor is not None else np.full(len(d), np.inf)
+    driven_through = (d <= -caps.radius - config.vehicle.margin_m) & (top < config.clutter_height_m)
+    keep = (supported | (d < c.near_clearance_m)) & ~driven_through
+    return caps.take(keep), d[keep], stamp[keep], int(driven_through.sum())
 
 
 def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: BranchesConfig) -> dict:
@@ -87,17 +95,17 @@ def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: Bran
     poses = Poses.from_table(poses_refined)
     order = np.argsort(poses.stamp_ns, kind="stable")
     centres, stamps = poses.centre[order], poses.stamp_ns[order]
-    points, rng, wood = select_points(xyz, cls, centres, config)
+    points, rng, wood, floor = select_points(xyz, cls, centres, config)
     tok = map_tokens(points, rng, config)
     sw = cl.sweep(centres, stamps, config.vehicle)
-    caps, d, stamp = capsules_with_clearance(tok, points, sw, config)
+    caps, d, stamp, driven = capsules_with_clearance(tok, points, sw, floor, config)
     hazard = d < config.vehicle.hazard_clearance_m
     table = capsule_table(caps, d, stamp, hazard)
     like = int(branch_like(tok, config.capsules, config.tokens).sum())
     report = _report(config, caps, d, stamp, hazard, {
         "map_points": int((cls != MapClass.GROUND).sum()), "used_points": len(points), "tokens": len(tok.xyz),
         "branch_like": like, "median_linearity": float(np.median(tok.linearity)) if len(tok.xyz) else 0.0,
-        "wood_labels_used": wood})
+        "wood_labels_used": wood, "driven_through": driven})
     log.info("branches: %d points -> %d tokens (%d branch-like) -> %d capsules, %d hazards", len(points),
              len(tok.xyz), like, len(caps.radius), int(hazard.sum()))
     return {"branch_capsules": table, "branches_report": report}

@@ -65,15 +65,16 @@ def cell_sizes(range_m: np.ndarray, cfg: TokenConfig) -> np.ndarray:
     return cfg.near_cell_m + (cfg.far_cell_m - cfg.near_cell_m) * level / (CELL_LEVELS - 1)
 
 
-def cells(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig) -> tuple[np.ndarray, ...]:
+def cells(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig, factor: int = 1) -> tuple[np.ndarray, ...]:
     """Token centres ``(T, 3)``, cell sides ``(T,)``, point counts ``(T,)``, mean ranges ``(T,)`` and the
-    token of every point ``(N,)``, tokens sorted by (cell size, cell index)."""
+    token of every point ``(N,)``, tokens sorted by (cell size, cell index); with ``factor`` > 1 the cells are
+    that many fine cells wide, each holding whole fine cells."""
     size = cell_sizes(range_m, cfg)
     if not len(xyz):
         z = np.zeros(0)
         return np.zeros((0, 3)), z, z.astype(np.int64), z, z.astype(np.int64)
     level = np.rint((size - cfg.near_cell_m) / max(cfg.far_cell_m - cfg.near_cell_m, 1e-12) * (CELL_LEVELS - 1))
-    ijk = np.floor(xyz / size[:, None]).astype(np.int64)
+    ijk = np.floor_divide(np.floor(xyz / size[:, None]).astype(np.int64), int(factor))
     ijk -= ijk.min(0)
     # one int64 key per cell: 2 bits of level, 20 bits per axis (21 km at 2 cm)
     key = (level.astype(np.int64) << 60) | (ijk[:, 0] << 40) | (ijk[:, 1] << 20) | ijk[:, 2]
@@ -86,7 +87,7 @@ def cells(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig) -> tuple[np.nd
     mean = np.add.reduceat(fixed, first, axis=0) / n[:, None] / FIXED_PER_M
     token = np.empty(len(order), np.int64)
     token[order] = np.repeat(np.arange(len(first)), n)
-    return mean[:, :3], size[order][first], n.astype(np.int64), mean[:, 3], token
+    return mean[:, :3], factor * size[order][first], n.astype(np.int64), mean[:, 3], token
 
 
 def covariance_features(xyz: np.ndarray, cell_m: np.ndarray, cfg: TokenConfig, workers: int = -1,
@@ -131,18 +132,16 @@ def canonical_sign(u: np.ndarray) -> np.ndarray:
     return u * np.where(big < 0, -1.0, 1.0)
 
 
-def _coarse_features(xyz: np.ndarray, range_m: np.ndarray, f_token: np.ndarray, cfg: TokenConfig, workers: int
-                     ) -> tuple[np.ndarray, ...]:
-    """The features of the coarse cell (``coarse_factor`` times wider) that holds each fine token."""
-    coarse = cfg.model_copy(update={"near_cell_m": cfg.near_cell_m * cfg.coarse_factor,
-                                    "far_cell_m": cfg.far_cell_m * cfg.coarse_factor})
-    c_centre, c_size, _, _, c_token = cells(xyz, range_m, coarse)
-    feats = covariance_features(c_centre, c_size, coarse, workers)
-    # coarse cells nest the fine ones (same level, a whole multiple wider), up to rounding at a boundary: the
-    # coarse cell of a fine token is that of its lowest-coordinate point, which does not depend on the order
-    order = np.lexsort((xyz[:, 2], xyz[:, 1], xyz[:, 0], f_token))
-    first = order[np.r_[True, f_token[order][1:] != f_token[order][:-1]]]
-    return tuple(f[c_token[first]] for f in feats)
+def _coarse_features(xyz: np.ndarray, range_m: np.ndarray, f_token: np.ndarray, n_fine: int, cfg: TokenConfig,
+                     workers: int) -> tuple[np.ndarray, ...]:
+    """The features of the coarse cell (``coarse_factor`` fine cells wide) that holds each fine token."""
+    c_centre, c_size, _, _, c_token = cells(xyz, range_m, cfg, cfg.coarse_factor)
+    feats = covariance_features(c_centre, c_size, cfg, workers)
+    # a coarse cell holds whole fine cells (integer division of the fine cell index), so every point of a fine
+    # token writes the same coarse token here, whatever the order
+    coarse_of = np.empty(n_fine, np.int64)
+    coarse_of[f_token] = c_token
+    return tuple(f[coarse_of] for f in feats)
 
 
 def tokens(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig, workers: int = -1) -> Tokens:
@@ -155,7 +154,7 @@ def tokens(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig, workers: int 
     centre, size, n, rng, token = cells(xyz, range_m, cfg)
     fine = covariance_features(centre, size, cfg, workers)
     if len(centre) and cfg.coarse_factor > 1:
-        coarse = _coarse_features(xyz, range_m, token, cfg, workers)
+        coarse = _coarse_features(xyz, range_m, token, len(centre), cfg, workers)
         use = (coarse[0] > fine[0]) & (coarse[6] >= cfg.min_neighbours)
         fine = tuple(np.where(use.reshape((-1,) + (1,) * (f.ndim - 1)), c, f) for f, c in zip(fine, coarse))
     lin, plan, scat, dens, conf, direction, K = fine
