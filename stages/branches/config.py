@@ -35,10 +35,13 @@ class TokenConfig(StageConfig):
 class CapsuleConfig(StageConfig):
     """Branch-likeness, centreline segments and radii (paper 000 §Multi-Head Geometry Decoder, geometric)."""
 
-    min_linearity: float = Field(0.6, gt=0, lt=1)
+    min_linearity: float = Field(0.45, gt=0, lt=1)
     """a token is branch-like when its linearity (λ1 - λ2) / λ1 is at least this [-]"""
-    max_scattering: float = Field(0.15, gt=0, le=1)
-    """and its scattering λ3 / λ1 at most this [-] (a leaf clump scatters)"""
+    max_scattering: float = Field(0.3, gt=0, le=1)
+    """and its scattering λ3 / λ1 at most this [-] (a leaf clump scatters). With 0.45 / 0.3 rather than
+    0.6 / 0.15, on a quarter of the calibration twin's true-pose map (seed 1): recall of observed 41-94 mm
+    cylinders 8.4 -> 22.9 %, 6-10 mm 0 -> 3.2 %, Chamfer 143 -> 130 mm, precision 6.3 -> 4.0 %, ten times the
+    capsules (a safety map prefers false obstacles to missed ones)"""
     link_cells: float = Field(2.0, gt=0)
     """branch-like tokens closer than this many near-cell sides join one chain (DBSCAN radius) [-]"""
     max_offset_m: float = Field(0.03, gt=0)
