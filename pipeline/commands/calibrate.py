@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.argtypes import finite_float, positive_int
+
 EPILOG = """examples:
   orchard sim-calib-board /tmp/calib --preset demo        (the twin's board, 24 views, true extrinsic in truth/)
   orchard calibrate-extrinsic /tmp/calib --out extrinsic.yaml
@@ -32,8 +34,10 @@ def register(subparsers) -> None:
                    "present, else the twin's board)")
     p.add_argument("--intrinsics", type=Path, metavar="YAML", help="camera intrinsics (default FOLDER/intrinsics.yaml)")
     p.add_argument("--marker-dict", metavar="NAME", help="ArUco dictionary, e.g. DICT_4X4_50 (overrides the board)")
-    p.add_argument("--marker-size", type=float, metavar="M", help="marker side [m] (overrides the board)")
-    p.add_argument("--hole-radius", type=float, metavar="M", help="hole radius [m] (overrides the board)")
+    p.add_argument("--marker-size", type=finite_float(low=0.0), metavar="M",
+                   help="marker side [m] (overrides the board)")
+    p.add_argument("--hole-radius", type=finite_float(low=0.0), metavar="M",
+                   help="hole radius [m] (overrides the board)")
     p.add_argument("--skip-bad-views", action="store_true",
                    help="leave out views whose markers or holes are not found (default: stop with an error)")
     p.set_defaults(func=cmd_calibrate_extrinsic)
@@ -46,16 +50,9 @@ def register(subparsers) -> None:
     p.add_argument("folder", type=Path, metavar="FOLDER", help="output folder (new or empty)")
     p.add_argument("--preset", default="demo", help="twin preset whose rig and sensors render the board "
                    "(default demo)")
-    p.add_argument("--views", type=_positive, default=24, metavar="N", help="board poses (default 24)")
+    p.add_argument("--views", type=positive_int, default=24, metavar="N", help="board poses (default 24)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the poses and the noise (default 0)")
     p.set_defaults(func=cmd_sim_calib_board)
-
-
-def _positive(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"{text}: need at least one view")
-    return n
 
 
 def cmd_calibrate_extrinsic(args) -> int:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.argtypes import finite_float, positive_int
+
 EPILOG = """examples:
   orchard train-placerec                                   (orchards 1000-1003, both models, 2000 steps)
   orchard train-placerec --seeds 1000 1001 --steps 50 --out /tmp/weights --cache /tmp/twins
@@ -28,9 +30,9 @@ def register(subparsers) -> None:
                    help="orchard seeds to train on (each >= 1000)")
     p.add_argument("--preset", default="demo", help="sim preset of the orchards (default demo)")
     p.add_argument("--models", nargs="+", default=["scdce3d", "mean_pool"], choices=("scdce3d", "mean_pool"))
-    p.add_argument("--steps", type=int, default=TrainSettings.steps, help="optimiser steps per model")
-    p.add_argument("--points", type=int, default=TrainSettings.points, help="points per scan")
-    p.add_argument("--lr", type=float, default=TrainSettings.lr, help="AdamW initial learning rate")
+    p.add_argument("--steps", type=positive_int, default=TrainSettings.steps, help="optimiser steps per model")
+    p.add_argument("--points", type=positive_int, default=TrainSettings.points, help="points per scan")
+    p.add_argument("--lr", type=finite_float(low=0.0), default=TrainSettings.lr, help="AdamW initial learning rate")
     p.add_argument("--seed", type=int, default=0, help="training seed (batches, yaw, sampling, initial weights)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="weights folder (default: stages/placerec/weights, the committed ones)")
