@@ -125,48 +125,49 @@ def with_overrides(cfg: BranchesConfig, sets: list[str]) -> BranchesConfig:
     return BranchesConfig.model_validate(doc)
 
 
-def bench_run(run: str, cfg: BranchesConfig) -> dict:
-    """The stage on ``data/artifacts/<run>``'s semantic map and refined poses (wall time) and its scores."""
-    art = Path("data/artifacts") / run
-    ref = TableRef(str(art / "semantic" / "semantic_points.parquet"), SEMANTIC_POINTS)
-    poses_t = pq.read_table(art / "refine" / "poses_refined.parquet")
+def _run_and_score(ref: TableRef, poses_t: pa.Table, truth: Path, origin, cfg: BranchesConfig
+                   ) -> tuple[dict, float, dict]:
+    """The stage on a map and poses: its outputs, its wall time [s] and its scores against ``truth``."""
     t0 = time.perf_counter()
     out = st.branches(ref, poses_t, config=cfg)
     wall = time.perf_counter() - t0
     poses = Poses.from_table(poses_t)
     order = np.argsort(poses.stamp_ns, kind="stable")
     sw = cl.sweep(poses.centre[order], poses.stamp_ns[order], cfg.vehicle)
-    origin = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text()).origin.as_tuple()
     points = ref.read(columns=["x_m", "y_m", "z_m", "scan_id", "point_index"])
-    scores = ev.score(out["branch_capsules"], points, art / "simulate" / "work" / "truth", origin, sw, cfg.vehicle)
-    return {"run": run, "wall_s": round(wall, 1), "report": {k: out["branches_report"][k] for k in
-                                                            ("tokens", "capsules", "hazards")}, "scores": scores}
+    return out, wall, ev.score(out["branch_capsules"], points, truth, origin, sw, cfg.vehicle)
+
+
+def _summary(out: dict) -> dict:
+    return {k: out["branches_report"][k] for k in ("tokens", "capsules", "hazards")}
+
+
+def bench_run(run: str, cfg: BranchesConfig) -> dict:
+    """The stage on ``data/artifacts/<run>``'s semantic map and refined poses (wall time) and its scores."""
+    art = Path("data/artifacts") / run
+    ref = TableRef(str(art / "semantic" / "semantic_points.parquet"), SEMANTIC_POINTS)
+    poses_t = pq.read_table(art / "refine" / "poses_refined.parquet")
+    origin = GeorefReport.model_validate_json((art / "georef" / "georef.json").read_text()).origin.as_tuple()
+    out, wall, scores = _run_and_score(ref, poses_t, art / "simulate" / "work" / "truth", origin, cfg)
+    return {"run": run, "wall_s": round(wall, 1), "report": _summary(out), "scores": scores}
 
 
 def true_pose_map(run: str, out: Path) -> tuple[TableRef, pa.Table]:
-    """The semantic stage's map build (voxel grid, cloth-filter ground, outlier removal) from the run's scans
-    and the twin's TRUE camera poses, in the truth's own ENU frame, as a SEMANTIC_POINTS table at ``out``
-    (ground class 0, the rest unlabelled); and the true poses. Scoring the capsules of this map against the
-    cylinders measures the perception alone, without the refined poses' drift."""
-    from stages.common import ground as gr
-    from stages.common import lidarmap as lm
+    """The semantic stage's map build (:func:`stages.semantic.stage.load_map`: voxel grid, cloth-filter ground,
+    outlier removal) from the run's scans and the twin's TRUE camera poses, in the truth's own ENU frame, as a
+    SEMANTIC_POINTS table at ``out`` (ground class 0, the rest unlabelled); and the true poses. Scoring the
+    capsules of this map against the cylinders measures the perception alone, without the refined poses' drift."""
+    from schemas.sensors import LIDAR
     from stages.semantic.config import SemanticConfig
+    from stages.semantic.stage import load_map
 
     art = Path("data/artifacts") / run
-    sem = SemanticConfig()
     t_cl = np.array(json.loads((art / "semantic" / "semantic_report.json").read_text())["fusion"]["T_camera_lidar"])
     truth_poses = read_truth(art / "simulate" / "work" / "truth", "camera_poses")
-    lidar = pq.read_table(art / "ingest" / "lidar.parquet", columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])
-    xyz = np.stack([lidar.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
-    cloud = lm.scans_to_enu(lidar.column("scan_id").to_numpy(), lidar.column("stamp_ns").to_numpy(), xyz,
-                            Poses.from_table(truth_poses), t_cl, sem.map.max_pose_gap_ns, sem.map.max_range_m)
-    grid = lm.voxel_grid(cloud, sem.map.voxel_m)
-    ground = gr.csf_ground(grid.xyz, sem.ground)
-    m = lm.concat(lm.thin(grid.take(ground), sem.map.ground_voxel_m),
-                  lm.remove_outliers(grid.take(~ground), sem.map.sor_neighbours, sem.map.sor_std_ratio))
-    n_ground = len(lm.thin(grid.take(ground), sem.map.ground_voxel_m).xyz)
+    m, is_ground, *_ = load_map(TableRef(str(art / "ingest" / "lidar.parquet"), LIDAR), Poses.from_table(truth_poses),
+                                t_cl, SemanticConfig())
     n = len(m.xyz)
-    cls = np.r_[np.zeros(n_ground, np.int8), np.full(n - n_ground, -1, np.int8)]
+    cls = np.where(is_ground, 0, -1).astype(np.int8)
     zi, zf = np.zeros(n, np.int32), np.zeros(n, np.float32)
     cols = {"x_m": m.xyz[:, 0], "y_m": m.xyz[:, 1], "z_m": m.xyz[:, 2], "class_id": cls, "logodds_wood": zf,
             "logodds_leaf": zf, "logodds_fruit": zf, "n_observations": zi, "n_raw": m.n_raw.astype(np.int32),
@@ -184,20 +185,12 @@ def bench_true_poses(run: str, cfg: BranchesConfig) -> dict:
     truth = art / "simulate" / "work" / "truth"
     with tempfile.TemporaryDirectory() as tmp:
         ref, poses_t = true_pose_map(run, Path(tmp) / "points.parquet")
-        t0 = time.perf_counter()
-        out = st.branches(ref, poses_t, config=cfg)
-        wall = time.perf_counter() - t0
-        poses = Poses.from_table(poses_t)
-        order = np.argsort(poses.stamp_ns, kind="stable")
-        sw = cl.sweep(poses.centre[order], poses.stamp_ns[order], cfg.vehicle)
         origin = parse_origin(read_scene(truth)["origin"], "scene.json")
-        points = ref.read(columns=["x_m", "y_m", "z_m", "scan_id", "point_index"])
-        scores = ev.score(out["branch_capsules"], points, truth, origin, sw, cfg.vehicle)
-    return {"run": run, "poses": "true", "wall_s": round(wall, 1),
-            "report": {k: out["branches_report"][k] for k in ("tokens", "capsules", "hazards")}, "scores": scores}
+        out, wall, scores = _run_and_score(ref, poses_t, truth, origin, cfg)
+    return {"run": run, "poses": "true", "wall_s": round(wall, 1), "report": _summary(out), "scores": scores}
 
 
-OUSTER_PCD = Path("/work/shared/data/orchard_lidar_ouster/orchard.pcd")
+OUSTER_PCD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "orchard_lidar_ouster" / "orchard.pcd"
 DRIVE_OFFSET_M = -1.75
 """the made-up drive beside the Ouster scan's row: half a 3.5 m row spacing to its right [m]"""
 

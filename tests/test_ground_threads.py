@@ -25,7 +25,8 @@ print(hashlib.sha1(csf_ground(p, CsfConfig()).tobytes()).hexdigest())
 
 def _mask_hash(threads: int) -> str:
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    r = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600, cwd=ROOT,
+                       check=False)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
 

@@ -19,7 +19,8 @@ import numpy as np
 
 def dbscan(points: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     """Labels ``(N,)`` int64 of ``points (N, D)``: clusters 0, 1, ... by lowest member index; -1 noise."""
-    from scipy.spatial import cKDTree  # SciPy loads in ~0.5 s: not at import, which every CLI call pays
+    # SciPy loads in ~0.5 s: imported here, not at import time, which every CLI call would pay
+    from scipy.spatial import cKDTree
 
     p = np.asarray(points, np.float64)
     n = len(p)

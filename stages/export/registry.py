@@ -10,7 +10,7 @@ from stages.export.kml import KmlExporter, KmzExporter
 from stages.export.mot import MotExporter, SeqinfoExporter
 from stages.export.ply import PlyExporter
 from stages.export.trees_csv import TreesCsvExporter
-from stages.export.tum import TumFusedExporter, TumRefinedExporter
+from stages.export.tum import TumExporter
 
 EXPORTERS: dict[str, Exporter] = {
     "gpkg": GeoPackageExporter(),
@@ -22,7 +22,7 @@ EXPORTERS: dict[str, Exporter] = {
     "trees_csv": TreesCsvExporter(),
     "kmz": KmzExporter(),
     "seqinfo": SeqinfoExporter(),
-    "tum_fused": TumFusedExporter(),
-    "tum_refined": TumRefinedExporter(),
+    "tum_fused": TumExporter("trajectory_fused.tum", "frame_poses"),
+    "tum_refined": TumExporter("trajectory_refined.tum", "poses_refined"),
 }
 """output name -> exporter; every one runs (the stage declares these outputs and the map's map_pdf, map_png)"""

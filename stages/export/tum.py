@@ -39,23 +39,14 @@ def write_tum(poses: pa.Table | None, path: Path) -> int:
     return len(lines)
 
 
-class TumFusedExporter:
-    """``trajectory_fused.tum``: the GNSS-VIO frame poses."""
+class TumExporter:
+    """A TUM trajectory file of one of the bundle's pose tables."""
 
-    filename = "trajectory_fused.tum"
-
-    def write(self, bundle: ExportBundle, path: Path) -> Path:
-        n = write_tum(bundle.frame_poses, path)
-        log.info("export: wrote %s (%d poses)", Path(path).name, n)
-        return Path(path)
-
-
-class TumRefinedExporter:
-    """``trajectory_refined.tum``: the refined frame poses."""
-
-    filename = "trajectory_refined.tum"
+    def __init__(self, filename: str, poses: str):
+        self.filename = filename
+        self._poses = poses  # "frame_poses" (GNSS-VIO, fused) or "poses_refined"
 
     def write(self, bundle: ExportBundle, path: Path) -> Path:
-        n = write_tum(bundle.poses_refined, path)
+        n = write_tum(getattr(bundle, self._poses), path)
         log.info("export: wrote %s (%d poses)", Path(path).name, n)
         return Path(path)

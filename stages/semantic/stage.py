@@ -120,7 +120,7 @@ def _detections_by_frame(detections: pa.Table) -> dict[int, tuple[np.ndarray, np
     return {int(f): (boxes[a:b].astype(np.float64), score[a:b].astype(np.float64)) for f, a, b in zip(u, first, ends)}
 
 
-def _load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig
+def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig
               ) -> tuple[LidarMap, np.ndarray, dict, int, int]:
     """The map, its ground mask and the ground note: voxel grid, CSF on it, the ground thinned to
     ``ground_voxel_m``, the statistical outlier filter on the rest (where the fusion needs clean points)."""
@@ -204,7 +204,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                                      Path(extrinsic_file[0]) if extrinsic_file else None)
     poses = Poses.from_table(poses_refined)
     clock = _Clock()
-    lm, is_ground, ground_note, scans, scans_dropped = _load_map(lidar, poses, T_cl, config)
+    lm, is_ground, ground_note, scans, scans_dropped = load_map(lidar, poses, T_cl, config)
     clock.lap("map and ground")
     above = ~is_ground
     xyz = lm.xyz[above]
