@@ -201,7 +201,7 @@ def setup_logging(verbose: int, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname).1s %(name)s: %(message)s", datefmt="%H:%M:%S",
                         stream=sys.stderr)
     if verbose < 2:
-        for noisy in ("distributed", "numexpr", "matplotlib", "PIL", "fiona", "rasterio", "pyogrio"):
+        for noisy in ("distributed", "numexpr", "matplotlib", "PIL", "fiona", "rasterio", "pyogrio", "faiss"):
             logging.getLogger(noisy).setLevel(logging.WARNING)
 
 
