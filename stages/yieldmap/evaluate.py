@@ -144,13 +144,13 @@ def read_truth_in_run_frame(truth: Path, frames: RunFrames, min_visible_frames: 
 
 def _totals(t: Truth, apples: MapApples) -> dict:
     """Count and mass against the visible apples and against every apple on the trees."""
-    n_pred, m_pred = int(len(apples.xyz)), float(np.sum(apples.mass_kg))
+    n_pred, m_pred = len(apples.xyz), float(np.sum(apples.mass_kg))
     vis_kg = float(t.mass_kg[t.visible].sum())
     return {
         "visible": {"truth_count": int(t.visible.sum()), "truth_mass_kg": vis_kg,
                     "count_error_pct": _pct(n_pred, int(t.visible.sum())), "mass_error_pct": _pct(m_pred, vis_kg),
                     "truth_mass_in_interval": bool(apples.mass_lo_kg <= vis_kg <= apples.mass_hi_kg)},
-        "all_apples": {"truth_count": int(len(t.mass_kg)), "truth_mass_kg": float(t.mass_kg.sum()),
+        "all_apples": {"truth_count": len(t.mass_kg), "truth_mass_kg": float(t.mass_kg.sum()),
                        "count_error_pct": _pct(n_pred, len(t.mass_kg)),
                        "mass_error_pct": _pct(m_pred, t.mass_kg.sum())},
         "predicted": {"count": n_pred, "mass_kg": m_pred},
@@ -211,7 +211,7 @@ def _matched(t: Truth, apples: MapApples, match_radius_m: float) -> dict | None:
     dr = apples.radius_m[ip] * 1000.0 - t.radius_mm[jt]
     dm = (apples.mass_kg[ip] - t.mass_kg[jt]) * 1000.0
     return {
-        "radius_m": match_radius_m, "pairs": int(len(ip)), "unmatched_predicted": int(len(apples.xyz) - len(ip)),
+        "radius_m": match_radius_m, "pairs": len(ip), "unmatched_predicted": int(len(apples.xyz) - len(ip)),
         "position_error_median_m": float(np.median(pos)), "position_error_p90_m": float(np.percentile(pos, 90)),
         "radius_bias_mm": float(np.mean(dr)), "radius_mae_mm": float(np.mean(np.abs(dr))),
         "mass_bias_g": float(np.mean(dm)), "mass_mae_g": float(np.mean(np.abs(dm))),
@@ -228,10 +228,10 @@ def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews, min_iou
     pct = lambda v: float("nan") if v is None else 100.0 * v
     log.info("truth by identity: recall %.1f %% (%d of %d visible apples); %d landmarks: %d duplicates (%.1f %%: "
              "%d same pass, %d other side), %d spurious (%.1f %%); position error median %.3f m, p90 %.3f m; "
-             "cross-side distance median %s m over %d apples",
+             "cross-side distance median %.3f m over %d apples",
              pct(out["recall"]), out["apples_found"], out["visible_apples"], out["landmarks"], out["duplicates"],
              pct(out["duplicates_share"]), out["duplicates_same_pass"], out["duplicates_other_side"],
              out["spurious"], pct(out["spurious_share"]), out["position_error_median_m"] or float("nan"),
-             out["position_error_p90_m"] or float("nan"), out["cross_side_distance_median_m"],
+             out["position_error_p90_m"] or float("nan"), out["cross_side_distance_median_m"] or float("nan"),
              out["cross_side_apples"])
     return out
