@@ -9,6 +9,73 @@ from pydantic import Field
 from stages.config import StageConfig
 
 
+class FragmentsConfig(StageConfig):
+    """Pairing the two landmarks of one apple whose track broke within a pass (:mod:`stages.refine.pairing`).
+
+    Judged on the refined poses, not before the first solve: under the fused poses (rotation error ~3 deg)
+    the landmarks of one apple's time-disjoint fragments lay a median 0.35 m apart on the calibration twin,
+    further than neighbouring apples, against 0.14 m after one solve (``python -m bench.dedup calib``)."""
+
+    enabled: bool = True
+    """pair fragments in every association round, after the reprojection-based merging"""
+    search_radius_m: float = Field(0.6, gt=0)
+    """landmarks farther apart are not tested; only bounds the work (on the calibration twin 90 % of the
+    same-pass second landmarks left after one solve lay within 0.46 m) [m]"""
+    confidence: float = Field(0.99, gt=0, lt=1)
+    """the squared Mahalanobis distance of the two points under the sum of their refined marginal
+    covariances lies within the chi-square quantile of 3 degrees of freedom at this probability
+    (0.99: 11.34) [1]"""
+    max_log_size_ratio: float = Field(0.69, gt=0)
+    """the two landmarks' median box diameters (box size x depth / focal length) differ by at most this
+    in log (0.69: a factor 2). Loose on purpose: one apple's two landmarks differed by a median 0.20 in
+    log on the calibration twin, as much as two neighbouring apples, so size only refuses gross mismatches
+    (a leaf-cut box beside a whole apple) [ln]"""
+    max_increase_px: float = Field(1.0, ge=0)
+    """the union's DLT point may raise each landmark's median reprojection error by at most this [px]
+    (the refine association's 1 px)"""
+    max_median_px: float = Field(6.0, gt=0)
+    """... and leave it at most this: three times a landmark's median error after a solve (~2 px),
+    still under the ~10 px by which two touching apples differ at 2 m [px]"""
+    max_views: int = Field(48, ge=2)
+    """views of each landmark in the union's DLT, spread over time [views]"""
+    ambiguity_ratio: float = Field(4.0, ge=1)
+    """a mutual best pair is taken only if each member's next candidate (one that passed every test) has
+    a squared Mahalanobis distance at least this many times larger (1: no such test). On the calibration
+    twin after one solve, 4 kept 16 of the 16 pairs of one apple and refused 2 of the 9 pairs of touching
+    apples (``python -m bench.dedup calib``) [1]"""
+
+
+class CrossSideConfig(StageConfig):
+    """Pairing the landmarks of one apple seen from both sides of its row (:mod:`stages.refine.pairing`)."""
+
+    enabled: bool = False
+    """pair cross-side landmarks in every association round. Off by default: on the calibration twin the
+    two passes' landmarks of one apple lie a median 0.19 m apart after a solve (a misalignment varying
+    along the row plus each side's own error), as far as neighbouring apples, and the rule's pairs were
+    one apple for only 31 of 78 (``python -m bench.dedup calib``); the passes must first be aligned
+    (issue 11, item 2)"""
+    search_radius_m: float = Field(0.6, gt=0)
+    """candidates farther apart are not tested [m] (calibration twin: 90 % of cross-side pairs within 0.34 m
+    after one solve)"""
+    offset_search_m: float = Field(0.4, gt=0)
+    """mutual nearest cross-side landmarks within this estimate the local misalignment [m]"""
+    window_m: float = Field(1.5, gt=0)
+    """the misalignment at a candidate is the median offset of the mutual nearest pairs within this of it:
+    under half the 3.5 m row spacing, so that one row's two passes are not mixed with the next row's [m]"""
+    min_support: int = Field(5, ge=1)
+    """... of at least this many pairs; fewer estimate no misalignment, and no pair is taken there [pairs]"""
+    confidence: float = Field(0.99, gt=0, lt=1)
+    """the offset minus the local misalignment lies within the chi-square quantile of 3 degrees of freedom
+    at this probability under both marginals and the misalignment's own variance [1]"""
+    ambiguity_ratio: float = Field(2.0, ge=1)
+    """a mutual best pair is taken only if each member's next candidate has a Mahalanobis distance squared
+    at least this many times larger: among touching apples several fit alike and none is taken [1]"""
+    max_log_size_ratio: float = Field(0.69, gt=0)
+    """as :attr:`FragmentsConfig.max_log_size_ratio` [ln]"""
+    max_views: int = Field(48, ge=2)
+    """views of each landmark in the union's DLT reported with a merge, spread over time [views]"""
+
+
 class DuplicatesConfig(StageConfig):
     """Merging landmarks that are one apple, judged on the refined poses (:mod:`stages.refine.duplicates`).
 
@@ -31,6 +98,10 @@ class DuplicatesConfig(StageConfig):
     """... and at most this much above the worse of the two landmarks' own medians [px]"""
     max_views: int = Field(48, ge=2)
     """views of a union used for its DLT point, spread over time [views]"""
+    fragments: FragmentsConfig = FragmentsConfig()
+    """mutual-best pairing of a broken track's two landmarks, after the merging above in each round"""
+    cross_side: CrossSideConfig = CrossSideConfig()
+    """mutual-best pairing of one apple's landmarks from the two sides of its row, in each round"""
 
 
 class GnssPriorsConfig(StageConfig):

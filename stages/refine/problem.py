@@ -42,6 +42,8 @@ class Problem:
     uv: np.ndarray
     prior_sigma: np.ndarray | None = None
     prior_status: np.ndarray | None = None
+    box_px: np.ndarray | None = None
+    """``(M,)`` each observation's box size, the geometric mean of its width and height [px] (None: unknown)"""
 
     @property
     def n_frames(self) -> int:
@@ -84,6 +86,7 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
 
     o_tid, o_fid = _col(observations, "track_id", np.int64), _col(observations, "frame_id", np.int64)
     uv = np.stack([_col(observations, "u_px"), _col(observations, "v_px")], 1).reshape(-1, 2)
+    box = np.sqrt(np.clip(_col(observations, "w_px") * _col(observations, "h_px"), 0.0, None))
     inl = observations.column("inlier").to_numpy(zero_copy_only=False).astype(bool)
     fi, has_f = poses.rows(o_fid)
     li = np.clip(np.searchsorted(lm_id, o_tid), 0, max(len(lm_id) - 1, 0))
@@ -100,4 +103,4 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     }
     return Problem(Intrinsics.from_camera_table(camera), poses.frame_id, poses.stamp_ns, poses.R_wc, poses.centre,
                    prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use],
-                   sigma[poses.table_row], prior_status[poses.table_row]), dropped
+                   sigma[poses.table_row], prior_status[poses.table_row], box[use]), dropped

@@ -6,18 +6,20 @@ import logging
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 
 from schemas import landmarks as ls
 from schemas.errors import StageError
 from schemas.reports.georef import GeorefReport
-from stages.refine.duplicates import find_duplicates, merge_landmarks
-from stages.refine.config import RefineConfig
+from stages.refine.config import DuplicatesConfig, RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import observation_errors_px, summarise
+from stages.refine.duplicates import Duplicates, find_duplicates, merge_landmarks
 from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
 from stages.refine.graph import Graph, paper_graph
+from stages.refine.pairing import combine, find_cross_side, find_fragments
 from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
 from stages.refine.state import State, extract
@@ -57,8 +59,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     for _ in range(config.association.rounds):
-        assoc = find_duplicates(problem, extract(result.values, problem.n_frames, problem.n_landmarks),
-                          config.association)
+        assoc, _ = _associate(problem, graph, result, config.association)
         rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
                        "pairs_passed": assoc.passed, "groups": len(assoc.merges),
                        "merged": int(sum(len(m["merged"]) for m in assoc.merges)), "merges": assoc.merges})
@@ -94,6 +95,27 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     return {"poses_refined": poses_table(problem, before, after),
             "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
             "observations_refined": observations_table(observations, problem0, problem), "refine_report": report}
+
+
+def _associate(problem: Problem, graph: Graph, result: SolveResult, config: DuplicatesConfig
+               ) -> tuple[Duplicates, dict[str, int]]:
+    """One association round at the solved state: the reprojection-based merging of
+    :mod:`stages.refine.duplicates`, then fragment and cross-side pairing (:mod:`stages.refine.pairing`) of
+    the landmarks it left alone; and how many merges each rule made."""
+    state = extract(result.values, problem.n_frames, problem.n_landmarks)
+    parts = {"reprojection": find_duplicates(problem, state, config)}
+    rules = [(name, find, cfg) for name, find, cfg in (("fragments", find_fragments, config.fragments),
+                                                       ("cross_side", find_cross_side, config.cross_side))
+             if cfg.enabled]
+    cov = landmark_covariances(graph, result.values) if rules else None
+    taken = np.zeros(problem.n_landmarks, bool)
+    for name, find, cfg in rules:
+        for g in parts[next(reversed(parts))].groups:
+            taken[g] = True
+        parts[name] = find(problem, state, cov, cfg, taken.copy())
+    kinds = {name: len(d.merges) for name, d in parts.items()}
+    log.info("refine association: %s", ", ".join(f"{k} {v}" for k, v in kinds.items()))
+    return combine(problem, list(parts.values())), kinds
 
 
 def _solve(problem: Problem, config: RefineConfig, solve: Solver) -> tuple[Graph, SolveResult]:
