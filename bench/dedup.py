@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute
 import pyarrow.parquet as pq
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,18 +101,22 @@ def _xyz(t: pa.Table) -> np.ndarray:
     return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1).reshape(-1, 3)
 
 
-def diagnose(inp: RunInputs, out: dict) -> dict:
-    """Same-pass and cross-side duplicates of the refined landmarks, by box identity (evaluation only)."""
+def _labels(inp: RunInputs, ids: np.ndarray, obs: pa.Table, poses: pa.Table):
+    """Truth (in the run's frame) and each landmark's true apple and row side by box identity."""
     from stages.common.frames import RunFrames
     from stages.yieldmap import identity as idn
     from stages.yieldmap.evaluate import read_truth_in_run_frame
 
     frames = RunFrames.from_origin(inp.georef.origin, inp.georef.crs_epsg)
     t = read_truth_in_run_frame(inp.truth, frames, 5)
-    lm, obs, poses = out["ref"]["landmarks_refined"], out["ref"]["observations_refined"], out["ref"]["poses_refined"]
-    ids, xyz = lm.column("track_id").to_numpy(), _xyz(lm)
     cam = dict(zip(poses.column("frame_id").to_numpy().tolist(), _xyz(poses)))
-    lab = idn.label_landmarks(idn.read_boxes(inp.truth, t.apple_id), obs, ids, cam, t.row, t.lines, 0.1)
+    return t, idn.label_landmarks(idn.read_boxes(inp.truth, t.apple_id), obs, ids, cam, t.row, t.lines, 0.1)
+
+
+def diagnose(inp: RunInputs, lm: pa.Table, obs: pa.Table, poses: pa.Table) -> dict:
+    """Same-pass and cross-side duplicates among landmarks ``lm`` by box identity (evaluation only)."""
+    ids, xyz = lm.column("track_id").to_numpy(), _xyz(lm)
+    t, lab = _labels(inp, ids, obs, poses)
     oid, ofr = obs.column("track_id").to_numpy(), obs.column("frame_id").to_numpy()
     frames_of = {int(k): np.sort(ofr[oid == k]) for k in np.unique(oid)}
     same, cross = [], []
@@ -147,6 +152,48 @@ def diagnose(inp: RunInputs, out: dict) -> dict:
     return diag
 
 
+def rule_precision(inp: RunInputs) -> dict:
+    """Triangulate, one solve, then each association rule alone on that state: how many of its pairs are one
+    apple (right), two labelled apples (wrong) or involve a spurious landmark; and the duplicates under the
+    fused poses (before any solve)."""
+    from stages.refine.covariance import landmark_covariances
+    from stages.refine.duplicates import find_duplicates
+    from stages.refine.graph import paper_graph
+    from stages.refine.pairing import find_cross_side, find_fragments
+    from stages.refine.problem import build_problem
+    from stages.refine.solvers import SOLVERS
+    from stages.refine.state import extract
+    from stages.triangulate import triangulate
+
+    tri_cfg, ref_cfg = variant_configs(inp.config, "baseline")
+    tri = triangulate(inp.tracks, inp.frame_poses, inp.camera, config=tri_cfg)
+    acc = tri["landmarks_init"].filter(pa.compute.equal(tri["landmarks_init"].column("status"), "accepted"))
+    out = {"fused_poses": diagnose(inp, acc, tri["observations_init"], inp.frame_poses)}
+    p, _ = build_problem(inp.frame_poses, inp.camera, tri["landmarks_init"], tri["observations_init"],
+                         inliers_only=ref_cfg.observations == "inliers")
+    graph = paper_graph(p, ref_cfg)
+    res = SOLVERS.lookup(ref_cfg.solver)(graph, ref_cfg)
+    state = extract(res.values, p.n_frames, p.n_landmarks)
+    cov = landmark_covariances(graph, res.values)
+    _, lab = _labels(inp, p.landmark_id, tri["observations_init"], inp.frame_poses)
+    a = ref_cfg.association
+    rules = {"reprojection": find_duplicates(p, state, a), "fragments": find_fragments(p, state, cov, a.fragments),
+             "cross_side": find_cross_side(p, state, cov, a.cross_side.model_copy(update={"enabled": True}))}
+    for name, d in rules.items():
+        right = wrong = spurious = 0
+        for g in d.groups:
+            apple = lab.apple[g]
+            for x in apple[1:]:
+                if x == apple[0] and x >= 0:
+                    right += 1
+                elif x >= 0 and apple[0] >= 0:
+                    wrong += 1
+                else:
+                    spurious += 1
+        out[name] = {"right": right, "wrong": wrong, "spurious": spurious}
+    return out
+
+
 def score(out: dict) -> dict:
     ev = out["yield"]["yield_summary"]
     ev = ev.model_dump() if hasattr(ev, "model_dump") else ev
@@ -171,14 +218,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("run")
     ap.add_argument("--variants", nargs="+", default=["baseline", "fragments", "all"])
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--rules", action="store_true",
+                    help="also: the duplicates under the fused poses, and each rule's pairs at the first solve, "
+                         "scored by identity")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     inp = load(args.run)
     table = {}
     for v in args.variants:
         out = run_variant(inp, v)
-        table[v] = {**score(out), "diagnosis": diagnose(inp, out)}
+        r = out["ref"]
+        table[v] = {**score(out), "diagnosis": diagnose(inp, r["landmarks_refined"], r["observations_refined"],
+                                                        r["poses_refined"])}
         print(v.split("=")[0], json.dumps(table[v]), flush=True)
+    if args.rules:
+        table["rules_at_first_solve"] = rule_precision(inp)
+        print("rules_at_first_solve", json.dumps(table["rules_at_first_solve"]), flush=True)
     if args.json:
         args.json.write_text(json.dumps(table, indent=1))
 

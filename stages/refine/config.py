@@ -40,9 +40,10 @@ class FragmentsConfig(StageConfig):
     """views of each landmark in the union's DLT, spread over time [views]"""
     ambiguity_ratio: float = Field(4.0, ge=1)
     """a mutual best pair is taken only if each member's next candidate (one that passed every test) has
-    a squared Mahalanobis distance at least this many times larger (1: no such test). On the calibration
-    twin after one solve, 4 kept 16 of the 16 pairs of one apple and refused 2 of the 9 pairs of touching
-    apples (``python -m bench.dedup calib``) [1]"""
+    a squared Mahalanobis distance at least this many times larger (1: no such test): the safeguard for
+    clusters of touching apples. On the calibration twin after one solve the rule's pairs were 20 of one
+    apple, 9 of two (touching) apples and 3 with a spurious landmark; without this test 24, 10 and 3
+    (``python -m bench.dedup calib --rules``) [1]"""
 
 
 class CrossSideConfig(StageConfig):
@@ -52,8 +53,8 @@ class CrossSideConfig(StageConfig):
     """pair cross-side landmarks in every association round. Off by default: on the calibration twin the
     two passes' landmarks of one apple lie a median 0.19 m apart after a solve (a misalignment varying
     along the row plus each side's own error), as far as neighbouring apples, and the rule's pairs were
-    one apple for only 31 of 78 (``python -m bench.dedup calib``); the passes must first be aligned
-    (issue 11, item 2)"""
+    one apple for only 53 of 126 (``python -m bench.dedup calib --rules``); the passes must first be
+    aligned (issue 11, item 2)"""
     search_radius_m: float = Field(0.6, gt=0)
     """candidates farther apart are not tested [m] (calibration twin: 90 % of cross-side pairs within 0.34 m
     after one solve)"""
