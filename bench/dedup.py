@@ -8,7 +8,8 @@ merge rules, with the run's own config otherwise:
   association), fragment and cross-side pairing off;
 - ``fragments``: plus the same-pass fragment pairing (:func:`stages.refine.pairing.find_fragments`);
 - ``cross_side``: plus the cross-side pairing alone (:func:`stages.refine.pairing.find_cross_side`);
-- ``all``: both.
+- ``all``: both;
+- ``closures``: fragments merged, cross-side pairs as loop-closure factors (both landmarks kept).
 
 Each variant is scored by box identity against the twin's truth (evaluation only: the truth is read
 here and in the yieldmap stage's evaluation, never by a merge rule): recall of visible apples,
@@ -70,8 +71,9 @@ def variant_configs(cfg, name: str):
     if "=" in name:
         update = json.loads(name.split("=", 1)[1])
     else:
-        update = {"fragments": {"enabled": name in ("fragments", "all")},
-                  "cross_side": {"enabled": name in ("cross_side", "all")}}
+        update = {"fragments": {"enabled": name in ("fragments", "all", "closures")},
+                  "cross_side": {"enabled": name in ("cross_side", "all", "closures"),
+                                 "mode": "closure" if name == "closures" else "merge"}}
     base = cfg.refine.association.model_dump()
     for k, v in update.items():
         base[k] = {**base[k], **v} if isinstance(v, dict) else v

@@ -128,7 +128,7 @@ def test_an_ambiguous_cluster_is_left_alone(cross_world):
 def test_refine_merges_the_pairs_and_relabels_observations(cross_world):
     w, tri, _ = cross_world
     cfg = RefineConfig(landmark_prior_sigma_m=1.0,
-                       association=DuplicatesConfig(cross_side=CrossSideConfig(enabled=True)))
+                       association=DuplicatesConfig(cross_side=CrossSideConfig(enabled=True, mode="merge")))
     out = refine(w.frame_poses, camera_table(), tri["landmarks_init"], tri["observations_init"], None, config=cfg)
     lm = out["landmarks_refined"]
     # one landmark per apple, each apple's own
@@ -137,3 +137,31 @@ def test_refine_merges_the_pairs_and_relabels_observations(cross_world):
     new = out["observations_refined"].column("track_id").to_numpy()
     old = tri["observations_init"].column("track_id").to_numpy()
     assert all(w.apple_of[int(o)] == w.apple_of[int(n)] for o, n in zip(old, new))
+
+
+def _two_side_gap_m(w, out) -> float:
+    """Median distance between each apple's two landmarks (one per pass) after refinement [m]."""
+    lm = out["landmarks_refined"]
+    xyz = np.stack([lm.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    by_apple: dict[int, list[int]] = {}
+    for j, t in enumerate(lm.column("track_id").to_numpy().tolist()):
+        by_apple.setdefault(w.apple_of[t], []).append(j)
+    return float(np.median([np.linalg.norm(xyz[a] - xyz[b]) for a, b in by_apple.values()]))
+
+
+def test_cross_side_closures_align_the_passes_and_keep_both_landmarks(cross_world):
+    w, tri, _ = cross_world
+    closed, open_ = (RefineConfig(landmark_prior_sigma_m=1.0, association=DuplicatesConfig(
+        rounds=0, fragments=FragmentsConfig(enabled=False), cross_side=CrossSideConfig(enabled=on)))
+        for on in (True, False))
+    run = lambda cfg: refine(w.frame_poses, camera_table(), tri["landmarks_init"], tri["observations_init"], None,
+                             config=cfg)
+    with_closures, without = run(closed), run(open_)
+    # no landmark is merged: a closure only ties the two passes' landmarks of an apple together
+    assert with_closures["landmarks_refined"].num_rows == without["landmarks_refined"].num_rows == 2 * len(w.X)
+    assert with_closures["refine_report"]["problem"]["factors"]["landmark_closure"] == len(w.X)
+    # without closures the passes stay apart by about the misalignment (5.8 cm): the GNSS priors carry it;
+    # with them the two landmarks of an apple agree to their millimetre covariances, far under half of it
+    gap_open, gap_closed = _two_side_gap_m(w, without), _two_side_gap_m(w, with_closures)
+    assert gap_open > 0.5 * np.linalg.norm([0.05, 0.0, 0.03])
+    assert gap_closed < 0.5 * gap_open

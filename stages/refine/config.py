@@ -49,12 +49,13 @@ class FragmentsConfig(StageConfig):
 class CrossSideConfig(StageConfig):
     """Pairing the landmarks of one apple seen from both sides of its row (:mod:`stages.refine.pairing`)."""
 
-    enabled: bool = False
-    """pair cross-side landmarks in every association round. Off by default: on the calibration twin the
-    two passes' landmarks of one apple lie a median 0.19 m apart after a solve (a misalignment varying
-    along the row plus each side's own error), as far as neighbouring apples, and the rule's pairs were
-    one apple for only 53 of 126 (``python -m bench.dedup calib --rules``); the passes must first be
-    aligned (issue 11, item 2)"""
+    enabled: bool = True
+    """pair cross-side landmarks (as loop closures, or merged: ``mode``). Merging is unsafe at today's pose
+    accuracy: on the calibration twin one apple's two passes' landmarks lie a median 0.19 m apart after a
+    solve, as far as neighbouring apples, and only 53 of the rule's 126 pairs were one apple
+    (``python -m bench.dedup calib --rules``). As robust loop closures they align the passes instead:
+    cross-side distance 0.19 -> 0.10 m, pose APE 0.061 -> 0.051 m and 2.53 -> 2.28 deg, landmark error
+    0.080 -> 0.067 m (``python -m bench.dedup calib --variants fragments closures``)"""
     search_radius_m: float = Field(0.6, gt=0)
     """candidates farther apart are not tested [m] (calibration twin: 90 % of cross-side pairs within 0.34 m
     after one solve)"""
@@ -75,6 +76,16 @@ class CrossSideConfig(StageConfig):
     """as :attr:`FragmentsConfig.max_log_size_ratio` [ln]"""
     max_views: int = Field(48, ge=2)
     """views of each landmark in the union's DLT reported with a merge, spread over time [views]"""
+    mode: Literal["closure", "merge"] = "closure"
+    """'closure': each pair becomes a loop-closure factor (zero offset between the two landmarks, their
+    summed marginal covariance, a Cauchy loss) that aligns the passes; both landmarks stay, so a wrong pair
+    costs no apple; 'merge': each pair becomes one landmark"""
+    alignment_rounds: int = Field(2, ge=0)
+    """'closure' mode: solves with the closures found at the previous solve, before the association rounds
+    (each finds its pairs again on the better aligned passes) [rounds]"""
+    closure_loss_k: float = Field(2.3849, gt=0)
+    """threshold of the closures' Cauchy loss in sigmas (95 % efficiency on Gaussian residuals, as the GNSS
+    priors' loss) [sigma]"""
 
 
 class DuplicatesConfig(StageConfig):

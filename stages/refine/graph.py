@@ -139,8 +139,31 @@ def assemble(p: Problem, groups: dict[str, tuple[list, np.ndarray]]) -> Graph:
                  {name: len(fs) for name, (fs, _) in groups.items()}, p.n_frames)
 
 
-def paper_graph(p: Problem, config: RefineConfig) -> Graph:
-    """Projection, between, ENU prior, first-pose gauge and landmark prior factors (Table 2 sigmas)."""
+def closure_factors(p: Problem, closures: "Closures") -> tuple[list, np.ndarray]:
+    """A ``BetweenFactorPoint3`` of zero offset between the two landmarks of each closure (one apple seen from
+    two passes), with the closure's covariance under a Cauchy loss: a wrong pair is an outlier the loss lets
+    go. Arrives with the later landmark."""
+    loss = gtsam.noiseModel.mEstimator.Cauchy.Create(closures.loss_k)
+    seen = first_seen(p)
+    f = [gtsam.BetweenFactorPoint3(landmark_key(a), landmark_key(b), np.zeros(3),
+                                   gtsam.noiseModel.Robust.Create(loss, gtsam.noiseModel.Gaussian.Covariance(c)))
+         for (a, b), c in zip(closures.pairs.tolist(), closures.cov)]
+    return f, np.maximum(seen[closures.pairs[:, 0]], seen[closures.pairs[:, 1]]) if len(f) else np.zeros(0, np.int64)
+
+
+@dataclass(frozen=True)
+class Closures:
+    """Landmark pairs ``(K, 2)`` (rows) held together, each with a covariance ``(K, 3, 3)`` [m^2] of their
+    difference, under a Cauchy loss of threshold ``loss_k`` [sigma]."""
+
+    pairs: np.ndarray
+    cov: np.ndarray
+    loss_k: float
+
+
+def paper_graph(p: Problem, config: RefineConfig, closures: Closures | None = None) -> Graph:
+    """Projection, between, ENU prior, first-pose gauge and landmark prior factors (Table 2 sigmas), and the
+    landmark closures when given."""
     groups = {
         "projection": projection_factors(p, config.reprojection_sigma_px,
                                          config.huber_k if config.robust_reprojection else None),
@@ -151,4 +174,6 @@ def paper_graph(p: Problem, config: RefineConfig) -> Graph:
         gauge = _noise(_pose_sigmas(config.first_pose_rotation_sigma_deg, config.first_pose_translation_sigma_m), None)
         groups["gauge"] = ([gtsam.PriorFactorPose3(pose_key(0), _pose(p.R[0], p.t[0]), gauge)], np.zeros(1, np.int64))
     groups["landmark_prior"] = landmark_priors(p, config.landmark_prior_sigma_m, first_seen(p))
+    if closures is not None and len(closures.pairs):
+        groups["landmark_closure"] = closure_factors(p, closures)
     return assemble(p, groups)

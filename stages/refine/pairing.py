@@ -18,8 +18,10 @@ landmarks are seen from (their mean horizontal viewing direction):
   takes the best candidate only when the next best is clearly worse (``ambiguity_ratio``): in a cluster of
   touching apples several candidates fit alike, and none is taken.
 
-The merged landmark enters the next solve, whose projection factors tie the two passes' poses together
-(a loop closure through the apple) or the fragments' frames.
+A merged landmark enters the next solve, whose projection factors tie the fragments' frames together. A
+cross-side pair is by default not merged but becomes a loop closure (``refine.association.cross_side.mode``,
+:func:`stages.refine.graph.closure_factors`): a robust zero-offset factor between its two landmarks that
+pulls the two passes into agreement and lets a wrong pair go as an outlier, without costing an apple.
 """
 
 from __future__ import annotations

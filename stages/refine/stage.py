@@ -12,13 +12,13 @@ import pyarrow as pa
 from schemas import landmarks as ls
 from schemas.errors import StageError
 from schemas.reports.georef import GeorefReport
-from stages.refine.config import DuplicatesConfig, RefineConfig
+from stages.refine.config import CrossSideConfig, DuplicatesConfig, RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import observation_errors_px, summarise
 from stages.refine.duplicates import Duplicates, find_duplicates, merge_landmarks
 from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
-from stages.refine.graph import Graph, paper_graph
+from stages.refine.graph import Closures, Graph, paper_graph
 from stages.refine.pairing import combine, find_cross_side, find_fragments
 from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
@@ -58,6 +58,11 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     solve = SOLVERS.lookup(config.solver)
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
+    closures = None
+    cs = config.association.cross_side
+    for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
+        closures = _closures(problem, graph, result, cs)
+        graph, result = _solve(problem, config, solve, closures)
     for _ in range(config.association.rounds):
         assoc, _ = _associate(problem, graph, result, config.association)
         rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
@@ -65,8 +70,9 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
                        "merged": int(sum(len(m["merged"]) for m in assoc.merges)), "merges": assoc.merges})
         if not assoc.merges:
             break
+        closures = _remap(closures, assoc.survivor)
         problem = merge_landmarks(problem, assoc, config.association.max_views)
-        graph, result = _solve(problem, config, solve)
+        graph, result = _solve(problem, config, solve, closures)
     report["problem"]["factors"] = graph.kinds
     report["association"] = {"rounds": rounds, "landmarks_in": report["problem"]["landmarks"],
                              "landmarks_out": problem.n_landmarks}
@@ -104,9 +110,10 @@ def _associate(problem: Problem, graph: Graph, result: SolveResult, config: Dupl
     the landmarks it left alone; and how many merges each rule made."""
     state = extract(result.values, problem.n_frames, problem.n_landmarks)
     parts = {"reprojection": find_duplicates(problem, state, config)}
-    rules = [(name, find, cfg) for name, find, cfg in (("fragments", find_fragments, config.fragments),
-                                                       ("cross_side", find_cross_side, config.cross_side))
-             if cfg.enabled]
+    rules = [(name, find, cfg) for name, find, cfg, on in (
+        ("fragments", find_fragments, config.fragments, config.fragments.enabled),
+        ("cross_side", find_cross_side, config.cross_side,
+         config.cross_side.enabled and config.cross_side.mode == "merge")) if on]
     cov = landmark_covariances(graph, result.values) if rules else None
     taken = np.zeros(problem.n_landmarks, bool)
     for name, find, cfg in rules:
@@ -118,9 +125,33 @@ def _associate(problem: Problem, graph: Graph, result: SolveResult, config: Dupl
     return combine(problem, list(parts.values())), kinds
 
 
-def _solve(problem: Problem, config: RefineConfig, solve: Solver) -> tuple[Graph, SolveResult]:
-    """The paper's graph of ``problem`` and the solver's result on it."""
-    graph = paper_graph(problem, config)
+def _closures(problem: Problem, graph: Graph, result: SolveResult, config: CrossSideConfig) -> Closures:
+    """Cross-side pairs at the solved state as loop closures (:func:`stages.refine.graph.closure_factors`)."""
+    state = extract(result.values, problem.n_frames, problem.n_landmarks)
+    cov = landmark_covariances(graph, result.values)
+    d = find_cross_side(problem, state, cov, config)
+    pairs = np.array(d.groups, np.int64).reshape(-1, 2)
+    log.info("refine: %d cross-side loop closures between landmarks", len(pairs))
+    return Closures(pairs, cov[pairs[:, 0]] + cov[pairs[:, 1]], config.closure_loss_k)
+
+
+def _remap(closures: Closures | None, survivor: np.ndarray) -> Closures | None:
+    """``closures`` on the landmark rows after a merge (``survivor``: the row each row joins); pairs whose two
+    landmarks became one are dropped."""
+    if closures is None:
+        return None
+    keep = np.flatnonzero(survivor == np.arange(len(survivor)))
+    new_row = np.full(len(survivor), -1, np.int64)
+    new_row[keep] = np.arange(len(keep))
+    pairs = new_row[survivor[closures.pairs]]
+    ok = pairs[:, 0] != pairs[:, 1]
+    return Closures(pairs[ok], closures.cov[ok], closures.loss_k)
+
+
+def _solve(problem: Problem, config: RefineConfig, solve: Solver,
+           closures: Closures | None = None) -> tuple[Graph, SolveResult]:
+    """The paper's graph of ``problem`` (with the landmark ``closures``) and the solver's result on it."""
+    graph = paper_graph(problem, config, closures)
     try:
         return graph, solve(graph, config)
     except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
