@@ -139,7 +139,17 @@ def assemble(p: Problem, groups: dict[str, tuple[list, np.ndarray]]) -> Graph:
                  {name: len(fs) for name, (fs, _) in groups.items()}, p.n_frames)
 
 
-def closure_factors(p: Problem, closures: "Closures") -> tuple[list, np.ndarray]:
+@dataclass(frozen=True)
+class Closures:
+    """Landmark pairs ``(K, 2)`` (rows) held together, each with a covariance ``(K, 3, 3)`` [m^2] of their
+    difference, under a Cauchy loss of threshold ``loss_k`` [sigma]."""
+
+    pairs: np.ndarray
+    cov: np.ndarray
+    loss_k: float
+
+
+def closure_factors(p: Problem, closures: Closures) -> tuple[list, np.ndarray]:
     """A ``BetweenFactorPoint3`` of zero offset between the two landmarks of each closure (one apple seen from
     two passes), with the closure's covariance under a Cauchy loss: a wrong pair is an outlier the loss lets
     go. Arrives with the later landmark."""
@@ -149,16 +159,6 @@ def closure_factors(p: Problem, closures: "Closures") -> tuple[list, np.ndarray]
                                    gtsam.noiseModel.Robust.Create(loss, gtsam.noiseModel.Gaussian.Covariance(c)))
          for (a, b), c in zip(closures.pairs.tolist(), closures.cov)]
     return f, np.maximum(seen[closures.pairs[:, 0]], seen[closures.pairs[:, 1]]) if len(f) else np.zeros(0, np.int64)
-
-
-@dataclass(frozen=True)
-class Closures:
-    """Landmark pairs ``(K, 2)`` (rows) held together, each with a covariance ``(K, 3, 3)`` [m^2] of their
-    difference, under a Cauchy loss of threshold ``loss_k`` [sigma]."""
-
-    pairs: np.ndarray
-    cov: np.ndarray
-    loss_k: float
 
 
 def paper_graph(p: Problem, config: RefineConfig, closures: Closures | None = None) -> Graph:
