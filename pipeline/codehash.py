@@ -10,6 +10,7 @@ freshness checks import none of the stage's code.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from functools import lru_cache
 from pathlib import Path
 
@@ -58,6 +59,38 @@ def _imports(path: Path, mtime_ns: int, size: int) -> tuple[str, ...]:
     return tuple(m.group(1) or m.group(2) for m in _IMPORT.finditer(path.read_text(encoding="utf-8")))
 
 
+class _Scan:
+    """One look at the source tree, shared by every stage whose version is asked for: each unit is listed and
+    each file read once (a no-op run checks all stages, and they share the contract layer and the helpers)."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self._files: dict[Path, list[Path]] = {}
+        self._units: dict[Path, set[Path]] = {}
+
+    def files(self, unit: Path) -> list[Path]:
+        if unit not in self._files:
+            self._files[unit] = _files(unit)
+        return self._files[unit]
+
+    def units(self, unit: Path) -> set[Path]:
+        """The project units that the files of ``unit`` import."""
+        if unit not in self._units:
+            self._units[unit] = imported_units(self.files(unit), self.root)
+        return self._units[unit]
+
+    def sources(self, module: str) -> list[Path]:
+        root = self.root
+        start = _unit(module, root) or _module_file(module, root)
+        seen: set[Path] = {start, *(root / a for a in ALWAYS if (root / a).exists())}
+        todo = list(seen)
+        while todo:
+            found = self.units(todo.pop()) - seen
+            seen |= found
+            todo.extend(found)
+        return sorted(f for u in seen for f in self.files(u))
+
+
 def imported_units(files: list[Path], root: Path) -> set[Path]:
     """The project units (see :func:`_unit`) that ``files`` import."""
     out: set[Path] = set()
@@ -72,16 +105,22 @@ def imported_units(files: list[Path], root: Path) -> set[Path]:
 
 def stage_sources(module: str, root: Path) -> list[Path]:
     """Every source file the stage function in ``module`` (``"stages.refine"``) depends on, sorted."""
-    start = _unit(module, root) or _module_file(module, root)
-    seen: set[Path] = {start, *(root / a for a in ALWAYS if (root / a).exists())}
-    todo = list(seen)
-    while todo:
-        found = imported_units(_files(todo.pop()), root) - seen
-        seen |= found
-        todo.extend(found)
-    return sorted(f for u in seen for f in _files(u))
+    return _Scan(root).sources(module)
 
 
 def code_version(module: str, root: Path) -> str:
     """Hash of :func:`stage_sources` (relative paths and contents)."""
     return sources_sha256(stage_sources(module, root), root)
+
+
+def code_versions(modules: Iterable[str], root: Path) -> dict[str, str]:
+    """:func:`code_version` of each module, from one scan of the tree (each file read once)."""
+    scan = _Scan(root)
+    data: dict[Path, bytes] = {}
+
+    def read(p: Path) -> bytes:
+        if p not in data:
+            data[p] = p.read_bytes()
+        return data[p]
+
+    return {m: sources_sha256(scan.sources(m), root, read=read) for m in dict.fromkeys(modules)}

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 
 def file_sha256(path: Path) -> str:
@@ -32,12 +33,12 @@ def canonical_json(obj: Any) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str).encode()
 
 
-def sources_sha256(files: Iterable[Path], root: Path) -> str:
+def sources_sha256(files: Iterable[Path], root: Path, read: Callable[[Path], bytes] = Path.read_bytes) -> str:
     """Hash of source files: each one's path relative to ``root`` and its bytes, in sorted order (a file
-    moved between packages changes the hash)."""
+    moved between packages changes the hash). ``read`` gives a file's bytes (a cache shared by several hashes)."""
     h = hashlib.sha256()
     for p in sorted(set(Path(f) for f in files)):
-        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + read(p) + b"\0")
     return "sha256:" + h.hexdigest()
 
 

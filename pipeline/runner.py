@@ -19,10 +19,10 @@ from typing import Any, Iterator, Mapping
 import pyarrow as pa
 
 from pipeline import __version__
+from pipeline.codehash import code_versions
 from pipeline.config import RunConfig
 from pipeline.dag import Dag, StageSpec
 from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, SchemaError
-from pipeline.codehash import code_version
 from pipeline.hashing import json_sha256, path_sha256, stat_of
 from pipeline.lock import run_lock
 from pipeline.parquet_meta import CRS_KEY, geo_columns
@@ -91,8 +91,10 @@ class Runner:
         return self._store
 
     def code(self, name: str) -> str:
-        if name not in self._code:
-            self._code[name] = code_version(self.dag[name].module, PROJECT_ROOT)
+        if name not in self._code:  # every stage's at once: one scan of the source tree
+            mods = {n: s.module for n, s in self.dag.specs.items()}
+            by_module = code_versions(mods.values(), PROJECT_ROOT)
+            self._code.update({n: by_module[m] for n, m in mods.items()})
         return self._code[name]
 
     def params(self, spec: StageSpec) -> dict:
@@ -192,9 +194,8 @@ class Runner:
         pmap = DaskMap(opts.scheduler, progress=opts.progress)
         outcomes: list[StageOutcome] = []
         to_publish: list[tuple[StageSpec, bool]] = []  # published once every selected stage has passed
+        connected = False
         try:
-            if opts.scheduler.remote:  # a wrong address fails before any stage runs, not after the first ones
-                pmap.client()
             for name in selected:
                 fresh = self.check(name, opts.verify)
                 if fresh.ok and not opts.force:
@@ -202,6 +203,12 @@ class Runner:
                     log.info("%-12s up to date", name)
                     outcomes.append(StageOutcome(name, "up to date", fresh.wall_s or 0.0))
                     continue
+                if not connected:
+                    # a wrong address fails before any stage runs, not after the first ones; a run with every
+                    # stage up to date imports no Dask at all (the no-op rerun stays fast)
+                    if opts.scheduler.remote:
+                        pmap.client()
+                    connected = True
                 why = "forced" if fresh.ok else f"{fresh.state}: {fresh.reason}"
                 log.info("%-12s running (%s)", name, why)
                 pmap.label = name

@@ -7,7 +7,10 @@ This is the rootdir conftest of the ``tests`` package (see tests/__init__.py for
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -177,3 +180,25 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.write_line(f"item {number:>2}  {case} -> {'held' if result == 'passed' else result.upper()}")
     held = sum(r[2] == "passed" for r in rows)
     terminalreporter.write_line(f"{len(rows)} cases: {held} held, {len(rows) - held} did not")
+
+
+HEAVY = ("scipy", "pandas", "matplotlib", "torch", "open3d", "cv2", "dask", "distributed", "gtsam", "sklearn",
+         "PIL", "rasterio", "pyproj", "pyogrio", "shapely", "onnxruntime", "faiss", "rosbags", "jinja2", "tqdm")
+"""libraries that only a stage's computation (or a cluster) needs"""
+
+_PROBE = """
+import json, sys
+from pipeline.cli import main
+rc = main(sys.argv[1:])
+print(json.dumps({"rc": rc, "modules": sorted({m.split(".")[0] for m in sys.modules})}))
+"""
+
+
+def cli_modules(*args: str, cwd: Path) -> tuple[int, set[str]]:
+    """Run ``orchard ARGS`` in a fresh interpreter: its exit status and the top-level modules it imported."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    res = subprocess.run([sys.executable, "-c", _PROBE, "-q", *args], cwd=cwd, env=env, capture_output=True,
+                         text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads(res.stdout.strip().splitlines()[-1])
+    return doc["rc"], set(doc["modules"])

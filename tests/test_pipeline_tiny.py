@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, Project
+from tests.conftest import HEAVY, ROOT, Project, cli_modules
 
 STAGES = ["simulate", "ingest", "georef", "placerec", "detect", "track", "triangulate", "refine", "semantic",
           "branches", "yieldmap", "export", "report"]
@@ -154,3 +154,15 @@ def test_a_one_stage_rerun_leaves_everything_built_from_it_stale(tiny, capsys):
     assert "stale (upstream yieldmap is stale)" in state["export"]
     assert "stale" in state["report"] and "up to date" in state["detect"]
     assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0
+
+
+def test_a_no_op_rerun_imports_no_stage_library(tiny):
+    """With every stage up to date, `orchard run` reads manifests and stats files: no SciPy, Dask, matplotlib,
+    torch... (they made a no-op rerun take seconds)."""
+    from pipeline.cli import main
+
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date (other tests edit the config)
+    rc, modules = cli_modules("run", "tiny", "--root", str(tiny), cwd=tiny)
+    assert rc == 0
+    assert modules & set(HEAVY) == set()
+    assert {"pydantic", "pipeline", "stages"} <= modules
