@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", type=scheduler, metavar="ADDR", help="threads (default), processes, synchronous, "
                    "local-cluster, or a Dask scheduler address such as tcp://host:8786")
     p.add_argument("--workers", type=positive_int, metavar="N", help="Dask workers (default: CPU count)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (they are drawn only when stderr "
+                   "is a terminal and CI is not set)")
     _common(p)
     p.set_defaults(func=cmd_run)
 
@@ -103,6 +104,7 @@ def _load(args):
 
 
 def cmd_run(args) -> int:
+    from pipeline.progress import wanted as progress_wanted
     from pipeline.runner import RunOptions
     from pipeline.scheduler import SchedulerSpec
 
@@ -110,7 +112,7 @@ def cmd_run(args) -> int:
     only = tuple(s for item in args.only for s in item.split(",") if s)
     opts = RunOptions(only=only, from_=args.from_, until=args.until, force=args.force, downstream=args.downstream,
                       verify=args.verify, scheduler=SchedulerSpec(args.scheduler, args.workers),
-                      progress=not args.no_progress and sys.stderr.isatty())
+                      progress=progress_wanted(args.no_progress))
     outcomes = runner.run(opts)
     ran = [o for o in outcomes if o.action == "ran"]
     print(f"run {runner.paths.run}: {len(ran)} stage(s) ran, {len(outcomes) - len(ran)} up to date")

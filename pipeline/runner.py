@@ -8,6 +8,7 @@ own outputs unchanged on disk (size and mtime). ``verify=True`` re-hashes.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 import uuid
@@ -26,11 +27,13 @@ from pipeline.errors import ArtifactError, InputNotFoundError, PipelineError, Sc
 from pipeline.hashing import json_sha256, path_sha256, stat_of
 from pipeline.lock import run_lock
 from pipeline.parquet_meta import CRS_KEY, geo_columns
+from pipeline.progress import TerminalBars
 from pipeline.runs import RunPaths
 from pipeline.scheduler import DaskMap, SchedulerSpec
 from pipeline.store import STORAGE_ERRNOS, ArtifactStore, plain_json, quick_check, verify_entry
 from schemas.reports.base import report_json, validate_report
 from schemas.table import TableRef, read_table
+from stages.progress import reporting
 
 log = logging.getLogger(__name__)
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -191,11 +194,13 @@ class Runner:
                      n, len(temps))
 
     def _run_selected(self, selected: list[str], opts: RunOptions) -> list[StageOutcome]:
-        pmap = DaskMap(opts.scheduler, progress=opts.progress)
+        bars = TerminalBars() if opts.progress else None
+        pmap = DaskMap(opts.scheduler, bars)
         outcomes: list[StageOutcome] = []
         to_publish: list[tuple[StageSpec, bool]] = []  # published once every selected stage has passed
-        connected = False
-        try:
+        started = False
+        with contextlib.ExitStack() as running:
+            running.callback(pmap.close)
             for name in selected:
                 fresh = self.check(name, opts.verify)
                 if fresh.ok and not opts.force:
@@ -203,27 +208,37 @@ class Runner:
                     log.info("%-12s up to date", name)
                     outcomes.append(StageOutcome(name, "up to date", fresh.wall_s or 0.0))
                     continue
-                if not connected:
-                    # a wrong address fails before any stage runs, not after the first ones; a run with every
-                    # stage up to date imports no Dask at all (the no-op rerun stays fast)
-                    if opts.scheduler.remote:
-                        pmap.client()
-                    connected = True
+                if not started:
+                    self._start_running(running, pmap, bars, opts)
+                    started = True
                 why = "forced" if fresh.ok else f"{fresh.state}: {fresh.reason}"
                 log.info("%-12s running (%s)", name, why)
-                pmap.label = name
+                if bars is not None:
+                    bars.stage = name
                 man = self._execute(self.dag[name], pmap, opts.scheduler)
                 to_publish.append((self.dag[name], False))
                 rows = {k: v["rows"] for k, v in man["outputs"].items() if "rows" in v}
                 log.info("%-12s done in %.2f s %s", name, man["wall_s"],
                          " ".join(f"{k}={v}" for k, v in rows.items()))
                 outcomes.append(StageOutcome(name, "ran", man["wall_s"], why, rows))
-        finally:
-            pmap.close()
         # deliverables come only from a run that passed: a stage that fails leaves reports/<RUN>/ as it was
         for spec, only_changed in to_publish:
             self._publish(spec, only_changed=only_changed)
         return outcomes
+
+    @staticmethod
+    def _start_running(running: contextlib.ExitStack, pmap: DaskMap, bars: TerminalBars | None,
+                       opts: RunOptions) -> None:
+        """Before the first stage that runs (a run with every stage up to date imports no Dask and no tqdm,
+        so the no-op rerun stays fast): reach the cluster, so a wrong address fails before any stage runs;
+        install the progress bars, with log lines printed above them rather than through them."""
+        if opts.scheduler.remote:
+            pmap.client()
+        if bars is not None:
+            from tqdm.contrib.logging import logging_redirect_tqdm
+
+            running.enter_context(reporting(bars))
+            running.enter_context(logging_redirect_tqdm())
 
     def _load_inputs(self, spec: StageSpec) -> tuple[dict[str, Any], dict[str, dict]]:
         kwargs: dict[str, Any] = {}

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence, TypeVar
 
 from pipeline.errors import SchedulerError
+from stages.progress import Reporter
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -56,15 +57,16 @@ class DaskMap:
     """A :class:`stages.parallel.PartitionMap` running each item as a Dask task.
 
     The distributed client (or local cluster) is created on first use, so a run
-    in which every stage is up to date starts nothing.
+    in which every stage is up to date starts nothing. With ``bars`` (a
+    :class:`stages.progress.Reporter`), every map of more than one item shows a
+    bar of its partitions done.
     """
 
-    def __init__(self, spec: SchedulerSpec, progress: bool = False):
+    def __init__(self, spec: SchedulerSpec, bars: Reporter | None = None):
         self.spec = spec
-        self.progress = progress
+        self.bars = bars
         self._client = None
         self._cluster = None
-        self.label = ""
 
     def __call__(self, fn: Callable[[T], R], items: Sequence[T], /) -> list[R]:
         items = list(items)
@@ -79,12 +81,15 @@ class DaskMap:
                 return list(dask.compute(*tasks, scheduler=name, num_workers=workers))
         client = self.client()
         futures = client.map(fn, items, pure=False)
-        if self.progress:
+        if self.bars is not None:
             from distributed import as_completed
-            from tqdm import tqdm
 
-            for _ in tqdm(as_completed(futures), total=len(futures), desc=self.label, leave=False):
-                pass
+            bar = self.bars("partitions", len(futures), "part")
+            try:
+                for _ in as_completed(futures):
+                    bar.update(1)
+            finally:
+                bar.close()
         return client.gather(futures)
 
     def client(self):
@@ -113,16 +118,15 @@ class DaskMap:
     def _progress(self, total: int):
         import contextlib
 
-        if not self.progress:
+        if self.bars is None:
             return contextlib.nullcontext()
         from dask.callbacks import Callback
-        from tqdm import tqdm
 
-        label = self.label
+        bars = self.bars
 
         class _Bar(Callback):
             def _start(self, dsk):
-                self.bar = tqdm(total=total, desc=label, leave=False)
+                self.bar = bars("partitions", total, "part")
 
             def _posttask(self, key, result, dsk, state, id):
                 self.bar.update(1)

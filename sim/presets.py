@@ -8,6 +8,9 @@
   ``with_overrides`` (or ``orchard sim --width --height --fps``) for the tracking benchmark's 1280x720.
 - ``paper``: the paper's scale: four fruit rows of 150 trees (about 10,000 apples), 1920x1200 at 30 fps,
   about 29,000 frames; for benchmarks (hours to generate on a laptop-class CPU).
+- ``paper-lite``: the paper's block (four fruit rows of 150 trees, about 10,000 apples) recorded with the demo's
+  sensors: 512x320 at 12 fps (about 11,000 frames) and the 16-beam LiDAR, so that the whole block is generated
+  in well under an hour of CPU and its pipeline cost can be compared with the demo's (``bench/e2e.py``).
 """
 
 from __future__ import annotations
@@ -45,7 +48,12 @@ def _paper() -> SimParams:
     )
 
 
-PRESETS = {"tiny": _tiny, "demo": _demo, "paper": _paper}
+def _paper_lite() -> SimParams:
+    demo, paper = _demo(), _paper()
+    return SimParams(name="paper-lite", orchard=paper.orchard, camera=demo.camera, lidar=demo.lidar)
+
+
+PRESETS = {"tiny": _tiny, "demo": _demo, "paper": _paper, "paper-lite": _paper_lite}
 """preset name -> factory of its parameters"""
 
 

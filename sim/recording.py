@@ -14,6 +14,7 @@ import logging
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -196,8 +197,12 @@ def _scene_doc(world: World, bag: Path, fmt: BagFormat, T_enu_odom: np.ndarray, 
 
 
 def generate(params: SimParams, out_dir: Path, *, seed: int = 0, bag_format: BagFormat = "ros1",
-             workers: int | None = None, frames_per_chunk: int = 16) -> SimResult:
-    """Write ``<out_dir>/<preset>.bag`` (or a ROS 2 bag folder) and ``<out_dir>/truth/`` for ``seed``."""
+             workers: int | None = None, frames_per_chunk: int = 16,
+             progress: Callable[[int, int], None] | None = None) -> SimResult:
+    """Write ``<out_dir>/<preset>.bag`` (or a ROS 2 bag folder) and ``<out_dir>/truth/`` for ``seed``.
+
+    ``progress(done, total)``, when given, is called with the frames written so far after every chunk (a
+    progress bar; it sees the work, it never changes a byte of it)."""
     out_dir = Path(out_dir)
     bag = bag_path(out_dir, bag_format, params.name)
     truth = out_dir / "truth"
@@ -215,7 +220,7 @@ def generate(params: SimParams, out_dir: Path, *, seed: int = 0, bag_format: Bag
     try:
         summary, preview = _generate(params, seed, bag_format, tmp_bag, tmp_truth, bag,
                                      default_workers() if workers is None or workers <= 0 else workers,
-                                     frames_per_chunk)
+                                     frames_per_chunk, progress or _no_progress)
         os.replace(tmp_bag, bag)
         os.replace(tmp_truth, truth)
     finally:
@@ -223,8 +228,12 @@ def generate(params: SimParams, out_dir: Path, *, seed: int = 0, bag_format: Bag
     return SimResult(bag=bag, truth=truth, summary=summary, preview_frame=preview)
 
 
+def _no_progress(done: int, total: int) -> None:
+    return None
+
+
 def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Path, final_bag: Path, workers: int,
-              frames_per_chunk: int) -> tuple[dict, int]:
+              frames_per_chunk: int, progress: Callable[[int, int], None]) -> tuple[dict, int]:
     t_start = time.perf_counter()
     world = build_world(params, seed)
     o, tr = world.orchard, world.traj
@@ -274,6 +283,7 @@ def _generate(params: SimParams, seed: int, fmt: BagFormat, bag: Path, truth: Pa
             for st, _, role, data in events:
                 w.write(role, st, data)
             done += len(out.frames)
+            progress(done, len(fs))
             if k % 20 == 0 or k + 1 == len(chunks):
                 el = time.perf_counter() - t_render
                 log.info("sim: %d/%d frames, %.1f frames/s", done, len(fs), done / max(el, 1e-9))

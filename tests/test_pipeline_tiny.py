@@ -166,3 +166,126 @@ def test_a_no_op_rerun_imports_no_stage_library(tiny):
     assert rc == 0
     assert modules & set(HEAVY) == set()
     assert {"pydantic", "pipeline", "stages"} <= modules
+
+
+def _parquet_files(root: Path) -> dict[str, bytes]:
+    """Every Parquet table and bag under the tiny run's artifacts (the twin's truth included), by path."""
+    base = root / "data" / "artifacts" / "tiny"
+    return {str(p.relative_to(base)): p.read_bytes() for p in sorted(base.rglob("*"))
+            if p.is_file() and p.suffix in (".parquet", ".bag")}
+
+
+def test_progress_bars_change_no_artifact_byte(tiny, tmp_path, capsys):
+    """The whole DAG with progress bars on (as on a terminal): the same bag and Parquet bytes as without,
+    and the bars were drawn: the twin's frames and the partitioned stages' partitions."""
+    import os
+    import subprocess
+    import sys
+
+    from pipeline.config import load_run_config
+    from pipeline.graph import DAG
+    from pipeline.runner import Runner, RunOptions
+    from pipeline.runs import RunPaths
+
+    from pipeline.cli import main
+
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date (other tests edit the config)
+    other = tmp_path / "proj"
+    (other / "data" / "runs").mkdir(parents=True)
+    shutil.copy(tiny / "data" / "runs" / "tiny.yaml", other / "data" / "runs" / "tiny.yaml")
+    paths = RunPaths(other, "tiny")
+    capsys.readouterr()
+    Runner(paths, load_run_config(paths), DAG).run(RunOptions(progress=True))
+    err = capsys.readouterr().err
+    assert "simulate frames" in err and "detect partitions" in err and "semantic partitions" in err
+    expected = _parquet_files(tiny)
+    assert len(expected) >= 20 and _parquet_files(other) == expected
+
+    # stderr a pipe (a CI log): the CLI draws no bar, and the rerun stage writes the same bytes again
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("CI", None)
+    res = subprocess.run([sys.executable, "-m", "pipeline.cli", "run", "tiny", "--root", str(other), "--only",
+                          "detect", "--force"], env=env, cwd=other, capture_output=True, text=True, timeout=600,
+                         check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "detect       running" in res.stderr  # the log still says what runs
+    assert "partitions" not in res.stderr and "\r" not in res.stderr
+    assert _parquet_files(other) == expected
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dask_command() -> list[str]:
+    """The ``dask`` console script beside this interpreter (what a user types), else ``python -m dask``."""
+    import sys
+
+    script = Path(sys.executable).with_name("dask")
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "dask"]
+
+
+def test_a_separately_started_cluster_gives_byte_identical_parquet(tiny, tmp_path, capsys):
+    """`dask scheduler` and two `dask worker` processes started as a user with a cluster would (README, "Run on
+    a cluster"), the tiny DAG sent to them with --scheduler tcp://...: the same Parquet bytes as the threaded
+    default. The processes are stopped whatever happens."""
+    import os
+    import signal
+    import subprocess
+
+    from distributed import Client
+
+    from pipeline.cli import main
+
+    assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date (other tests edit the config)
+    other = tmp_path / "proj"
+    (other / "data" / "runs").mkdir(parents=True)
+    shutil.copy(tiny / "data" / "runs" / "tiny.yaml", other / "data" / "runs" / "tiny.yaml")
+    # the generated recording is an input here, not what is compared: reuse it (it is deterministic)
+    shutil.copytree(tiny / "data" / "artifacts" / "tiny" / "simulate", other / "data" / "artifacts" / "tiny" / "simulate")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    # the workers import the stage functions from this checkout, as a worker with the project installed would
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    dask = _dask_command()
+    logs = tmp_path / "cluster"
+    logs.mkdir()
+    procs: list[subprocess.Popen] = []
+
+    def start(name: str, *args: str) -> None:
+        with open(logs / f"{name}.log", "w") as out:  # the child keeps its own copy of the descriptor
+            procs.append(subprocess.Popen([*dask, *args], env=env, cwd=tmp_path, stdout=out,
+                                          stderr=subprocess.STDOUT, start_new_session=True))
+
+    try:
+        start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+        for w in (1, 2):
+            start(f"worker{w}", "worker", address, "--nthreads", "1", "--no-dashboard", "--name", f"w{w}")
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+            assert len(client.scheduler_info()["workers"]) == 2
+        assert main(["-q", "run", "tiny", "--root", str(other), "--scheduler", address]) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=30)
+    compared = 0
+    for s in STAGES[1:]:
+        a = tiny / "data" / "artifacts" / "tiny" / s
+        b = other / "data" / "artifacts" / "tiny" / s
+        for f in sorted(a.glob("*.parquet")):
+            assert f.read_bytes() == (b / f.name).read_bytes(), f"{s}/{f.name} differs"
+            compared += 1
+    assert compared >= 15
+    assert Project(other, capsys).manifest("tiny", "detect")["scheduler"] == address
+    assert all(p.poll() is not None for p in procs)

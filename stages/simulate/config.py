@@ -12,8 +12,9 @@ from stages.config import StageConfig
 class SimConfig(StageConfig):
     """Synthetic twin: preset, seed, bag format and a few documented overrides of the preset."""
 
-    preset: Literal["tiny", "demo", "paper"] = "demo"
-    """sim preset (sim.presets): tiny (tests), demo (the default run), paper (paper scale, benchmarks)"""
+    preset: Literal["tiny", "demo", "paper", "paper-lite"] = "demo"
+    """sim preset (sim.presets): tiny (tests), demo (the default run), paper (paper scale, benchmarks),
+    paper-lite (the paper's block at the demo's resolution and frame rate, benchmarks)"""
     seed: int = Field(0, ge=0)
     """random seed; the same preset, seed and overrides give byte-identical bags"""
     bag_format: Literal["ros1", "mcap", "sqlite3"] = "ros1"

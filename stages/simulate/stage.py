@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from stages.progress import tracked
 from stages.simulate.config import SimConfig
 
 log = logging.getLogger(__name__)
@@ -26,8 +27,9 @@ def simulate(*, config: SimConfig, workdir: Path) -> dict:
     params = with_recording(params, seed=config.recording_seed, days_after=config.days_after or None,
                             clock_shift_h=config.clock_shift_h or None, start_at_far_end=config.start_at_far_end or None,
                             reverse_rows=config.reverse_rows or None)
-    res = generate(params, Path(workdir), seed=config.seed, bag_format=config.bag_format,
-                   workers=config.workers or None)
+    with tracked("frames", unit="frame") as report:
+        res = generate(params, Path(workdir), seed=config.seed, bag_format=config.bag_format,
+                       workers=config.workers or None, progress=report)
     log.info("simulate: %s preset, seed %d: %d frames, %d apples", config.preset, config.seed,
              res.summary["frames"], res.summary["apples"])
     return {"bag": res.bag, "truth": res.truth}
