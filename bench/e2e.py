@@ -49,7 +49,7 @@ ITEMS = {
     "placerec": ("keyframes", "placerec", "descriptors"),
     "detect": ("frames", "ingest", "frame_index"),
     "track": ("frames", "ingest", "frame_index"),
-    "triangulate": ("tracks", "triangulate", "observations_init"),
+    "triangulate": ("observations", "triangulate", "observations_init"),
     "refine": ("landmarks", "refine", "landmarks_refined"),
     "semantic": ("map points", "semantic", "semantic_points"),
     "branches": ("map points", "semantic", "semantic_points"),
@@ -57,7 +57,7 @@ ITEMS = {
     "export": ("apples", "yieldmap", "apples"),
     "report": ("apples", "yieldmap", "apples"),
 }
-"""what a stage's throughput is counted in; triangulate's observations stand for its tracks' work"""
+"""what a stage's throughput is counted in"""
 
 
 @dataclass
@@ -71,7 +71,8 @@ class StageCost:
     process_wall_s: float
     """the stage's process from start to exit, interpreter start-up included [s]"""
     cpu_s: float
-    """user + system CPU time of the process and the processes it waited for [s]"""
+    """user + system CPU time of the process and the processes it waited for, the interpreter's start and the
+    CLI's imports (about 1 s) included [s]"""
     peak_rss_mb: float
     """largest resident set of the process or of one it waited for [MiB]"""
     items: int = 0
@@ -93,8 +94,10 @@ def run_config(args) -> tuple[str, dict]:
         label = args.preset
     duration = args.max_duration_s
     if args.fraction is not None:
-        full = traversal_s(base["simulate"].get("preset", "demo"), int(base["simulate"].get("seed", 0)))
-        duration = None if args.fraction >= 1 else args.fraction * full
+        duration = None
+        if args.fraction < 1:
+            full = traversal_s(base["simulate"].get("preset", "demo"), int(base["simulate"].get("seed", 0)))
+            duration = args.fraction * full
         label += f"-{round(100 * args.fraction)}pct"
     elif duration is not None:
         label += f"-{duration:g}s"

@@ -13,6 +13,7 @@ EPILOG = """examples:
   orchard sim demo --out /tmp/sim-demo --seed 3 --format mcap
   orchard sim demo --out /tmp/sim-hd --width 1280 --height 720 --fps 30 --duration 60
   orchard sim paper --out /data/sim-paper --duration 120      (a partial paper-scale run)
+  orchard sim paper-lite --out /data/sim-lite                 (the paper's block at 512x320, 12 fps)
   orchard sim tiny --out /tmp/sim-later --seed 0 --recording-seed 7 --days-after 21 --far-end --reverse-rows
                                                               (the same orchard three weeks later, driven backwards)
 """
