@@ -91,3 +91,23 @@ def test_terminal_bars_show_done_total_rate_and_eta_labelled_by_stage():
     bar.close()
     text = out.getvalue()
     assert "simulate frames" in text and "10/40" in text and "frame/s" in text and "<" in text  # elapsed<ETA
+
+
+def test_ingest_reports_every_message_of_a_real_bag(husky_bag):
+    """A field bag's ingest shows messages read out of the bag index's count (the Husky bag: its fixes,
+    odometry and IMU messages as ../shared/data/README.md lists them)."""
+    import yaml
+
+    from stages.ingest import ingest
+    from stages.ingest.config import IngestConfig
+    from tests.conftest import HUSKY_RUN
+
+    n_fix, n_odom, n_imu = 989, 3952, 11865
+    config = IngestConfig.model_validate(yaml.safe_load(HUSKY_RUN.format(bag=husky_bag))["ingest"])
+    rec = _Recorder()
+    with reporting(rec):
+        outputs = {name for name, _ in ingest([husky_bag], config=config)}
+    assert "gnss" in outputs and "imu" in outputs
+    [bar] = rec.bars
+    assert bar["label"] == "messages" and bar["total"] == n_fix + n_odom + n_imu
+    assert sum(bar["updates"]) == bar["total"] and bar["closed"]

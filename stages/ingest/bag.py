@@ -15,6 +15,7 @@ from stages.ingest.frame_checks import encoded_frame, raw_frame_problem
 from stages.ingest.paths import check_bag_path
 from stages.ingest.pointcloud import decode_xyzi
 from stages.ingest.values import check_camera, check_fix
+from stages.progress import tracked
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +33,8 @@ ACCEPTED_TYPES = {
 
 OPTIONAL_ROLES = {"tf_static"}
 """roles whose topic may be absent from the bag without an error"""
+PROGRESS_EVERY = 256
+"""messages between two progress reports (a bar on the terminal while a long bag is read)"""
 
 
 def _reader_errors() -> tuple[type[BaseException], ...]:
@@ -110,17 +113,24 @@ def _read_open(reader, where: str, topics: TopicMap, config: IngestConfig, error
         for c in conns:
             conn_role[c.id] = role
     wanted = [c for c in reader.connections if c.id in conn_role]
+    total = sum(int(getattr(c, "msgcount", 0) or 0) for c in wanted) or None  # the bag's index counts them
     it = reader.messages(connections=wanted)
-    while True:
-        try:
-            item = next(it)
-        except StopIteration:
-            break
-        except errors as exc:
-            raise BagReadError(f"{where}: bag is truncated or corrupt while reading messages: {exc}") from exc
-        conn, bag_t, raw = item
-        msg = decode_message(reader, raw, conn.msgtype, conn.topic, bag_t, where, errors)
-        yield from _dispatch(col, conn_role[conn.id], conn.topic, conn.msgtype, msg, bag_t, where)
+    with tracked("messages", unit="msg") as report:
+        done = 0
+        while True:
+            try:
+                item = next(it)
+            except StopIteration:
+                break
+            except errors as exc:
+                raise BagReadError(f"{where}: bag is truncated or corrupt while reading messages: {exc}") from exc
+            conn, bag_t, raw = item
+            msg = decode_message(reader, raw, conn.msgtype, conn.topic, bag_t, where, errors)
+            yield from _dispatch(col, conn_role[conn.id], conn.topic, conn.msgtype, msg, bag_t, where)
+            done += 1
+            if done % PROGRESS_EVERY == 0:
+                report(done, total)
+        report(done, total)
     yield from col.finish([str(p) for p in reader.paths])
 
 
