@@ -221,14 +221,21 @@ def compare(paths: list[Path]) -> str:
             if c["stage"] not in stages:
                 stages.append(c["stage"])
     head = "| stage | " + " | ".join(f"{d['label']} ({d['frames']} frames)" for d in docs) + " |"
-    out = ["cost against run length: wall [s] and ms per frame of each stage (first worker count of each bench)",
+    out = ["cost against run length: each stage's wall time [s] and CPU ms per frame (first worker count of each "
+           "bench; CPU includes each stage process's ~1 s start, which weighs on short runs)",
            "", head, "| --- | " + " | ".join("---:" for _ in docs) + " |"]
     for s in stages:
         cells = []
         for d in docs:
             c = next((c for c in d["stages"] if c["stage"] == s and c["workers"] == d["workers"][0]), None)
-            cells.append("" if c is None else f"{c['wall_s']:.1f} s, {1e3 * c['wall_s'] / max(d['frames'], 1):.1f} ms/f")
+            cells.append("" if c is None else f"{c['wall_s']:.1f} s, {1e3 * c['cpu_s'] / max(d['frames'], 1):.1f} ms/f")
         out.append(f"| {s} | " + " | ".join(cells) + " |")
+    rest = []
+    for d in docs:
+        cs = [c for c in d["stages"] if c["workers"] == d["workers"][0] and c["stage"] != "simulate"]
+        rest.append(f"{sum(c['wall_s'] for c in cs):.0f} s, {1e3 * sum(c['cpu_s'] for c in cs) / max(d['frames'], 1):.0f}"
+                    f" ms/f, {max((c['peak_rss_mb'] for c in cs), default=0):.0f} MiB")
+    out.append("| all but simulate (peak RSS) | " + " | ".join(rest) + " |")
     return "\n".join(out) + "\n"
 
 
