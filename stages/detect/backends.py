@@ -1,8 +1,9 @@
 """The detector interface and the registry that picks a backend by ``detect.backend``.
 
 A backend is a class constructed from the :class:`~stages.detect.config.DetectConfig` whose
-``detect(image)`` takes a BGR uint8 frame ``(H, W, 3)`` and returns
-:class:`~stages.detect.boxes.Detections` in that frame's pixels, already thresholded at
+``detect(image, frame_size)`` takes a BGR uint8 frame ``(H, W, 3)`` (or the frame decoded
+``decode_reduction`` times smaller, with the frame's size) and returns
+:class:`~stages.detect.boxes.Detections` in the frame's pixels, already thresholded at
 ``conf_threshold``, NMS-filtered and capped at ``max_detections``, best first.
 """
 
@@ -21,7 +22,14 @@ from stages.detect.config import DetectConfig
 class Detector(Protocol):
     """What every backend provides."""
 
-    def detect(self, image: np.ndarray) -> Detections: ...
+    decode_reduction: int
+    """the detector takes a JPEG frame decoded this many times smaller (one of
+    :data:`stages.common.images.JPEG_REDUCTIONS`; 1: in full)"""
+
+    def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
+        """Detections in the pixels of the frame: ``image`` itself, or the frame of ``frame_size =
+        (width, height)`` [px] that ``image`` is a reduced decode of."""
+        ...
 
 
 BACKENDS: Registry[tuple[str, str]] = Registry("detect.backend", "detector", {

@@ -94,3 +94,12 @@ def finalize(dets: Detections, conf_threshold: float, iou_threshold: float, max_
     if not len(kept):
         return Detections.empty()
     return kept.take(nms(kept.boxes, kept.scores, iou_threshold, max_detections))
+
+
+def to_frame(boxes: np.ndarray, image_size: tuple[int, int], frame_size: tuple[int, int] | None) -> np.ndarray:
+    """Boxes in pixels of an image of ``image_size = (width, height)`` that is a reduced decode of a frame of
+    ``frame_size``, in frame pixels (as they are when ``frame_size`` is None or the same)."""
+    if frame_size is None or tuple(frame_size) == tuple(image_size):
+        return boxes
+    f = np.array([frame_size[0] / image_size[0], frame_size[1] / image_size[1]] * 2)
+    return clip_boxes(np.asarray(boxes, np.float64).reshape(-1, 4) * f, *frame_size)

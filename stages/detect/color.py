@@ -1,6 +1,7 @@
 """Backend ``color``: the classical apple detector that needs no weights (the embedded default).
 
-Steps, on a copy of the frame resized so the expected apple spans ``work_diameter_px``:
+Steps, on a copy of the frame resized so the expected apple spans ``work_diameter_px`` (from a JPEG
+decoded straight at 1/2, 1/4 or 1/8 size when that is at most ``decode_upscale_max`` below it):
 1. blush mask by hysteresis on redness relative to the foliage (:mod:`stages.detect.color_mask`);
 2. one candidate per inscribed circle of the mask, splitting touching fruit
    (:mod:`stages.detect.color_split`);
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from stages.common.images import JPEG_REDUCTIONS
 from stages.detect.boxes import Detections, clip_boxes, finalize
 from stages.detect.color_mask import fruit_mask
 from stages.detect.color_score import design, logit, sigmoid
@@ -22,17 +24,15 @@ from stages.detect.color_split import fruit_candidates, fruit_peaks
 from stages.detect.config import DetectConfig
 
 
-def downscale(image: np.ndarray, scale: float) -> np.ndarray:
-    """``image`` resized by ``scale``: area-averaged halvings, then bilinear for the last factor.
+def working_image(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``image`` resized to ``size = (width, height)``: area-averaged halvings, then bilinear for the last factor.
 
     OpenCV's area resampling is fast for exact halving but several times slower for arbitrary
     factors; halving until the remaining factor is above 1/2 keeps the anti-aliasing where it
-    matters and costs ~0.5 ms for a 1280x720 frame. A scale above 1 is a bilinear upsampling.
+    matters and costs ~0.5 ms for a 1280x720 frame. A larger size is a bilinear upsampling.
     """
     import cv2
 
-    h, w = image.shape[:2]
-    size = (max(1, round(w * scale)), max(1, round(h * scale)))
     out = image
     while out.shape[1] >= 2 * size[0] and out.shape[0] >= 2 * size[1]:
         out = cv2.resize(out, (out.shape[1] // 2, out.shape[0] // 2), interpolation=cv2.INTER_AREA)
@@ -42,7 +42,7 @@ def downscale(image: np.ndarray, scale: float) -> np.ndarray:
 
 
 class ColorDetector:
-    """Colour/shape apple detector; ``detect(image_bgr) -> Detections`` in full-image pixels."""
+    """Colour/shape apple detector; ``detect(image_bgr, frame_size) -> Detections`` in frame pixels."""
 
     def __init__(self, config: DetectConfig):
         self.config = config
@@ -51,13 +51,20 @@ class ColorDetector:
         """expected apple diameter in the full image [px]"""
         self.scale = min(c.work_diameter_px / self.expected_px, c.max_scale)
         """working-image pixels per frame pixel: the expected apple spans work_diameter_px"""
+        self.decode_reduction = max(r for r in JPEG_REDUCTIONS if r == 1 or r * self.scale <= c.decode_upscale_max)
+        """frames may be decoded this many times smaller (the working image is at most
+        ``decode_upscale_max`` times the decoded one)"""
 
-    def candidates(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All candidates of a BGR uint8 frame before scoring: ``boxes (K, 4)`` [px] and design ``(K, 6)``."""
+    def candidates(self, image: np.ndarray, frame_size: tuple[int, int] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """All candidates of a BGR uint8 frame before scoring: ``boxes (K, 4)`` [frame px] and design ``(K, 6)``.
+
+        ``image`` is the frame, or the frame of ``frame_size = (width, height)`` [px] decoded smaller.
+        """
         c = self.config.color
-        h, w = image.shape[:2]
+        w, h = frame_size or (image.shape[1], image.shape[0])
         s = self.scale
-        small = downscale(image, s)
+        small = working_image(image, (max(1, round(w * s)), max(1, round(h * s))))
         sx, sy = small.shape[1] / w, small.shape[0] / h
         rel, mask = fruit_mask(small, c.seed_redness, c.grow_redness, c.reference_range, c.reference_default)
         # a peak smaller than this cannot grow into a box reaching the minimum diameter
@@ -76,7 +83,7 @@ class ColorDetector:
         """Scores in ``[0, 1]`` of a design matrix ``(K, 6)``."""
         return sigmoid(logit(x, self.config.color.score_weights))
 
-    def detect(self, image: np.ndarray) -> Detections:
-        boxes, x = self.candidates(image)
+    def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
+        boxes, x = self.candidates(image, frame_size)
         cfg = self.config
         return finalize(Detections(boxes, self.score(x)), cfg.conf_threshold, cfg.nms_iou, cfg.max_detections)

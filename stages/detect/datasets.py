@@ -183,16 +183,19 @@ def _mot_frames(gt_file: Path, rows: np.ndarray, frames: Path) -> list[LabelledI
     log.info("%s: %d frames of %s, %d boxes (MOT)", gt_file, n, frames, sum(len(x.boxes) for x in out))
     return out
 
-def read_image(item: LabelledImage) -> tuple[np.ndarray | None, np.ndarray]:
-    """The decoded BGR image (``None`` when undecodable) and its true boxes in pixels."""
+def read_image(item: LabelledImage, reduction: int = 1) -> tuple[np.ndarray | None, np.ndarray]:
+    """The decoded BGR image (``None`` when undecodable) and its true boxes in pixels of that image.
+
+    ``reduction``: a JPEG is decoded that many times smaller (:func:`stages.common.images.decode_frame`).
+    """
     from stages.common.images import decode_frame
 
     if item.frame is not None:
         row = _row_group(str(item.path), item.frame[0])[item.frame[1]]
-        image = decode_frame(*row)
+        image = decode_frame(*row, reduction=reduction)
     else:
         enc = "png" if item.path.suffix.lower() == ".png" else "jpeg"
-        image = decode_frame(enc, 0, 0, None, str(item.path))
+        image = decode_frame(enc, 0, 0, None, str(item.path), reduction=reduction)
     if image is None:
         return None, np.zeros((0, 4))
     return image, item.boxes_px(image.shape[1], image.shape[0])

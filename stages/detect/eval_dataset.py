@@ -59,8 +59,10 @@ def evaluate_dataset(items: Sequence[LabelledImage], config: DetectConfig, *,
             # only the count matters: nothing can match a box of an image that was never read
             truths.append(np.zeros((len(item.boxes), 4)))
             continue
+        # the detector sees the image as the detect stage decodes it (smaller, when it takes that)
+        small = read_image(item, detector.decode_reduction)[0] if detector.decode_reduction > 1 else image
         t0 = time.perf_counter()
-        d = detector.detect(image)
+        d = detector.detect(small, (image.shape[1], image.shape[0]))
         seconds += time.perf_counter() - t0
         preds.append((d.boxes, d.scores))
         truths.append(gt)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.errors import ConfigError, InputNotFoundError, StageError
-from stages.detect.boxes import Detections, finalize
+from stages.detect.boxes import Detections, finalize, to_frame
 from stages.detect.config import DetectConfig
 from stages.detect.letterbox import letterbox
 from stages.detect.yolo_decode import decode_yolo
@@ -73,7 +73,7 @@ def to_blob(canvas: np.ndarray) -> np.ndarray:
 
 
 class OnnxDetector:
-    """YOLO-ONNX apple detector; ``detect(image_bgr) -> Detections`` in full-image pixels."""
+    """YOLO-ONNX apple detector; ``detect(image_bgr, frame_size) -> Detections`` in frame pixels."""
 
     def __init__(self, config: DetectConfig):
         self.config = config
@@ -87,11 +87,14 @@ class OnnxDetector:
         self.run = RUNTIMES[oc.runtime](str(path), oc.threads)
         log.info("onnx detector: %s on %s, input %d px, class %d", path.name, oc.runtime, oc.input_size, oc.class_id)
 
-    def detect(self, image: np.ndarray) -> Detections:
+    decode_reduction = 1
+    """frames are decoded in full (the letterbox resizes them to the network input)"""
+
+    def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
         oc, cfg = self.config.onnx, self.config
         canvas, lb = letterbox(image, oc.input_size, oc.pad_value)
         out = self.run(to_blob(canvas))
         boxes, scores = decode_yolo(out, version=oc.yolo_version, class_id=oc.class_id, num_classes=oc.num_classes,
                                     conf_threshold=cfg.conf_threshold, where=self.where)
         kept = finalize(Detections(boxes, scores), cfg.conf_threshold, cfg.nms_iou, cfg.max_detections)
-        return Detections(lb.to_source(kept.boxes), kept.scores)
+        return Detections(to_frame(lb.to_source(kept.boxes), (lb.width, lb.height), frame_size), kept.scores)

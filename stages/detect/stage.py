@@ -15,7 +15,7 @@ from schemas.perception import DETECTIONS
 from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common.images import decode_frame
-from stages.detect.backends import make_detector
+from stages.detect.backends import Detector, make_detector
 from stages.detect.config import ColorConfig, DetectConfig, OnnxConfig
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
 
@@ -72,12 +72,12 @@ def detect_partition(frames: TableRef, config: DetectConfig, groups: tuple[int, 
     out_ids, out_det, out_boxes, out_scores, bad, empty = [], [], [], [], [], []
     first_bad = None
     for fid, enc, w, h, data, path in zip(ids, *cols, strict=True):
-        image = decode_frame(enc, w, h, data, path)
+        image, size = decode_for(detector, enc, w, h, data, path)
         if image is None:
             bad.append(int(fid))
             first_bad = first_bad or (int(fid), enc, int(w), int(h), path)
             continue
-        d = detector.detect(image)
+        d = detector.detect(image, size)
         if not len(d):
             empty.append(int(fid))
             continue
@@ -92,6 +92,20 @@ def detect_partition(frames: TableRef, config: DetectConfig, groups: tuple[int, 
         "boxes": np.concatenate(out_boxes) if out_boxes else np.zeros((0, 4), np.float32),
         "scores": np.concatenate(out_scores) if out_scores else np.zeros(0, np.float32),
     }
+
+
+def decode_for(detector: Detector, encoding: str, width: int, height: int, data: bytes | None, path: str | None
+               ) -> tuple[np.ndarray | None, tuple[int, int]]:
+    """The frame decoded as small as ``detector`` takes it, and the frame's ``(width, height)`` [px].
+
+    A reduced decode is sized by the frame's record (ingest reads it from the image header); a frame
+    whose record has no size (``0 x 0``) is decoded in full and sized by its image.
+    """
+    r = detector.decode_reduction if width > 0 and height > 0 else 1
+    image = decode_frame(encoding, width, height, data, path, reduction=r)
+    if image is None or r == 1:
+        return image, (image.shape[1], image.shape[0]) if image is not None else (width, height)
+    return image, (int(width), int(height))
 
 
 def check_decodable(frames: int, decoded: int, first: tuple | None, config: DetectConfig) -> None:

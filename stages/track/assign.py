@@ -22,9 +22,7 @@ def assign(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np.ndarray, n
     rows, cols = linear_sum_assignment(np.where(allowed, cost, big))
     keep = allowed[rows, cols]
     pairs = np.stack([rows[keep], cols[keep]], axis=1).astype(np.int64)
-    un_r = np.setdiff1d(np.arange(n), pairs[:, 0])
-    un_c = np.setdiff1d(np.arange(m), pairs[:, 1])
-    return pairs, un_r, un_c
+    return pairs, _others(n, pairs[:, 0]), _others(m, pairs[:, 1])
 
 
 def cascade_assign(cost: np.ndarray, max_cost: float, level: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,7 +40,8 @@ def cascade_assign(cost: np.ndarray, max_cost: float, level: np.ndarray) -> tupl
     level = np.asarray(level).reshape(n)
     free = np.ones(m, bool)
     found = []
-    for lv in np.unique(level):
+    # a level none of whose rows may take any column matches nothing: skip it
+    for lv in np.unique(level[(np.isfinite(cost) & (cost <= max_cost)).any(axis=1)]):
         rows, cols = np.flatnonzero(level == lv), np.flatnonzero(free)
         if not len(cols):
             break
@@ -52,7 +51,14 @@ def cascade_assign(cost: np.ndarray, max_cost: float, level: np.ndarray) -> tupl
             free[cols[pairs[:, 1]]] = False
     pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)
     pairs = pairs[np.argsort(pairs[:, 0], kind="stable")].astype(np.int64)
-    return pairs, np.setdiff1d(np.arange(n), pairs[:, 0]), np.flatnonzero(free)
+    return pairs, _others(n, pairs[:, 0]), np.flatnonzero(free)
+
+
+def _others(n: int, taken: np.ndarray) -> np.ndarray:
+    """The indices ``0 .. n - 1`` not in ``taken``, ascending (``np.setdiff1d`` without its sort)."""
+    rest = np.ones(n, bool)
+    rest[taken] = False
+    return np.flatnonzero(rest)
 
 
 def pairwise_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -12,13 +12,24 @@ from stages.track.rows import TrackRows
 
 
 @dataclass(frozen=True)
+class ImageRequest:
+    """How a tracker that uses images wants the frames decoded (:func:`stages.common.images.decode_frame`)."""
+
+    reduction: int = 1
+    """a JPEG frame is decoded this many times smaller (one of ``JPEG_REDUCTIONS``; 1: in full)"""
+    grey: bool = False
+    """grey ``(H, W)`` instead of BGR ``(H, W, 3)``"""
+
+
+@dataclass(frozen=True)
 class FrameInput:
     """What a tracker sees of one frame.
 
     ``boxes (n, 4)`` x1 y1 x2 y2 [px] and ``scores (n,)`` are the frame's detections;
     ``pose`` is the camera-to-ENU pose, a one-row :class:`Poses` (None when the frame has none); ``image`` is the
-    decoded BGR ``uint8 (H, W, 3)`` frame for trackers that use images (None when it could not
-    be decoded, or the tracker needs no images).
+    decoded ``uint8`` frame for trackers that use images, as their :class:`ImageRequest` asks (None when it
+    could not be decoded, or the tracker needs no images); ``frame_size`` is the frame's ``(width, height)``
+    [px] (None: the image's own size).
     """
 
     frame_id: int
@@ -26,6 +37,7 @@ class FrameInput:
     scores: np.ndarray
     pose: Poses | None
     image: np.ndarray | None = None
+    frame_size: tuple[int, int] | None = None
 
 
 class Tracker(Protocol):
@@ -36,6 +48,8 @@ class Tracker(Protocol):
 
     needs_images: ClassVar[bool]
     """whether :meth:`step` needs ``FrameInput.image`` (box-only trackers never pay for decoding)"""
+    image_request: ImageRequest
+    """how a tracker that needs images wants them decoded"""
 
     def step(self, frame: FrameInput) -> None: ...
 

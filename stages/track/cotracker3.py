@@ -24,7 +24,7 @@ import numpy as np
 from schemas.errors import ConfigError, StageError
 from schemas.types import Intrinsics
 from stages.track.assign import assign, pairwise_distance
-from stages.track.base import FrameInput
+from stages.track.base import FrameInput, ImageRequest
 from stages.track.boxes import centres, from_centre, sizes
 from stages.track.config import CoTracker3Config, PointsConfig
 from stages.track.rows import RowBuffer, TrackRows
@@ -67,6 +67,7 @@ class CoTracker3Tracker:
     """Collects a partition's frames and detections, runs CoTracker3 online over them in :meth:`rows`."""
 
     needs_images: ClassVar[bool] = True
+    image_request: ClassVar[ImageRequest] = ImageRequest()
 
     def __init__(self, config: CoTracker3Config, points: PointsConfig, K: Intrinsics, px_scale: float = 1.0,
                  predictor=None):

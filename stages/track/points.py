@@ -28,8 +28,9 @@ import numpy as np
 
 from schemas.types import Intrinsics
 from stages.common.boxes import paired_iou
+from stages.common.images import JPEG_REDUCTIONS
 from stages.track.assign import assign, cascade_assign, pairwise_distance, segment_distance
-from stages.track.base import FrameInput
+from stages.track.base import FrameInput, ImageRequest
 from stages.track.boxes import centres, from_centre, sizes
 from stages.track.config import MotionPriorConfig, PointsConfig
 from stages.track.duplicates import DuplicateWatch, fold_merged
@@ -58,6 +59,9 @@ class PointTracker:
         self.gate = prior.gate_px * px_scale
         self.pattern = np.array([[0, 0], [-o, -o], [o, -o], [-o, o], [o, o]], np.float64)
         self.prior = MotionPrior(prior, K)
+        # the largest JPEG reduction that still leaves the tracking width: the decode is the grey image itself
+        self.image_request = ImageRequest(max(r for r in JPEG_REDUCTIONS
+                                              if r == 1 or -(-K.width // r) >= config.tracking_width_px), grey=True)
         self.ids = np.zeros(0, np.int64)
         self.centre = np.zeros((0, 2))
         self.size = np.zeros((0, 2))
@@ -81,16 +85,17 @@ class PointTracker:
     def _pattern(self, centre: np.ndarray, size: np.ndarray) -> np.ndarray:
         return centre[:, None, :] + self.pattern[None, :, :] * (0.5 * size[:, None, :])
 
-    def _grey(self, image: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
-        """The grey tracking image (at most ``tracking_width_px`` wide) and its x/y scale from full resolution."""
+    def _grey(self, image: np.ndarray, frame_size: tuple[int, int] | None) -> tuple[np.ndarray, tuple[float, float]]:
+        """The grey tracking image (at most ``tracking_width_px`` wide) and its x/y scale from the frame's
+        ``frame_size`` (None: the image is the frame at full resolution)."""
         cv2 = self.cv2
         grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         h, w = grey.shape
+        fw, fh = frame_size or (w, h)
         s = self.cfg.tracking_width_px / w
-        if s >= 1.0:
-            return grey, (1.0, 1.0)
-        grey = cv2.resize(grey, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
-        return grey, (grey.shape[1] / w, grey.shape[0] / h)
+        if s < 1.0:
+            grey = cv2.resize(grey, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
+        return grey, (grey.shape[1] / fw, grey.shape[0] / fh)
 
     @staticmethod
     def _to_scaled(p: np.ndarray, scale: tuple[float, float]) -> np.ndarray:
@@ -124,7 +129,7 @@ class PointTracker:
     # ------------------------------------------------------------------ one frame
     def step(self, frame: FrameInput) -> None:
         """Track one frame (see the module docstring): seven phases, each reading the previous one's result."""
-        grey, scale = self._grey(frame.image) if frame.image is not None else (None, None)
+        grey, scale = self._grey(frame.image, frame.frame_size) if frame.image is not None else (None, None)
         pred = self._predict(frame)                                  # 1. the prior's step
         moved = self._follow(grey, scale, pred)                      # 2. the flow
         dets = _detections(frame)

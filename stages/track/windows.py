@@ -30,7 +30,7 @@ from schemas.types import Intrinsics
 from stages.common.images import decode_frame
 from stages.common.poses import Poses
 from stages.track.assign import assign, pairwise_distance
-from stages.track.base import FrameInput
+from stages.track.base import FrameInput, ImageRequest
 from stages.track.config import TrackConfig
 from stages.track.registry import TRACKERS
 from stages.track.rows import TrackRows
@@ -108,21 +108,32 @@ def run_window(task: WindowTask) -> WindowResult:
     pose_row, has_pose = task.poses.rows(task.frame_ids)
     t1 = time.perf_counter()
     for k, (fid, a, b) in enumerate(zip(task.frame_ids.tolist(), lo, hi)):
-        image = None
+        image, size = None, None
         if entry.needs_images:
             td = time.perf_counter()
-            rec = images.get(fid)
-            image = decode_frame(*rec) if rec is not None else None
+            image, size = _decode(images.get(fid), tracker.image_request)
             decode_s += time.perf_counter() - td
             if image is None:
                 undecodable.append(fid)
         pose = task.poses.take(pose_row[k:k + 1]) if has_pose[k] else None
-        tracker.step(FrameInput(fid, dbox[a:b], dsc[a:b], pose, image))
+        tracker.step(FrameInput(fid, dbox[a:b], dsc[a:b], pose, image, size))
     rows = tracker.rows()
     total = time.perf_counter() - t1
     stats = {"frames": int(len(task.frame_ids)), "undecodable": undecodable, "read_s": t_read,
              "decode_s": decode_s, "track_s": total - decode_s, **getattr(tracker, "stats", {})}
     return WindowResult(task.window, rows, stats)
+
+
+def _decode(rec: tuple | None, request: ImageRequest) -> tuple[np.ndarray | None, tuple[int, int] | None]:
+    """A frame record ``(encoding, width, height, image, path)`` decoded as the tracker asks, and the frame's
+    ``(width, height)`` [px]: the record's for a reduced decode (ingest reads it from the image header),
+    else the image's own (a record without a size, ``0 x 0``, is decoded in full)."""
+    if rec is None:
+        return None, None
+    w, h = rec[1], rec[2]
+    r = request.reduction if w > 0 and h > 0 else 1
+    image = decode_frame(*rec, reduction=r, grey=request.grey)
+    return image, ((int(w), int(h)) if image is not None and r > 1 else None)
 
 
 def _read_images(task: WindowTask) -> dict[int, tuple]:
