@@ -22,10 +22,11 @@ def redness(image: np.ndarray) -> np.ndarray:
     """``(R - G) / (R + G + 1)`` of a BGR uint8 image ``(H, W, 3)`` as float32 ``(H, W)`` in ``(-1, 1)``."""
     import cv2
 
-    b, g, r = cv2.split(image)
+    _, g, r = cv2.split(image)
     num = cv2.subtract(r, g, dtype=cv2.CV_32F)
     den = cv2.add(r, g, dtype=cv2.CV_32F)
-    return num / (den + np.float32(1.0))
+    den += np.float32(1.0)
+    return np.divide(num, den, out=num)
 
 
 def foliage_reference(image: np.ndarray, q: np.ndarray, clamp: tuple[float, float], default: float) -> float:
@@ -58,7 +59,7 @@ def fruit_mask(image: np.ndarray, seed: float, grow: float, clamp: tuple[float, 
     seeded = np.zeros(n, bool)
     seeded[labels[rel >= seed]] = True
     seeded[0] = False
-    mask = cv2.morphologyEx(seeded[labels].astype(np.uint8), cv2.MORPH_CLOSE, ellipse(5))
+    mask = cv2.morphologyEx(np.take(seeded.view(np.uint8), labels), cv2.MORPH_CLOSE, ellipse(5))
     return rel, fill_holes(mask)
 
 

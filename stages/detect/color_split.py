@@ -47,7 +47,9 @@ def fruit_peaks(mask: np.ndarray, min_radius: float, separation: float) -> tuple
     import cv2
 
     dt = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
-    ys, xs = np.nonzero((dt >= cv2.dilate(dt, ellipse(5))) & (dt >= min_radius))
+    peak = dt >= cv2.dilate(dt, ellipse(5))
+    peak &= dt >= min_radius
+    xs, ys = _nonzero(peak)
     r = dt[ys, xs].astype(np.float64)
     order = np.lexsort((xs, ys, -r))
     xs, ys, r = xs[order], ys[order], r[order]
@@ -59,6 +61,18 @@ def fruit_peaks(mask: np.ndarray, min_radius: float, separation: float) -> tuple
         if keep[i]:
             keep &= ~inside[i]
     return xs[keep], ys[keep], r[keep]
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns and rows of the true pixels of a boolean image, in row-major order (``cv2.findNonZero``,
+    a few times faster than ``np.nonzero`` on a sparse image)."""
+    import cv2
+
+    p = cv2.findNonZero(mask.view(np.uint8))
+    if p is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    p = p.reshape(-1, 2).astype(np.intp)
+    return p[:, 0], p[:, 1]
 
 
 def fruit_candidates(mask: np.ndarray, rel: np.ndarray, xs: np.ndarray, ys: np.ndarray, r: np.ndarray, *,
