@@ -132,9 +132,9 @@ class MotionPrior:
         self.tri.fold(keep, gone)
         if pose is None or self.cfg.mode != "poses":
             return
-        X, ok = self.tri.points(self.cfg.min_parallax_deg)
-        z = np.where(ok[keep], pose.to_camera(np.nan_to_num(X[keep]), 0)[:, 2], np.nan)
-        good = ok[keep] & (z >= self.cfg.min_depth_m)
+        X, ok = self.tri.points(self.cfg.min_parallax_deg, keep)
+        z = np.where(ok, pose.to_camera(np.nan_to_num(X), 0)[:, 2], np.nan)
+        good = ok & (z >= self.cfg.min_depth_m)
         self.depth[keep[good]] = np.minimum(z[good], self.cfg.max_depth_m)
 
     def step(self, pts: np.ndarray, pose_a: Poses | None, pose_b: Poses | None,
@@ -216,8 +216,7 @@ class MotionPrior:
         if pose is None or self.cfg.mode != "poses":
             return
         self.tri.observe(idx, pose.centre[0], world_rays(self.K, uv, pose.R_wc[0]))
-        X, ok = self.tri.points(self.cfg.min_parallax_deg)
-        X, ok = X[idx], ok[idx]
+        X, ok = self.tri.points(self.cfg.min_parallax_deg, idx)
         z = np.where(ok, pose.to_camera(np.nan_to_num(X), 0)[:, 2], np.nan)
         # a triangulation in front of the minimum depth (noisy rays, a moving apple) is not trusted
         good = ok & (z >= self.cfg.min_depth_m)

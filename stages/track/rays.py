@@ -69,11 +69,13 @@ class RayTriangulator:
         self.cos_parallax[keep] = np.minimum.reduce([self.cos_parallax[keep], self.cos_parallax[gone], cross])
         self.first[keep] = np.where(np.isnan(fk[:, :1]), fg, fk)
 
-    def points(self, min_parallax_deg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Triangulated points ``(n, 3)`` [m, ENU] and whether each is usable (parallax reached)."""
-        ok = self.cos_parallax <= np.cos(np.radians(min_parallax_deg))
-        ok &= ~np.isnan(self.first[:, 0])
-        X = np.full((len(self.b), 3), np.nan)
+    def points(self, min_parallax_deg: float, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Triangulated points ``(n, 3)`` [m, ENU] and whether each is usable (parallax reached), of every
+        track or of the tracks ``idx`` only (each track's point is solved on its own either way)."""
+        sel = slice(None) if idx is None else np.asarray(idx, np.int64)
+        ok = self.cos_parallax[sel] <= np.cos(np.radians(min_parallax_deg))
+        ok &= ~np.isnan(self.first[sel, 0])
+        X = np.full((len(ok), 3), np.nan)
         if ok.any():
-            X[ok] = np.linalg.solve(self.A[ok], self.b[ok][:, :, None])[:, :, 0]
+            X[ok] = np.linalg.solve(self.A[sel][ok], self.b[sel][ok][:, :, None])[:, :, 0]
         return X, ok & np.isfinite(X).all(1)
