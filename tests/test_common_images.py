@@ -59,21 +59,24 @@ def test_a_reduction_libjpeg_cannot_do_is_refused():
         decode_frame("jpeg", W, H, b"\xff\xd8", None, reduction=3)
 
 
-def test_the_colour_detector_finds_the_same_apples_in_a_reduced_decode():
-    r = 20.0
+@pytest.mark.parametrize("diameter", [40.0, 28.0])
+def test_the_colour_detector_finds_the_same_apples_in_a_reduced_decode(diameter):
+    r = diameter / 2
     apples = [(80, 150, r), (260, 60, r), (150, 250, r * 0.9), (340, 230, r * 1.1)]
     img = canopy(320, 440, apples, seed=3, branch=False)
     data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
-    det = ColorDetector(DetectConfig(color=ColorConfig(apple_diameter_px=2 * r)))
-    # 40 px apples are worked on at 15 / 40 = 0.375 of the frame: a half-size decode keeps that resolution
-    # (a quarter-size one would need 1.5 times upsampling, more than decode_upscale_max = 1.1)
+    det = ColorDetector(DetectConfig(color=ColorConfig(apple_diameter_px=diameter)))
+    # the working scale is 15 / D: 0.375 for 40 px apples, which a half-size decode keeps (a quarter-size one
+    # would need 1.5 times upsampling, more than decode_upscale_max = 1.1); 0.54 for 28 px apples, which the
+    # half-size decode misses by 1.07 only, so the detector works on it as it is, at 0.5
     assert det.decode_reduction == 2
     full = det.detect(decode_frame("jpeg", 440, 320, data, None))
     small = det.detect(decode_frame("jpeg", 440, 320, data, None, reduction=2), (440, 320))
     assert len(small) == len(full) == len(apples)
-    # the same working image up to resampling: boxes agree to within a working pixel (1 / 0.375 = 2.7 frame
-    # px) per edge, an IoU above (40 - 2 * 2.7)^2 / 40^2 = 0.75 for a 40 px box
-    assert (iou_matrix(small.boxes, full.boxes).max(axis=1) >= 0.75).all()
+    # boxes agree to within a working pixel q per edge (q = 1 / 0.375 = 2.7 and 1 / 0.5 = 2 frame px): an IoU
+    # above (D - 2 q)^2 / D^2, 0.75 for 40 px and 0.73 for 28 px boxes
+    q = 1 / min(det.scale, 0.5)
+    assert (iou_matrix(small.boxes, full.boxes).max(axis=1) >= (diameter - 2 * q) ** 2 / diameter ** 2).all()
     assert (iou_matrix(small.boxes, truth(apples)).max(axis=0) >= 0.5).all()
 
 

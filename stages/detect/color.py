@@ -1,7 +1,7 @@
 """Backend ``color``: the classical apple detector that needs no weights (the embedded default).
 
-Steps, on a copy of the frame resized so the expected apple spans ``work_diameter_px`` (from a JPEG
-decoded straight at 1/2, 1/4 or 1/8 size when that is at most ``decode_upscale_max`` below it):
+Steps, on a copy of the frame resized so the expected apple spans ``work_diameter_px`` (or on the frame
+decoded straight at 1/2, 1/4 or 1/8 size when that is at most ``decode_upscale_max`` smaller):
 1. blush mask by hysteresis on redness relative to the foliage (:mod:`stages.detect.color_mask`);
 2. one candidate per inscribed circle of the mask, splitting touching fruit
    (:mod:`stages.detect.color_split`);
@@ -52,8 +52,8 @@ class ColorDetector:
         self.scale = min(c.work_diameter_px / self.expected_px, c.max_scale)
         """working-image pixels per frame pixel: the expected apple spans work_diameter_px"""
         self.decode_reduction = max(r for r in JPEG_REDUCTIONS if r == 1 or r * self.scale <= c.decode_upscale_max)
-        """frames may be decoded this many times smaller (the working image is at most
-        ``decode_upscale_max`` times the decoded one)"""
+        """frames may be decoded this many times smaller: the decoded image is then at most ``decode_upscale_max``
+        times smaller than the working image, and is worked on as it is when smaller"""
 
     def candidates(self, image: np.ndarray, frame_size: tuple[int, int] | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -64,7 +64,11 @@ class ColorDetector:
         c = self.config.color
         w, h = frame_size or (image.shape[1], image.shape[0])
         s = self.scale
-        small = working_image(image, (max(1, round(w * s)), max(1, round(h * s))))
+        size = (max(1, round(w * s)), max(1, round(h * s)))
+        if image.shape[1] < min(w, size[0]) <= c.decode_upscale_max * image.shape[1]:
+            # a reduced decode smaller than the working size by at most decode_upscale_max is worked on as it is
+            size, s = (image.shape[1], image.shape[0]), image.shape[1] / w
+        small = working_image(image, size)
         sx, sy = small.shape[1] / w, small.shape[0] / h
         rel, mask = fruit_mask(small, c.seed_redness, c.grow_redness, c.reference_range, c.reference_default)
         # a peak smaller than this cannot grow into a box reaching the minimum diameter

@@ -35,9 +35,10 @@ class ColorConfig(StageConfig):
     training split is flat from 12 to 18 px and drops by 0.07 at 9 px, and the work grows with its square"""
     decode_upscale_max: float = Field(1.1, ge=1)
     """a JPEG frame is decoded straight at 1/2, 1/4 or 1/8 of its size (libjpeg's DCT scaling, a fraction of a
-    full decode's cost) when the working image is at most this many times the decoded one's size [-] (1: only
-    reductions that keep the working resolution). At 1280x720 (29 px apples) the working image is 0.51 of the
-    frame: 1.1 decodes at 1/2 and upsamples by 1.03, an apple of 14.6 px of detail (AP50 is flat from 12 px)"""
+    full decode's cost) when that is at most this many times smaller than the working image, and the detector
+    then works on the decoded image as it is [-] (1: only reductions that keep the working resolution). At
+    1280x720 (29 px apples) the working image is 0.51 of the frame: 1.1 decodes at 1/2 and works at 0.50, the
+    apple at 14.6 px (AP50 on the training split is flat from 12 px)"""
     max_scale: float = Field(3.0, gt=0)
     """the working image is at most this many times the frame's size [-]: frames whose apples are smaller
     than work_diameter_px are upsampled (on the twin's 256x160 tiny preset, 6 px apples, AP50 rises from
