@@ -16,7 +16,11 @@ YOLO-ONNX detector instead of the colour one (the tracker then follows its detec
     python -m bench.detect_track [--cache /tmp/bench-cache] [--preset demo] [--width 1280 --height 720]
                                  [--fps 30] [--duration 30] [--frames 0] [--workers 1 2]
                                  [--scheduler threads] [--backend color|onnx] [--model PATH]
-                                 [--runtime opencv|onnxruntime] [--json out.json]
+                                 [--runtime opencv|onnxruntime] [--repeats 1] [--json out.json]
+
+Against main's code (its stages on the path, this file as the script), in the same session:
+
+    PYTHONPATH=<main checkout> python bench/detect_track.py ...
 """
 
 from __future__ import annotations
@@ -97,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fps", type=float, default=30.0, help="twin camera frame rate [1/s] (the paper's 30)")
     ap.add_argument("--duration", type=float, default=30.0, help="length of the twin's recording [s]")
     ap.add_argument("--frames", type=int, default=0, help="frames to process (0: all)")
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--workers", type=int, nargs="*", default=[1, 2], help="Dask worker counts (none: CPU split only)")
+    ap.add_argument("--repeats", type=int, default=1, help="runs of the CPU split; each figure is the least of them")
     ap.add_argument("--scheduler", default="threads", help="threads, processes or local-cluster")
     ap.add_argument("--backend", choices=("color", "onnx"), default="color", help="detect backend")
     ap.add_argument("--model", type=Path, help="ONNX model file (sets --backend onnx)")
@@ -148,15 +153,17 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"detections or tracks differ between {outputs[0][0]} and {k} workers")
     result["identical_across_workers"] = len(outputs) > 1
 
-    # one process, serial partitions: CPU per frame and where it goes
-    det = outputs[0][1]
-    result["cpu_per_frame"] = cpu = cpu_split(frames, twin, det, dcfg, tcfg, n, detect, track, serial_map)
+    # one process, serial partitions: CPU per frame and where it goes (the least of --repeats runs)
+    det = outputs[0][1] if outputs else detect(frames, twin.camera, config=dcfg, pmap=serial_map)["detections"]
+    splits = [cpu_split(frames, twin, det, dcfg, tcfg, n, detect, track, serial_map) for _ in range(args.repeats)]
+    result["cpu_per_frame"] = cpu = {k: min(c[k] for c in splits) for k in splits[0]}
     print("\nsingle process, serial partitions: CPU time per frame [ms]")
     print(f"  detect stage   {cpu['detect_ms']:7.2f}  (its JPEG decode at 1/{cpu['detect_reduction']} "
           f"{cpu['detect_decode_ms']:.2f}; the rest -- reading, detector -- "
           f"{cpu['detect_ms'] - cpu['detect_decode_ms']:.2f})")
     print(f"  track stage    {cpu['track_ms']:7.2f}  (wall split: read {cpu['track_read_ms']:.2f}, decode "
-          f"{cpu['track_decode_ms']:.2f} at 1/{cpu['track_reduction']}{' grey' if cpu['track_grey'] else ''}, "
+          f"{cpu['track_decode_ms']:.2f} at 1/{cpu['track_reduction']}{' grey' if cpu['track_grey'] else ''} "
+          f"[CPU alone {cpu['track_decode_cpu_ms']:.2f}], "
           f"tracking {cpu['track_tracking_ms']:.2f})")
     print(f"  (a full-size colour JPEG decode, what each stage paid before: {cpu['jpeg_decode_ms']:.2f})")
     both = cpu["detect_ms"] + cpu["track_ms"]
@@ -180,15 +187,22 @@ def cpu_split(frames, twin, det, dcfg, tcfg, n, detect, track, serial_map) -> di
     part = frames.read(columns=["encoding", "width_px", "height_px", "image", "path"])
     recs = list(zip(*(part.column(c).to_pylist() for c in ("encoding", "width_px", "height_px", "image", "path")),
                     strict=True))
-    r_det = make_detector(with_expected_size(dcfg, twin.camera)[0]).decode_reduction
-    req = make_tracker(tcfg, Intrinsics.from_camera_table(twin.camera)).image_request
-    _, _, c_dec = timed(lambda: [decode_frame(*r) for r in recs])
-    _, _, c_ddet = timed(lambda: [decode_frame(*r, reduction=r_det) for r in recs])
-    _, _, c_dtrk = timed(lambda: [decode_frame(*r, reduction=req.reduction, grey=req.grey) for r in recs])
+    # main's code before issue 18 decoded every frame in full colour in both stages: run with it on the path
+    # (PYTHONPATH=<main checkout> python <this file>), this bench measures the old path the same way
+    r_det = getattr(make_detector(with_expected_size(dcfg, twin.camera)[0]), "decode_reduction", 1)
+    req = getattr(make_tracker(tcfg, Intrinsics.from_camera_table(twin.camera)), "image_request", None)
+    r_trk, grey = (req.reduction, req.grey) if req is not None else (1, False)
+
+    def decode_all(r: int, g: bool):
+        return [decode_frame(*x, reduction=r, grey=g) if (r, g) != (1, False) else decode_frame(*x) for x in recs]
+
+    _, _, c_dec = timed(lambda: decode_all(1, False))
+    _, _, c_ddet = timed(lambda: decode_all(r_det, False))
+    _, _, c_dtrk = timed(lambda: decode_all(r_trk, grey))
     tim = res["track_report"]["timing_s"]
     return {"detect_ms": 1e3 * c_det / n, "track_ms": 1e3 * c_trk / n, "jpeg_decode_ms": 1e3 * c_dec / n,
             "detect_reduction": r_det, "detect_decode_ms": 1e3 * c_ddet / n,
-            "track_reduction": req.reduction, "track_grey": req.grey, "track_decode_cpu_ms": 1e3 * c_dtrk / n,
+            "track_reduction": r_trk, "track_grey": grey, "track_decode_cpu_ms": 1e3 * c_dtrk / n,
             "track_read_ms": 1e3 * tim["read"] / n, "track_decode_ms": 1e3 * tim["decode"] / n,
             "track_tracking_ms": 1e3 * tim["track"] / n}
 
