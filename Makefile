@@ -10,7 +10,7 @@ STAGE ?=
 DOWNSTREAM ?=
 PYTEST_ARGS ?=
 
-.PHONY: help setup setup-test yield-map stage status test bench clean
+.PHONY: help setup setup-test yield-map stage status test bench clean train-detect
 
 help:
 	@echo "make yield-map [RUN=demo]        set up, run every stage, print the deliverables (reports/RUN/)"
@@ -18,6 +18,7 @@ help:
 	@echo "make status [RUN=demo]           freshness of every stage"
 	@echo "make test                        set up (incl. GDAL/QGIS clients), check the import contracts, run the test suite"
 	@echo "make bench                       run the benchmarks in bench/"
+	@echo "make train-detect                retrain the committed apple detector (stages/detect/weights, ~40 min on 2 cores)"
 	@echo "make clean RUN=name              delete a run's artifacts and reports"
 
 $(STAMP): pyproject.toml scripts/system-deps.sh
@@ -53,6 +54,10 @@ test: setup-test
 bench: setup
 	@# as modules from the repository root, so bench/ imports the shared worlds as tests.worlds
 	@set -e; for b in bench/*.py; do echo "== $$b"; $(PY) -m bench.$$(basename $$b .py); done
+
+train-detect: setup
+	@# the real training split from ../shared/data, twin orchards 1002-1004 generated into build/detect-twin
+	@$(ORCHARD) train-detect
 
 clean:
 	@test -n "$(RUN)" || { echo "usage: make clean RUN=<run>"; exit 2; }

@@ -11,6 +11,8 @@ EPILOG = """examples:
   orchard eval-detect ../shared/data/apple_images_applebbch81
   orchard eval-detect ../shared/data/apple_images_applebbch81 --figures /tmp/figs --json /tmp/metrics.json
   orchard eval-detect DATASET --backend onnx --model yolov8n-apple.onnx --runtime onnxruntime
+  orchard eval-detect ../shared/data/apple_images_applebbch81 --model stages/detect/weights/apple_det_320.onnx \
+      --input-size 320                     (the project's trained detector at the 640 px tiles' trained scale)
   orchard eval-detect DATASET --config data/runs/demo.yaml        (the run's detect section)
   orchard eval-detect ../shared/data/apple_images_applebbch81_train --fit-score
                                            (refit detect.color.score_weights; never on an evaluation set)
@@ -35,6 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--model", metavar="PATH", help="ONNX model file (sets --backend onnx)")
     p.add_argument("--runtime", choices=("opencv", "onnxruntime"), help="ONNX inference engine")
     p.add_argument("--class-id", type=int, metavar="N", help="class index of apples in the model and the labels")
+    p.add_argument("--input-size", type=positive_int, metavar="PX",
+                   help="ONNX network input side (the model's; default: the config's, 640)")
     p.add_argument("--format", choices=("auto", "yolo", "coco", "mot"), default="auto", help="label format")
     p.add_argument("--frames", type=Path, metavar="PARQUET",
                    help="images of MOT ground truth from a FRAMES artifact (a run's ingest/frames.parquet)")
@@ -75,6 +79,8 @@ def _config(args):
         data.setdefault("onnx", {})["runtime"] = args.runtime
     if args.class_id is not None:
         data.setdefault("onnx", {})["class_id"] = args.class_id
+    if args.input_size is not None:
+        data.setdefault("onnx", {})["input_size"] = args.input_size
     if args.conf is not None:
         data["conf_threshold"] = args.conf
     if args.diameter_px is not None:

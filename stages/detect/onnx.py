@@ -34,10 +34,16 @@ class OpenCvRunner:
             self.net = cv2.dnn.readNetFromONNX(path)
         except cv2.error as exc:
             raise StageError(f"{path}: OpenCV DNN cannot load the ONNX model: {str(exc).strip()}") from None
+        self.where = path
 
     def __call__(self, blob: np.ndarray) -> np.ndarray:
+        import cv2
+
         self.net.setInput(blob)
-        return np.asarray(self.net.forward())
+        try:
+            return np.asarray(self.net.forward())
+        except cv2.error as exc:
+            raise input_error(self.where, blob, exc) from None
 
 
 class OrtRunner:
@@ -54,12 +60,24 @@ class OrtRunner:
         opts.inter_op_num_threads = 1
         try:
             self.session = ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own untyped errors for bad models
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors for bad models
             raise StageError(f"{path}: onnxruntime cannot load the ONNX model: {exc}") from None
         self.input = self.session.get_inputs()[0].name
+        self.where = path
 
     def __call__(self, blob: np.ndarray) -> np.ndarray:
-        return np.asarray(self.session.run(None, {self.input: blob})[0])
+        try:
+            return np.asarray(self.session.run(None, {self.input: blob})[0])
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors for a wrong input
+            raise input_error(self.where, blob, exc) from None
+
+
+def input_error(path: str, blob: np.ndarray, exc: Exception) -> StageError:
+    """The one-line error of a model that fails on the letterboxed input (mostly: a fixed-size model run at
+    another ``detect.onnx.input_size``)."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return StageError(f"{path}: the model fails on a {tuple(blob.shape)} input; is detect.onnx.input_size "
+                      f"{blob.shape[-1]} px its input side? ({first})")
 
 
 RUNTIMES = {"opencv": OpenCvRunner, "onnxruntime": OrtRunner}

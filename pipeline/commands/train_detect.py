@@ -1,0 +1,203 @@
+"""``orchard train-detect``: train the project's apple detector on the real training split and twin orchards."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pipeline.argtypes import finite_float, positive_int
+
+EPILOG = """examples:
+  orchard train-detect                                   (the committed model: real split + twins 1002-1004)
+  orchard train-detect --steps 300 --out /tmp/det --twin-cache build/detect-twin     (a smoke run)
+  orchard train-detect --steps 800 --mosaic 0.5 --out /tmp/det-mosaic --no-export    (an ablation)
+
+Data: the AppleBBCH81 training split (--real, 1,178 tiles of 640x640, CC BY 4.0; never the 30 evaluation
+tiles) and twin orchards (sim preset demo, --twin-seeds >= 1000, never the demo's, calib's or tiny's orchards),
+each recorded for --twin-duration s and cached in --twin-cache. --val-share of the photos and of the orchards
+(whole photos, whole orchards) are held out for validation. The network is exported to ONNX at each
+--export-size (the onnx backend's detect.onnx.input_size) as OUT/apple_det_<size>.onnx, with OUT/training.json
+(settings, data, losses, validation metrics, wall time). Reproducible from --seed.
+"""
+
+MIN_TRAINING_SEED = 1000
+"""orchard seeds below this are the project's runs' (demo 0, calib 1, tiny 0): never trained on"""
+REAL_SCALE = 0.5
+"""inference gain of a 640 px AppleBBCH81 tile (detect.onnx.input_size 320 in eval-detect) [-]"""
+
+
+def register(subparsers) -> None:
+    from stages.detect.train.augment import AugmentSettings
+    from stages.detect.train.train import TrainSettings
+
+    a, t = AugmentSettings(), TrainSettings()
+    p = subparsers.add_parser("train-detect", help="train the apple detector (ONNX for the onnx backend)",
+                              epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--real", type=Path, default=Path("../shared/data/apple_images_applebbch81_train"),
+                   metavar="DIR", help="real training split (YOLO labels)")
+    p.add_argument("--twin-seeds", type=int, nargs="*", default=[1002, 1003, 1004], metavar="N",
+                   help="twin orchard seeds (each >= 1000); none: real images only")
+    p.add_argument("--twin-duration", type=finite_float(1.0), default=30.0, metavar="S",
+                   help="seconds of driving recorded per twin orchard")
+    p.add_argument("--twin-stride", type=positive_int, default=2, metavar="K", help="every K-th twin frame")
+    p.add_argument("--twin-cache", type=Path, default=Path("build/detect-twin"), metavar="DIR",
+                   help="where the twin recordings are generated and the decoded samples cached (reused)")
+    p.add_argument("--val-share", type=finite_float(0.0, 0.5), default=0.1,
+                   help="share of photos / orchards held out for validation")
+    p.add_argument("--steps", type=positive_int, default=t.steps, help="optimiser steps")
+    p.add_argument("--per-source", type=positive_int, default=t.per_source, help="crops per source per batch")
+    p.add_argument("--crop", type=positive_int, default=t.crop, help="training crop side [px]")
+    p.add_argument("--lr", type=finite_float(0.0), default=t.lr, help="peak AdamW learning rate")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights, the split and the batches")
+    p.add_argument("--threads", type=positive_int, default=2, help="torch threads")
+    p.add_argument("--scale", type=finite_float(0.05), nargs=2, default=a.scale_range, metavar=("LO", "HI"),
+                   help="random scale range relative to the inference scale")
+    p.add_argument("--hflip", type=finite_float(0.0, 1.0), default=a.hflip, help="horizontal flip probability")
+    p.add_argument("--colour", type=finite_float(0.0), default=1.0,
+                   help="multiplier of the hue/saturation/brightness jitter (0: none)")
+    p.add_argument("--blur", type=finite_float(0.0, 1.0), default=a.blur, help="Gaussian blur probability")
+    p.add_argument("--mosaic", type=finite_float(0.0, 1.0), default=a.mosaic, help="mosaic probability")
+    p.add_argument("--export-size", type=positive_int, nargs="*", default=[320, 512], metavar="PX",
+                   help="ONNX input sizes to export (multiples of 16)")
+    p.add_argument("--no-export", action="store_true", help="validate only (ablations)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: stages/detect/weights, the committed model)")
+    p.set_defaults(func=cmd_train_detect)
+
+
+def twin_samples(seeds: list[int], duration: float, stride: int, cache: Path) -> list:
+    """The twin orchards' frames with their MOT truth (generated into ``cache`` when absent)."""
+    import pickle
+
+    from sim import generate, preset, with_overrides
+    from stages.detect.datasets import read_image
+    from stages.detect.evaluation_set import load_evaluation_set
+    from stages.detect.train.data import Sample
+    from stages.ingest import ingest_camera
+
+    out = []
+    for seed in seeds:
+        cached = cache / f"seed{seed}-stride{stride}.pkl"
+        if cached.is_file():
+            out += pickle.loads(cached.read_bytes())
+            continue
+        folder = cache / f"seed{seed}"
+        if not (folder / "truth" / "scene.json").is_file():
+            generate(with_overrides(preset("demo"), max_duration_s=duration), folder, seed=seed, workers=1)
+        work = cache / f"seed{seed}-frames"
+        work.mkdir(parents=True, exist_ok=True)
+        data = load_evaluation_set(folder, stride=stride, read_camera=ingest_camera, workdir=work)
+        frames = [Sample(image, boxes, "twin", str(seed)) for image, boxes in map(read_image, data.items)
+                  if image is not None]
+        cached.write_bytes(pickle.dumps(frames, protocol=5))
+        out += frames
+    return out
+
+
+def real_samples(folder: Path, cache: Path) -> list:
+    """The real training tiles with their boxes, resized to their inference scale as the letterbox does
+    (cached in ``cache``: decoding 1,178 JPEG tiles is minutes on a shared CPU)."""
+    import pickle
+
+    import cv2
+
+    from stages.detect.datasets import load_dataset, read_image
+    from stages.detect.train.data import Sample, photo_of
+
+    cached = cache / f"real-{REAL_SCALE}.pkl"
+    if cached.is_file():
+        return pickle.loads(cached.read_bytes())
+    out = []
+    for item in load_dataset(folder):
+        image, boxes = read_image(item)
+        if image is None:
+            continue
+        h, w = image.shape[:2]
+        size = (round(w * REAL_SCALE), round(h * REAL_SCALE))
+        small = cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
+        out.append(Sample(small, boxes * REAL_SCALE, "real", photo_of(item.name)))
+    cache.mkdir(parents=True, exist_ok=True)
+    cached.write_bytes(pickle.dumps(out, protocol=5))
+    return out
+
+
+def cmd_train_detect(args) -> int:
+    import json
+    import time
+
+    import numpy as np
+
+    from pipeline.errors import ConfigError
+
+    low = [s for s in args.twin_seeds if s < MIN_TRAINING_SEED]
+    if low:
+        raise ConfigError(f"--twin-seeds {low}: training orchards must have seeds >= {MIN_TRAINING_SEED} (lower "
+                          "seeds are the demo's, calib's and tiny's)")
+    bad = [s for s in args.export_size if s % 16]
+    if bad:
+        raise ConfigError(f"--export-size {bad}: ONNX input sizes must be multiples of 16 px")
+    import torch
+
+    from stages.detect.train.augment import AugmentSettings
+    from stages.detect.train.data import split_groups
+    from stages.detect.train.export import export_onnx
+    from stages.detect.train.model import parameter_count
+    from stages.detect.train.train import TrainSettings, train, validate
+
+    torch.set_num_threads(args.threads)
+    base = AugmentSettings()
+    augment = AugmentSettings(scale_range=tuple(args.scale), hflip=args.hflip, hue_deg=base.hue_deg * args.colour,
+                              saturation=base.saturation * args.colour, value=base.value * args.colour,
+                              blur=args.blur, mosaic=args.mosaic)
+    settings = TrainSettings(steps=args.steps, per_source=args.per_source, crop=args.crop, lr=args.lr, seed=args.seed,
+                             augment=augment)
+    t0 = time.perf_counter()
+    samples = real_samples(args.real, args.twin_cache) + twin_samples(args.twin_seeds, args.twin_duration, args.twin_stride,
+                                                     args.twin_cache)
+    train_set, val_set = split_groups(samples, args.val_share, np.random.default_rng(args.seed))
+    pools = [[s for s in train_set if s.source == src] for src in ("real", "twin")]
+    t_data = time.perf_counter() - t0
+    net, history = train(pools, settings)
+    t_train = time.perf_counter() - t0 - t_data
+    metrics = validate(net, val_set)
+    for source, m in metrics.items():
+        print(f"validation {source}: {m['images']} images, {m['true_boxes']} boxes: AP50 {m['ap50']:.3f}, "
+              f"P {m['precision']:.3f} R {m['recall']:.3f} F1 {m['f1']:.3f} at 0.55 (best F1 {m['best_f1']:.3f} "
+              f"at {m['best_f1_threshold']:.2f})")
+    out = args.out or Path(__file__).resolve().parents[2] / "stages" / "detect" / "weights"
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    if not args.no_export:
+        for size in args.export_size:
+            path = out / f"apple_det_{size}.onnx"
+            files[path.name] = {"input_size": size, "sha256": export_onnx(net, size, path),
+                                "size_bytes": path.stat().st_size}
+            print(f"exported {path} ({files[path.name]['size_bytes']} bytes)")
+    tail = history[-100:]
+    doc = {"command": "orchard train-detect " + " ".join(_argv(args)), "settings": settings.to_dict(),
+           "data": {"real": str(args.real), "twin_seeds": args.twin_seeds, "twin_duration_s": args.twin_duration,
+                    "twin_stride": args.twin_stride, "real_scale": REAL_SCALE, "twin_scale": 1.0,
+                    "train": _counts(train_set), "validation": _counts(val_set),
+                    "validation_groups": sorted({f"{s.source}:{s.group}" for s in val_set})},
+           "parameters": parameter_count(net), "threads": args.threads,
+           "wall_s": {"data": round(t_data, 1), "train": round(t_train, 1)},
+           "final_loss": {"heat": round(float(np.mean([h["heat"] for h in tail])), 4),
+                          "box": round(float(np.mean([h["box"] for h in tail])), 4)},
+           "validation": metrics, "files": files}
+    (out / "training.json").write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"{out / 'training.json'}: {doc['parameters']} parameters, training {t_train:.0f} s")
+    return 0
+
+
+def _counts(samples: list) -> dict:
+    return {src: {"images": sum(s.source == src for s in samples),
+                  "boxes": int(sum(len(s.boxes) for s in samples if s.source == src))} for src in ("real", "twin")}
+
+
+def _argv(args) -> list[str]:
+    import sys
+
+    return sys.argv[sys.argv.index("train-detect") + 1:] if "train-detect" in sys.argv else []
+
+
+__all__ = ["register"]

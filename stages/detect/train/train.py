@@ -1,0 +1,150 @@
+"""The training loop (AdamW, warm-up then cosine learning rate, an exponential moving average of the
+weights) and the validation that scores a network exactly as the ``onnx`` backend will run it."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from stages.detect.boxes import Detections, finalize
+from stages.detect.evaluate import evaluate
+from stages.detect.letterbox import letterbox
+from stages.detect.onnx import to_blob
+from stages.detect.train.augment import AugmentSettings
+from stages.detect.train.data import Sample, make_batch
+from stages.detect.train.loss import focal_loss, giou_loss
+from stages.detect.train.model import AppleNet, Arch, YoloLayout
+from stages.detect.yolo_decode import decode_yolo
+
+log = logging.getLogger(__name__)
+
+SIZE_MULTIPLE = 16
+"""network input sides are multiples of the deepest stride [px]"""
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Everything that fixes a training run besides the data."""
+
+    steps: int = 3000
+    """optimiser steps [count]"""
+    per_source: int = 4
+    """crops per batch from each source (real, twin): balanced sampling [count]"""
+    crop: int = 192
+    """side of a training crop [px]"""
+    lr: float = 2e-3
+    """AdamW's peak learning rate, reached after ``warmup`` steps, cosine-annealed to 5 % of it"""
+    warmup: int = 150
+    """linear learning-rate warm-up [steps]"""
+    weight_decay: float = 1e-4
+    box_weight: float = 2.0
+    """weight of the GIoU loss against the heatmap focal loss [-]"""
+    ema: float = 0.998
+    """decay of the exponential moving average of the weights, which is what is validated and exported [-]"""
+    seed: int = 0
+    """seed of the initial weights and of every batch"""
+    arch: Arch = field(default_factory=Arch)
+    augment: AugmentSettings = field(default_factory=AugmentSettings)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["arch"], d["augment"] = self.arch.to_dict(), self.augment.to_dict()
+        return d
+
+
+def learning_rate(step: int, s: TrainSettings) -> float:
+    if step < s.warmup:
+        return s.lr * (step + 1) / s.warmup
+    t = (step - s.warmup) / max(1, s.steps - s.warmup)
+    return s.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50) -> tuple[AppleNet, list[dict]]:
+    """The EMA network after ``s.steps`` steps on balanced batches of ``pools``, and the loss history."""
+    torch.manual_seed(s.seed)
+    torch.use_deterministic_algorithms(True)
+    rng = np.random.default_rng(s.seed)
+    net = AppleNet(s.arch)
+    ema = copy.deepcopy(net).eval()
+    decay, other = [], []
+    for name, p in net.named_parameters():
+        (decay if p.ndim > 1 else other).append(p)
+    opt = torch.optim.AdamW([{"params": decay, "weight_decay": s.weight_decay}, {"params": other, "weight_decay": 0}],
+                            lr=s.lr)
+    history, t0 = [], time.perf_counter()
+    pools = [p for p in pools if p]
+    for step in range(s.steps):
+        for g in opt.param_groups:
+            g["lr"] = learning_rate(step, s)
+        b = {k: torch.from_numpy(v) for k, v in make_batch(pools, s.per_source, s.crop, rng, s.augment).items()}
+        net.train()
+        heat, log_ltrb = net(b["image"])
+        lh, lb = focal_loss(heat, b["heat"]), giou_loss(log_ltrb, b["box"], b["weight"])
+        loss = lh + s.box_weight * lb
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+        opt.step()
+        _update_ema(ema, net, min(s.ema, (1 + step) / (10 + step)))
+        history.append({"step": step, "heat": float(lh.detach()), "box": float(lb.detach())})
+        if progress_every and (step + 1) % progress_every == 0:
+            tail = history[-progress_every:]
+            log.info("step %d/%d: heat %.3f, box %.3f, lr %.2e, %.0f s", step + 1, s.steps,
+                     np.mean([h["heat"] for h in tail]), np.mean([h["box"] for h in tail]),
+                     learning_rate(step, s), time.perf_counter() - t0)
+    return ema, history
+
+
+@torch.no_grad()
+def _update_ema(ema: torch.nn.Module, net: torch.nn.Module, d: float) -> None:
+    for e, p in zip(ema.state_dict().values(), net.state_dict().values(), strict=True):
+        if e.dtype.is_floating_point:
+            e.mul_(d).add_(p.detach(), alpha=1 - d)
+        else:
+            e.copy_(p)
+
+
+def inference_size(sample: Sample) -> int:
+    """The square network input at which the sample is seen at its inference scale [px]."""
+    side = max(sample.image.shape[:2]) * sample.scale
+    return int(SIZE_MULTIPLE * max(1, round(side / SIZE_MULTIPLE)))
+
+
+@torch.no_grad()
+def predict(net: AppleNet, image: np.ndarray, size: int, layouts: dict | None = None, *, conf: float = 0.001,
+            nms_iou: float = 0.45, max_detections: int = 1000) -> Detections:
+    """What the ``onnx`` backend returns for ``image`` with this network exported at input ``size``: letterbox,
+    the YOLO-layout output, decode, threshold, NMS, boxes back in image pixels."""
+    layouts = {} if layouts is None else layouts
+    model = layouts.setdefault(size, YoloLayout(net.eval(), size).eval())
+    canvas, lb = letterbox(image, size)
+    out = model(torch.from_numpy(to_blob(canvas))).numpy()
+    boxes, scores = decode_yolo(out, version="v8", class_id=0, num_classes=1, conf_threshold=conf)
+    kept = finalize(Detections(boxes, scores), conf, nms_iou, max_detections)
+    return Detections(lb.to_source(kept.boxes), kept.scores)
+
+
+VALIDATION_FLOOR = 0.02
+"""validation keeps detections down to this score for AP (eval-detect's 0.001 makes NMS of an early network's
+thousands of low cells the slowest part; the curve below 0.02 adds little)"""
+
+
+def validate(net: AppleNet, samples: list[Sample], *, score_threshold: float = 0.55, nms_iou: float = 0.45) -> dict:
+    """AP50 and P/R/F1 at ``score_threshold`` per source of ``samples``, each at its inference size."""
+    out, layouts = {}, {}
+    for source in sorted({s.source for s in samples}):
+        items = [s for s in samples if s.source == source]
+        preds = [predict(net, s.image, inference_size(s), layouts, conf=VALIDATION_FLOOR, nms_iou=nms_iou)
+                 for s in items]
+        m = evaluate([(d.boxes, d.scores) for d in preds], [s.boxes for s in items], iou_threshold=0.5,
+                     score_threshold=score_threshold)
+        out[source] = {"images": m.images, "true_boxes": m.true_boxes, "ap50": round(m.ap, 4),
+                       "precision": round(m.precision, 4), "recall": round(m.recall, 4), "f1": round(m.f1, 4),
+                       "best_f1": round(m.best_f1, 4), "best_f1_threshold": round(m.best_f1_threshold, 3)}
+    return out
