@@ -10,7 +10,7 @@ OpenCV's reduced (1/2) JPEG decode for comparison, and the CPU time (``time.proc
 decode + detect. Wall-clock timings on a shared machine are noisy; CPU times less so.
 
     python bench/detect.py [--frames PATH | --images DIR] [--n 120] [--repeats 3] [--diameter-px 35]
-                           [--backend color|onnx --model PATH] [--threads 1]
+                           [--backend color|onnx --model PATH [--input-size W --input-height H]] [--threads 1]
 """
 
 from __future__ import annotations
@@ -67,6 +67,9 @@ def main() -> None:
                          "fx = 640 / tan(hfov / 2) with sim.params.CameraParams().hfov_deg, times 0.080 m / 1.75 m)")
     ap.add_argument("--backend", choices=("color", "onnx"), default="color")
     ap.add_argument("--model", help="ONNX model for --backend onnx")
+    ap.add_argument("--input-size", type=int, default=640, help="ONNX input width (detect.onnx.input_size)")
+    ap.add_argument("--input-height", type=int, default=None,
+                    help="ONNX input height of a rectangular model (the project's apple_det_640x368.onnx: 368)")
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1: one core, as one Dask worker)")
     args = ap.parse_args()
 
@@ -91,7 +94,8 @@ def main() -> None:
     fx = (W / 2) / math.tan(math.radians(CameraParams().hfov_deg / 2))
     diameter = args.diameter_px or fx * ColorConfig().fruit_diameter_m / ColorConfig().canopy_distance_m
     cfg = DetectConfig(backend=args.backend, color=ColorConfig(apple_diameter_px=diameter),
-                       onnx=OnnxConfig(model_path=args.model, threads=args.threads))
+                       onnx=OnnxConfig(model_path=args.model, threads=args.threads, input_size=args.input_size,
+                                       input_height=args.input_height))
     det = make_detector(cfg)
     shape = decode_frame(frames[0][0], W, H, frames[0][1], None).shape
     dec, run, red, counts, cpu = [], [], [], [], []

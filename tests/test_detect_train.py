@@ -87,13 +87,38 @@ def test_export_matches_torch(tmp_path, runtime):
 
     torch.manual_seed(0)
     net = _random_bn(AppleNet(SMALL))
-    size = 96
+    w, h = 96, 64
     path = tmp_path / "m.onnx"
-    export_onnx(net, size, path)
-    blob = np.random.default_rng(0).uniform(0, 1, (1, 3, size, size)).astype(np.float32)
+    export_onnx(net, w, h, path)
+    blob = np.random.default_rng(0).uniform(0, 1, (1, 3, h, w)).astype(np.float32)
     with torch.no_grad():
-        want = YoloLayout(net, size).eval()(torch.from_numpy(blob)).numpy()
+        want = YoloLayout(net, w, h).eval()(torch.from_numpy(blob)).numpy()
     got = load_runner(str(path), runtime, 1, "test")(blob)
-    assert got.shape == want.shape == (1, 5, (size // STRIDE) ** 2)
+    assert got.shape == want.shape == (1, 5, (w // STRIDE) * (h // STRIDE))
     # float32 through a dozen layers: relative error ~1e-5; boxes are up to a few hundred px, scores in [0, 1]
     np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-3)
+
+
+def test_onnx_backend_returns_what_validation_scores(tmp_path):
+    """The backend (letterbox at a rectangular input, OpenCV DNN, decode, NMS) returns the boxes and scores
+    that training's validation computes with torch for the same image and network."""
+    from stages.detect.backends import make_detector
+    from stages.detect.config import DetectConfig, OnnxConfig
+    from stages.detect.train.export import export_onnx
+    from stages.detect.train.train import predict
+
+    torch.manual_seed(0)
+    net = _random_bn(AppleNet(SMALL))
+    with torch.no_grad():
+        net.heat.bias.fill_(0.0)  # scores around 0.5, so that many cells pass the threshold
+    path = tmp_path / "m.onnx"
+    export_onnx(net, 96, 64, path)
+    image = np.random.default_rng(2).integers(0, 255, (100, 160, 3), np.uint8)   # letterboxed with padding
+    cfg = DetectConfig(backend="onnx", conf_threshold=0.3, onnx=OnnxConfig(model_path=str(path), input_size=96,
+                                                                            input_height=64))
+    got = make_detector(cfg).detect(image)
+    want = predict(net, image, (96, 64), conf=0.3, nms_iou=cfg.nms_iou)
+    assert len(want) >= 5 and len(got) == len(want)
+    # the two runtimes differ by float32 rounding (~1e-4 relative): far below a pixel and a score step
+    np.testing.assert_allclose(got.boxes, want.boxes, atol=0.05)
+    np.testing.assert_allclose(got.scores, want.scores, atol=1e-4)

@@ -45,6 +45,11 @@ def register(subparsers) -> None:
     p.add_argument("--val-share", type=finite_float(0.0, 0.5), default=0.1,
                    help="share of photos / orchards held out for validation")
     p.add_argument("--steps", type=positive_int, default=t.steps, help="optimiser steps")
+    p.add_argument("--stop-at-step", type=positive_int, default=None, metavar="K",
+                   help="stop after K steps of the --steps schedule (reproduces a run that hit --max-minutes)")
+    p.add_argument("--max-minutes", type=finite_float(0.0), default=None, metavar="MIN",
+                   help="fit the schedule to this much training wall time at the end of the warm-up, and stop "
+                        "when it is spent (a shared machine's budget; training.json records the steps)")
     p.add_argument("--per-source", type=positive_int, default=t.per_source, help="crops per source per batch")
     p.add_argument("--crop", type=positive_int, default=t.crop, help="training crop side [px]")
     p.add_argument("--lr", type=finite_float(0.0), default=t.lr, help="peak AdamW learning rate")
@@ -57,12 +62,31 @@ def register(subparsers) -> None:
                    help="multiplier of the hue/saturation/brightness jitter (0: none)")
     p.add_argument("--blur", type=finite_float(0.0, 1.0), default=a.blur, help="Gaussian blur probability")
     p.add_argument("--mosaic", type=finite_float(0.0, 1.0), default=a.mosaic, help="mosaic probability")
-    p.add_argument("--export-size", type=positive_int, nargs="*", default=[320, 512], metavar="PX",
-                   help="ONNX input sizes to export (multiples of 16)")
+    p.add_argument("--export-size", type=input_size, nargs="*", default=[(320, 320), (512, 320), (640, 368)],
+                   metavar="WxH", help="ONNX input sizes to export (multiples of 16; default 320 for the 640 px "
+                                       "tiles, 512x320 for the twin, 640x368 for 1280x720 field frames)")
     p.add_argument("--no-export", action="store_true", help="validate only (ablations)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: stages/detect/weights, the committed model)")
     p.set_defaults(func=cmd_train_detect)
+
+
+def input_size(text: str) -> tuple[int, int]:
+    """``"320"`` -> (320, 320); ``"512x320"`` -> (512, 320); each a positive multiple of 16 [px]."""
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(parts[0]), int(parts[-1])) if len(parts) <= 2 else (0, 0)
+    except ValueError:
+        w = h = 0
+    if w <= 0 or h <= 0 or w % 16 or h % 16:
+        raise argparse.ArgumentTypeError(f"{text!r}: an input size is S or WxH, positive multiples of 16 px")
+    return w, h
+
+
+def model_name(size: tuple[int, int]) -> str:
+    """``apple_det_320.onnx`` for a square input, ``apple_det_512x320.onnx`` otherwise."""
+    w, h = size
+    return f"apple_det_{w}.onnx" if w == h else f"apple_det_{w}x{h}.onnx"
 
 
 def twin_samples(seeds: list[int], duration: float, stride: int, cache: Path) -> list:
@@ -133,9 +157,6 @@ def cmd_train_detect(args) -> int:
     if low:
         raise ConfigError(f"--twin-seeds {low}: training orchards must have seeds >= {MIN_TRAINING_SEED} (lower "
                           "seeds are the demo's, calib's and tiny's)")
-    bad = [s for s in args.export_size if s % 16]
-    if bad:
-        raise ConfigError(f"--export-size {bad}: ONNX input sizes must be multiples of 16 px")
     import torch
 
     from stages.detect.train.augment import AugmentSettings
@@ -157,7 +178,8 @@ def cmd_train_detect(args) -> int:
     train_set, val_set = split_groups(samples, args.val_share, np.random.default_rng(args.seed))
     pools = [[s for s in train_set if s.source == src] for src in ("real", "twin")]
     t_data = time.perf_counter() - t0
-    net, history = train(pools, settings)
+    net, history = train(pools, settings, stop_at_step=args.stop_at_step,
+                         max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes)
     t_train = time.perf_counter() - t0 - t_data
     metrics = validate(net, val_set)
     for source, m in metrics.items():
@@ -168,9 +190,10 @@ def cmd_train_detect(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     files = {}
     if not args.no_export:
-        for size in args.export_size:
-            path = out / f"apple_det_{size}.onnx"
-            files[path.name] = {"input_size": size, "sha256": export_onnx(net, size, path),
+        torch.save({"arch": settings.arch.to_dict(), "state": net.state_dict()}, out / "apple_det.pt")
+        for w, h in args.export_size:
+            path = out / model_name((w, h))
+            files[path.name] = {"input_size": w, "input_height": h, "sha256": export_onnx(net, w, h, path),
                                 "size_bytes": path.stat().st_size}
             print(f"exported {path} ({files[path.name]['size_bytes']} bytes)")
     tail = history[-100:]
@@ -179,6 +202,9 @@ def cmd_train_detect(args) -> int:
                     "twin_stride": args.twin_stride, "real_scale": REAL_SCALE, "twin_scale": 1.0,
                     "train": _counts(train_set), "validation": _counts(val_set),
                     "validation_groups": sorted({f"{s.source}:{s.group}" for s in val_set})},
+           "steps_done": len(history), "schedule_steps": history[-1]["schedule_steps"] if history else 0,
+           "reproduce": f"--steps {history[-1]['schedule_steps'] if history else 0} --stop-at-step {len(history)} "
+                        "(no --max-minutes; the other settings as above)",
            "parameters": parameter_count(net), "threads": args.threads,
            "wall_s": {"data": round(t_data, 1), "train": round(t_train, 1)},
            "final_loss": {"heat": round(float(np.mean([h["heat"] for h in tail])), 4),

@@ -89,7 +89,10 @@ class OnnxConfig(StageConfig):
     num_classes: int | None = Field(None, ge=1)
     """number of classes of the model; unset: inferred from the output shape"""
     input_size: int = Field(640, ge=32)
-    """side of the square letterboxed network input [px] (paper: 640)"""
+    """side of the square letterboxed network input [px] (paper: 640); its width when input_height is set"""
+    input_height: int | None = Field(None, ge=32)
+    """height of a rectangular network input [px] (a model exported for one frame shape, e.g. the project's
+    apple_det_512x320.onnx for the twin's 512x320 frames: no padding to compute); unset: square"""
     pad_value: int = Field(114, ge=0, le=255)
     """grey level of the letterbox padding (the YOLO convention)"""
     threads: int = Field(1, ge=1)

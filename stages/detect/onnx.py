@@ -76,8 +76,8 @@ def input_error(path: str, blob: np.ndarray, exc: Exception) -> StageError:
     """The one-line error of a model that fails on the letterboxed input (mostly: a fixed-size model run at
     another ``detect.onnx.input_size``)."""
     first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    return StageError(f"{path}: the model fails on a {tuple(blob.shape)} input; is detect.onnx.input_size "
-                      f"{blob.shape[-1]} px its input side? ({first})")
+    return StageError(f"{path}: the model fails on a {tuple(blob.shape)} input; are detect.onnx.input_size "
+                      f"{blob.shape[-1]} px (and input_height {blob.shape[-2]} px) its input? ({first})")
 
 
 RUNTIMES = {"opencv": OpenCvRunner, "onnxruntime": OrtRunner}
@@ -85,7 +85,7 @@ RUNTIMES = {"opencv": OpenCvRunner, "onnxruntime": OrtRunner}
 
 
 def to_blob(canvas: np.ndarray) -> np.ndarray:
-    """A letterboxed BGR uint8 ``(S, S, 3)`` image as the network input: RGB, ``[0, 1]``, ``(1, 3, S, S)`` float32."""
+    """A letterboxed BGR uint8 ``(H, W, 3)`` image as the network input: RGB, ``[0, 1]``, ``(1, 3, H, W)`` float32."""
     rgb = canvas[..., ::-1].transpose(2, 0, 1)
     return np.ascontiguousarray(rgb, dtype=np.float32)[None] / np.float32(255.0)
 
@@ -103,14 +103,15 @@ class OnnxDetector:
             raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found (or not a regular file)")
         self.where = str(path)
         self.run = RUNTIMES[oc.runtime](str(path), oc.threads)
-        log.info("onnx detector: %s on %s, input %d px, class %d", path.name, oc.runtime, oc.input_size, oc.class_id)
+        log.info("onnx detector: %s on %s, input %d x %d px, class %d", path.name, oc.runtime, oc.input_size,
+                 oc.input_height or oc.input_size, oc.class_id)
 
     decode_reduction = 1
     """frames are decoded in full (the letterbox resizes them to the network input)"""
 
     def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
         oc, cfg = self.config.onnx, self.config
-        canvas, lb = letterbox(image, oc.input_size, oc.pad_value)
+        canvas, lb = letterbox(image, oc.input_size, oc.pad_value, oc.input_height)
         out = self.run(to_blob(canvas))
         boxes, scores = decode_yolo(out, version=oc.yolo_version, class_id=oc.class_id, num_classes=oc.num_classes,
                                     conf_threshold=cfg.conf_threshold, where=self.where)

@@ -1,5 +1,6 @@
 """Export to ONNX: BatchNorm folded into the convolutions, the YOLOv8 output layout ``(1, 5, N)``, a fixed
-square input ``(1, 3, S, S)`` named ``images`` (the ``onnx`` backend's ``detect.onnx.input_size``)."""
+input ``(1, 3, H, W)`` named ``images`` (the ``onnx`` backend's ``detect.onnx.input_size`` W and
+``input_height`` H)."""
 
 from __future__ import annotations
 
@@ -34,13 +35,13 @@ def fold_batchnorm(net: AppleNet) -> AppleNet:
     return net
 
 
-def export_onnx(net: AppleNet, size: int, path: Path) -> str:
-    """Write the network for input ``size`` to ``path``; returns the file's sha256."""
-    model = YoloLayout(fold_batchnorm(net), size).eval()
+def export_onnx(net: AppleNet, width: int, height: int, path: Path) -> str:
+    """Write the network for a ``width x height`` input to ``path``; returns the file's sha256."""
+    model = YoloLayout(fold_batchnorm(net), width, height).eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(model, (torch.zeros(1, 3, size, size),), str(path), dynamo=False, opset_version=OPSET,
+        torch.onnx.export(model, (torch.zeros(1, 3, height, width),), str(path), dynamo=False, opset_version=OPSET,
                           input_names=["images"], output_names=["output0"], do_constant_folding=True)
     return sha256(path)
 

@@ -109,12 +109,13 @@ def decode_boxes(log_ltrb: torch.Tensor) -> torch.Tensor:
 
 class YoloLayout(nn.Module):
     """The trained network with its output in the YOLOv8 layout ``(1, 4 + 1, N)``: ``cx, cy, w, h`` [input px]
-    and the apple score (sigmoid of the heatmap), one column per stride-4 cell, for a fixed input size."""
+    and the apple score (sigmoid of the heatmap), one column per stride-4 cell, for a fixed ``width x height``
+    input (``height`` defaults to ``width``)."""
 
-    def __init__(self, net: AppleNet, size: int):
+    def __init__(self, net: AppleNet, width: int, height: int | None = None):
         super().__init__()
         self.net = net
-        gx, gy = cell_centres(size, size)
+        gx, gy = cell_centres(width if height is None else height, width)
         self.register_buffer("centre", torch.stack([gx.reshape(-1), gy.reshape(-1)])[None])  # (1, 2, N)
 
     def forward(self, x):

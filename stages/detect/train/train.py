@@ -58,15 +58,25 @@ class TrainSettings:
         return d
 
 
-def learning_rate(step: int, s: TrainSettings) -> float:
+def learning_rate(step: int, s: TrainSettings, total: int | None = None) -> float:
+    """Linear warm-up over ``s.warmup`` steps, then cosine to 5 % at ``total`` (default ``s.steps``) steps."""
+    total = s.steps if total is None else total
     if step < s.warmup:
         return s.lr * (step + 1) / s.warmup
-    t = (step - s.warmup) / max(1, s.steps - s.warmup)
+    t = (step - s.warmup) / max(1, total - s.warmup)
     return s.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * t)))
 
 
-def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50) -> tuple[AppleNet, list[dict]]:
-    """The EMA network after ``s.steps`` steps on balanced batches of ``pools``, and the loss history."""
+def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50, *, stop_at_step: int | None = None,
+          max_wall_s: float | None = None) -> tuple[AppleNet, list[dict]]:
+    """The EMA network after ``s.steps`` steps on balanced batches of ``pools``, and the loss history.
+
+    With ``max_wall_s`` (a budget on a shared machine) the schedule's length is fitted to the budget at the
+    end of the warm-up, whose learning rates do not depend on it: ``min(s.steps, steps that fit 90 % of the
+    budget at the warm-up's pace)``; the run is then the same as one with ``steps`` set to that number
+    (``history[0]["schedule_steps"]``). Training still stops when the budget is spent, and after
+    ``stop_at_step`` steps (which reproduces such a stop exactly).
+    """
     torch.manual_seed(s.seed)
     torch.use_deterministic_algorithms(True)
     rng = np.random.default_rng(s.seed)
@@ -79,9 +89,20 @@ def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50)
                             lr=s.lr)
     history, t0 = [], time.perf_counter()
     pools = [p for p in pools if p]
+    total = s.steps
     for step in range(s.steps):
+        if step == s.warmup and max_wall_s is not None:
+            pace = (time.perf_counter() - t0) / step
+            total = min(s.steps, step + int((0.9 * max_wall_s - (time.perf_counter() - t0)) / pace))
+            log.info("%.2f s/step in the warm-up: %d steps fit 90 %% of the %.0f s budget", pace, total, max_wall_s)
+        if step >= total or (stop_at_step is not None and step >= stop_at_step):
+            break
+        if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+            log.warning("stopping after %d of %d steps: the wall-time budget of %.0f s is spent", step, total,
+                        max_wall_s)
+            break
         for g in opt.param_groups:
-            g["lr"] = learning_rate(step, s)
+            g["lr"] = learning_rate(step, s, total)
         b = {k: torch.from_numpy(v) for k, v in make_batch(pools, s.per_source, s.crop, rng, s.augment).items()}
         net.train()
         heat, log_ltrb = net(b["image"])
@@ -92,12 +113,12 @@ def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50)
         torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
         opt.step()
         _update_ema(ema, net, min(s.ema, (1 + step) / (10 + step)))
-        history.append({"step": step, "heat": float(lh.detach()), "box": float(lb.detach())})
+        history.append({"step": step, "heat": float(lh.detach()), "box": float(lb.detach()), "schedule_steps": total})
         if progress_every and (step + 1) % progress_every == 0:
             tail = history[-progress_every:]
-            log.info("step %d/%d: heat %.3f, box %.3f, lr %.2e, %.0f s", step + 1, s.steps,
+            log.info("step %d/%d: heat %.3f, box %.3f, lr %.2e, %.0f s", step + 1, total,
                      np.mean([h["heat"] for h in tail]), np.mean([h["box"] for h in tail]),
-                     learning_rate(step, s), time.perf_counter() - t0)
+                     learning_rate(step, s, total), time.perf_counter() - t0)
     return ema, history
 
 
@@ -110,20 +131,26 @@ def _update_ema(ema: torch.nn.Module, net: torch.nn.Module, d: float) -> None:
             e.copy_(p)
 
 
-def inference_size(sample: Sample) -> int:
-    """The square network input at which the sample is seen at its inference scale [px]."""
-    side = max(sample.image.shape[:2]) * sample.scale
-    return int(SIZE_MULTIPLE * max(1, round(side / SIZE_MULTIPLE)))
+def input_shape(width: int, height: int) -> tuple[int, int]:
+    """The network input ``(width, height)`` for a ``width x height`` image at gain 1: each side rounded up
+    to a multiple of the deepest stride, the rest letterbox padding [px]."""
+    return tuple(int(SIZE_MULTIPLE * math.ceil(v / SIZE_MULTIPLE)) for v in (width, height))
+
+
+def inference_size(sample: Sample) -> tuple[int, int]:
+    """The network input ``(width, height)`` at which the sample is seen at its inference scale [px]."""
+    h, w = sample.image.shape[:2]
+    return input_shape(round(w * sample.scale), round(h * sample.scale))
 
 
 @torch.no_grad()
-def predict(net: AppleNet, image: np.ndarray, size: int, layouts: dict | None = None, *, conf: float = 0.001,
-            nms_iou: float = 0.45, max_detections: int = 1000) -> Detections:
-    """What the ``onnx`` backend returns for ``image`` with this network exported at input ``size``: letterbox,
-    the YOLO-layout output, decode, threshold, NMS, boxes back in image pixels."""
+def predict(net: AppleNet, image: np.ndarray, size: tuple[int, int], layouts: dict | None = None, *,
+            conf: float = 0.001, nms_iou: float = 0.45, max_detections: int = 1000) -> Detections:
+    """What the ``onnx`` backend returns for ``image`` with this network exported at input ``size`` (width,
+    height): letterbox, the YOLO-layout output, decode, threshold, NMS, boxes back in image pixels."""
     layouts = {} if layouts is None else layouts
-    model = layouts.setdefault(size, YoloLayout(net.eval(), size).eval())
-    canvas, lb = letterbox(image, size)
+    model = layouts.setdefault(size, YoloLayout(net.eval(), *size).eval())
+    canvas, lb = letterbox(image, size[0], input_height=size[1])
     out = model(torch.from_numpy(to_blob(canvas))).numpy()
     boxes, scores = decode_yolo(out, version="v8", class_id=0, num_classes=1, conf_threshold=conf)
     kept = finalize(Detections(boxes, scores), conf, nms_iou, max_detections)
