@@ -22,3 +22,14 @@ georef:
   align: se3
   rotation: yaw
   prior: gnss
+detect:
+  # the project's trained detector (stages/detect/weights/MODEL_CARD.md), exported for 1280x720 frames at gain 0.5
+  # (640x368 input: 4 px of letterbox padding top and bottom), the scale its real training tiles were seen at; the
+  # weights-free colour detector stays selectable with `backend: color`
+  backend: onnx
+  onnx:
+    model_path: ${PROJECT}/stages/detect/weights/apple_det_640x368.onnx
+    input_size: 640
+    input_height: 368
+  # the trained network's best F1 on its real validation photos is at score 0.35 (stages/detect/weights/MODEL_CARD.md)
+  conf_threshold: 0.35

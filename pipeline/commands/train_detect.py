@@ -50,10 +50,17 @@ def register(subparsers) -> None:
     p.add_argument("--max-minutes", type=finite_float(0.0), default=None, metavar="MIN",
                    help="fit the schedule to this much training wall time at the end of the warm-up, and stop "
                         "when it is spent (a shared machine's budget; training.json records the steps)")
+    p.add_argument("--init", type=Path, default=None, metavar="PT",
+                   help="start from this apple_det.pt (a second stage continuing a first run) instead of --seed's "
+                        "initial weights")
+    p.add_argument("--export-from", type=Path, default=None, metavar="PT",
+                   help="no training: validate and export this apple_det.pt (with its box-size calibration)")
     p.add_argument("--per-source", type=positive_int, default=t.per_source, help="crops per source per batch")
     p.add_argument("--crop", type=positive_int, default=t.crop, help="training crop side [px]")
     p.add_argument("--lr", type=finite_float(0.0), default=t.lr, help="peak AdamW learning rate")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights, the split and the batches")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial weights and the batches")
+    p.add_argument("--split-seed", type=int, default=0,
+                   help="seed of the validation split (keep it across stages, so validation stays held out)")
     p.add_argument("--threads", type=positive_int, default=2, help="torch threads")
     p.add_argument("--scale", type=finite_float(0.05), nargs=2, default=a.scale_range, metavar=("LO", "HI"),
                    help="random scale range relative to the inference scale")
@@ -162,8 +169,8 @@ def cmd_train_detect(args) -> int:
     from stages.detect.train.augment import AugmentSettings
     from stages.detect.train.data import split_groups
     from stages.detect.train.export import export_onnx
-    from stages.detect.train.model import parameter_count
-    from stages.detect.train.train import TrainSettings, train, validate
+    from stages.detect.train.model import AppleNet, parameter_count
+    from stages.detect.train.train import TrainSettings, box_size_ratio, train, validate
 
     torch.set_num_threads(args.threads)
     base = AugmentSettings()
@@ -175,13 +182,24 @@ def cmd_train_detect(args) -> int:
     t0 = time.perf_counter()
     samples = real_samples(args.real, args.twin_cache) + twin_samples(args.twin_seeds, args.twin_duration, args.twin_stride,
                                                      args.twin_cache)
-    train_set, val_set = split_groups(samples, args.val_share, np.random.default_rng(args.seed))
+    train_set, val_set = split_groups(samples, args.val_share, np.random.default_rng(args.split_seed))
     pools = [[s for s in train_set if s.source == src] for src in ("real", "twin")]
     t_data = time.perf_counter() - t0
-    net, history = train(pools, settings, stop_at_step=args.stop_at_step,
-                         max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes)
+    init_from = args.export_from or args.init
+    init = torch.load(str(init_from), map_location="cpu", weights_only=True)["state"] if init_from else None
+    if args.export_from:
+        net, history = AppleNet(settings.arch), []
+        net.load_state_dict(init)
+        net.eval()
+    else:
+        net, history = train(pools, settings, stop_at_step=args.stop_at_step,
+                             max_wall_s=None if args.max_minutes is None else 60.0 * args.max_minutes, init=init)
     t_train = time.perf_counter() - t0 - t_data
-    metrics = validate(net, val_set)
+    ratio = box_size_ratio(net, val_set)
+    box_gain = 1.0 / ratio
+    print(f"validation: predicted / true box side {ratio:.3f} (median of matches at IoU >= 0.5): box gain "
+          f"{box_gain:.3f} in the export")
+    metrics = validate(net, val_set, box_gain=box_gain)
     for source, m in metrics.items():
         print(f"validation {source}: {m['images']} images, {m['true_boxes']} boxes: AP50 {m['ap50']:.3f}, "
               f"P {m['precision']:.3f} R {m['recall']:.3f} F1 {m['f1']:.3f} at 0.55 (best F1 {m['best_f1']:.3f} "
@@ -190,28 +208,35 @@ def cmd_train_detect(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     files = {}
     if not args.no_export:
-        torch.save({"arch": settings.arch.to_dict(), "state": net.state_dict()}, out / "apple_det.pt")
+        if not args.export_from:
+            torch.save({"arch": settings.arch.to_dict(), "state": net.state_dict()}, out / "apple_det.pt")
         for w, h in args.export_size:
             path = out / model_name((w, h))
-            files[path.name] = {"input_size": w, "input_height": h, "sha256": export_onnx(net, w, h, path),
-                                "size_bytes": path.stat().st_size}
+            files[path.name] = {"input_size": w, "input_height": h,
+                                "sha256": export_onnx(net, w, h, path, box_gain), "size_bytes": path.stat().st_size}
             print(f"exported {path} ({files[path.name]['size_bytes']} bytes)")
     tail = history[-100:]
     doc = {"command": "orchard train-detect " + " ".join(_argv(args)), "settings": settings.to_dict(),
            "data": {"real": str(args.real), "twin_seeds": args.twin_seeds, "twin_duration_s": args.twin_duration,
                     "twin_stride": args.twin_stride, "real_scale": REAL_SCALE, "twin_scale": 1.0,
                     "train": _counts(train_set), "validation": _counts(val_set),
-                    "validation_groups": sorted({f"{s.source}:{s.group}" for s in val_set})},
-           "steps_done": len(history), "schedule_steps": history[-1]["schedule_steps"] if history else 0,
+                    "split_seed": args.split_seed, "validation_groups": sorted({f"{s.source}:{s.group}" for s in val_set})},
+           "init": str(init_from) if init_from else None, "export_only": bool(args.export_from),
+           "box_size_ratio": round(ratio, 4), "box_gain": round(box_gain, 4), "steps_done": len(history), "schedule_steps": history[-1]["schedule_steps"] if history else 0,
            "reproduce": f"--steps {history[-1]['schedule_steps'] if history else 0} --stop-at-step {len(history)} "
                         "(no --max-minutes; the other settings as above)",
            "parameters": parameter_count(net), "threads": args.threads,
            "wall_s": {"data": round(t_data, 1), "train": round(t_train, 1)},
            "final_loss": {"heat": round(float(np.mean([h["heat"] for h in tail])), 4),
-                          "box": round(float(np.mean([h["box"] for h in tail])), 4)},
+                          "box": round(float(np.mean([h["box"] for h in tail])), 4)} if tail else None,
            "validation": metrics, "files": files}
+    trained = args.export_from.parent / "training.json" if args.export_from else None
+    if trained is not None and trained.is_file():
+        # an export of an earlier run: that run's record, with this export's calibration, metrics and files
+        doc = {**json.loads(trained.read_text()), "export_command": doc["command"],
+               **{k: doc[k] for k in ("box_size_ratio", "box_gain", "validation", "files")}}
     (out / "training.json").write_text(json.dumps(doc, indent=2) + "\n")
-    print(f"{out / 'training.json'}: {doc['parameters']} parameters, training {t_train:.0f} s")
+    print(f"{out / 'training.json'}: {parameter_count(net)} parameters, training {t_train:.0f} s")
     return 0
 
 

@@ -35,9 +35,10 @@ def fold_batchnorm(net: AppleNet) -> AppleNet:
     return net
 
 
-def export_onnx(net: AppleNet, width: int, height: int, path: Path) -> str:
-    """Write the network for a ``width x height`` input to ``path``; returns the file's sha256."""
-    model = YoloLayout(fold_batchnorm(net), width, height).eval()
+def export_onnx(net: AppleNet, width: int, height: int, path: Path, box_gain: float = 1.0) -> str:
+    """Write the network for a ``width x height`` input (boxes scaled by ``box_gain``) to ``path``; returns the
+    file's sha256."""
+    model = YoloLayout(fold_batchnorm(net), width, height, box_gain).eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

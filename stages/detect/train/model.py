@@ -110,11 +110,13 @@ def decode_boxes(log_ltrb: torch.Tensor) -> torch.Tensor:
 class YoloLayout(nn.Module):
     """The trained network with its output in the YOLOv8 layout ``(1, 4 + 1, N)``: ``cx, cy, w, h`` [input px]
     and the apple score (sigmoid of the heatmap), one column per stride-4 cell, for a fixed ``width x height``
-    input (``height`` defaults to ``width``)."""
+    input (``height`` defaults to ``width``). ``box_gain`` scales every box's width and height about its centre
+    (the size calibration measured on the validation split, :func:`stages.detect.train.train.box_size_ratio`)."""
 
-    def __init__(self, net: AppleNet, width: int, height: int | None = None):
+    def __init__(self, net: AppleNet, width: int, height: int | None = None, box_gain: float = 1.0):
         super().__init__()
         self.net = net
+        self.box_gain = float(box_gain)
         gx, gy = cell_centres(width if height is None else height, width)
         self.register_buffer("centre", torch.stack([gx.reshape(-1), gy.reshape(-1)])[None])  # (1, 2, N)
 
@@ -123,4 +125,4 @@ class YoloLayout(nn.Module):
         d = torch.exp(log_ltrb.flatten(2)) * STRIDE                     # (1, 4, N): l, t, r, b [px]
         lt, rb = d[:, 0:2], d[:, 2:4]
         xy = self.centre + (rb - lt) * 0.5
-        return torch.cat([xy, lt + rb, torch.sigmoid(heat.flatten(2))], 1)
+        return torch.cat([xy, (lt + rb) * self.box_gain, torch.sigmoid(heat.flatten(2))], 1)

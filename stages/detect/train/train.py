@@ -68,19 +68,22 @@ def learning_rate(step: int, s: TrainSettings, total: int | None = None) -> floa
 
 
 def train(pools: list[list[Sample]], s: TrainSettings, progress_every: int = 50, *, stop_at_step: int | None = None,
-          max_wall_s: float | None = None) -> tuple[AppleNet, list[dict]]:
+          max_wall_s: float | None = None, init: dict | None = None) -> tuple[AppleNet, list[dict]]:
     """The EMA network after ``s.steps`` steps on balanced batches of ``pools``, and the loss history.
 
     With ``max_wall_s`` (a budget on a shared machine) the schedule's length is fitted to the budget at the
     end of the warm-up, whose learning rates do not depend on it: ``min(s.steps, steps that fit 90 % of the
     budget at the warm-up's pace)``; the run is then the same as one with ``steps`` set to that number
     (``history[0]["schedule_steps"]``). Training still stops when the budget is spent, and after
-    ``stop_at_step`` steps (which reproduces such a stop exactly).
+    ``stop_at_step`` steps (which reproduces such a stop exactly). ``init``: a state dict to start from (a
+    second stage that continues a first run's network with a new schedule), else the seeded initialisation.
     """
     torch.manual_seed(s.seed)
     torch.use_deterministic_algorithms(True)
     rng = np.random.default_rng(s.seed)
     net = AppleNet(s.arch)
+    if init is not None:
+        net.load_state_dict(init)
     ema = copy.deepcopy(net).eval()
     decay, other = [], []
     for name, p in net.named_parameters():
@@ -145,11 +148,12 @@ def inference_size(sample: Sample) -> tuple[int, int]:
 
 @torch.no_grad()
 def predict(net: AppleNet, image: np.ndarray, size: tuple[int, int], layouts: dict | None = None, *,
-            conf: float = 0.001, nms_iou: float = 0.45, max_detections: int = 1000) -> Detections:
+            conf: float = 0.001, nms_iou: float = 0.45, max_detections: int = 1000, box_gain: float = 1.0
+            ) -> Detections:
     """What the ``onnx`` backend returns for ``image`` with this network exported at input ``size`` (width,
     height): letterbox, the YOLO-layout output, decode, threshold, NMS, boxes back in image pixels."""
     layouts = {} if layouts is None else layouts
-    model = layouts.setdefault(size, YoloLayout(net.eval(), *size).eval())
+    model = layouts.setdefault(size, YoloLayout(net.eval(), *size, box_gain=box_gain).eval())
     canvas, lb = letterbox(image, size[0], input_height=size[1])
     out = model(torch.from_numpy(to_blob(canvas))).numpy()
     boxes, scores = decode_yolo(out, version="v8", class_id=0, num_classes=1, conf_threshold=conf)
@@ -162,13 +166,32 @@ VALIDATION_FLOOR = 0.02
 thousands of low cells the slowest part; the curve below 0.02 adds little)"""
 
 
-def validate(net: AppleNet, samples: list[Sample], *, score_threshold: float = 0.55, nms_iou: float = 0.45) -> dict:
+def box_size_ratio(net: AppleNet, samples: list[Sample], *, conf: float = 0.3, min_iou: float = 0.5) -> float:
+    """Median ratio of predicted to true box side (width and height) over the detections that match a true box
+    at IoU >= ``min_iou``. An IoU-trained regressor shrinks its boxes where it is unsure of the centre (a smaller
+    box stays inside more often); the export divides this out, so the sizes downstream (fruit radius) are not
+    biased by it."""
+    from stages.common.boxes import iou_matrix
+
+    ratios, layouts = [], {}
+    for s in samples:
+        d = predict(net, s.image, inference_size(s), layouts, conf=conf)
+        if not len(d) or not len(s.boxes):
+            continue
+        i, j = np.nonzero(iou_matrix(d.boxes, s.boxes) >= min_iou)
+        p, t = d.boxes[i], np.asarray(s.boxes, np.float64)[j]
+        ratios += list((p[:, 2:] - p[:, :2]).ravel() / np.maximum((t[:, 2:] - t[:, :2]).ravel(), 1e-9))
+    return float(np.median(ratios)) if ratios else 1.0
+
+
+def validate(net: AppleNet, samples: list[Sample], *, score_threshold: float = 0.55, nms_iou: float = 0.45,
+             box_gain: float = 1.0) -> dict:
     """AP50 and P/R/F1 at ``score_threshold`` per source of ``samples``, each at its inference size."""
     out, layouts = {}, {}
     for source in sorted({s.source for s in samples}):
         items = [s for s in samples if s.source == source]
-        preds = [predict(net, s.image, inference_size(s), layouts, conf=VALIDATION_FLOOR, nms_iou=nms_iou)
-                 for s in items]
+        preds = [predict(net, s.image, inference_size(s), layouts, conf=VALIDATION_FLOOR, nms_iou=nms_iou,
+                         box_gain=box_gain) for s in items]
         m = evaluate([(d.boxes, d.scores) for d in preds], [s.boxes for s in items], iou_threshold=0.5,
                      score_threshold=score_threshold)
         out[source] = {"images": m.images, "true_boxes": m.true_boxes, "ap50": round(m.ap, 4),
