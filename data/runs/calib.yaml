@@ -19,9 +19,10 @@ detect:
     model_path: ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx
     input_size: 512
     input_height: 320
-  # the trained network's scores run lower than a YOLO's (best validation F1 at 0.35 real, 0.42 twin): at 0.4
-  # more apples get a landmark than at 0.5 (recall 0.848 vs 0.720 on this twin), and the low-score boxes refresh
-  # tracks but start none (track.points.min_query_score 0.5: spurious landmarks 338 at 0.4 -> see MODEL_CARD)
+  # the trained network's scores run lower than a YOLO's (best validation F1 at 0.35 real, 0.41 twin). On this
+  # twin (first-stage network): conf 0.4 found 1083 of 1277 visible apples with 338 spurious landmarks, conf 0.5
+  # 920 with 121; conf 0.4 with births only from 0.5 (track.points.min_query_score), the committed network: 1011
+  # found, 193 spurious, 265 duplicates (colour detector: 987, 57, 219)
   conf_threshold: 0.4
 track:
   points:
