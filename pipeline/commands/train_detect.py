@@ -28,7 +28,7 @@ REAL_SCALE = 0.5
 
 def register(subparsers) -> None:
     from stages.detect.train.augment import AugmentSettings
-    from stages.detect.train.train import TrainSettings
+    from stages.detect.train.settings import TrainSettings
 
     a, t = AugmentSettings(), TrainSettings()
     p = subparsers.add_parser("train-detect", help="train the apple detector (ONNX for the onnx backend)",
@@ -170,7 +170,8 @@ def cmd_train_detect(args) -> int:
     from stages.detect.train.data import split_groups
     from stages.detect.train.export import export_onnx
     from stages.detect.train.model import AppleNet, parameter_count
-    from stages.detect.train.train import TrainSettings, box_size_ratio, train, validate
+    from stages.detect.train.settings import TrainSettings
+    from stages.detect.train.train import box_size_ratio, train, validate
 
     torch.set_num_threads(args.threads)
     base = AugmentSettings()

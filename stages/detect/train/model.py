@@ -7,39 +7,16 @@ ReLU, Upsample nearest, Add, Exp, Sigmoid, Concat, Reshape) is one that OpenCV D
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from stages.detect.train.settings import Arch
 
 STRIDE = 4
 """output stride of the head [input px per cell]"""
 MAX_LOG_DISTANCE = 6.0
 """log-distances are clamped here (e^6 = 403 cells: far beyond any apple) so exp never overflows"""
-
-
-@dataclass(frozen=True)
-class Arch:
-    """Channel widths of the network."""
-
-    stem: int = 16
-    """channels at stride 2"""
-    s4: int = 24
-    """channels at stride 4"""
-    s8: int = 48
-    """channels at stride 8"""
-    s16: int = 96
-    """channels at stride 16"""
-    neck: int = 24
-    """channels of the top-down merge and the head"""
-    s8_blocks: int = 1
-    """residual blocks at stride 8 [count]"""
-    s16_blocks: int = 1
-    """residual blocks at stride 16 [count]"""
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, act: bool = True) -> nn.Sequential:
@@ -62,10 +39,10 @@ class Residual(nn.Module):
 class AppleNet(nn.Module):
     """``forward(x) -> (heat_logit (B, 1, H/4, W/4), log_ltrb (B, 4, H/4, W/4))`` for an RGB ``[0, 1]`` input."""
 
-    def __init__(self, arch: Arch = Arch()):
+    def __init__(self, arch: Arch | None = None):
         super().__init__()
-        a = arch
-        self.arch = arch
+        a = arch if arch is not None else Arch()
+        self.arch = a
         self.s4 = nn.Sequential(conv_bn(3, a.stem, stride=2), conv_bn(a.stem, a.s4, stride=2))
         self.s8 = nn.Sequential(conv_bn(a.s4, a.s8, stride=2), *(Residual(a.s8) for _ in range(a.s8_blocks)))
         self.s16 = nn.Sequential(conv_bn(a.s8, a.s16, stride=2), *(Residual(a.s16) for _ in range(a.s16_blocks)))

@@ -7,7 +7,6 @@ import copy
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
@@ -16,46 +15,16 @@ from stages.detect.boxes import Detections, finalize
 from stages.detect.evaluate import evaluate
 from stages.detect.letterbox import letterbox
 from stages.detect.onnx import to_blob
-from stages.detect.train.augment import AugmentSettings
 from stages.detect.train.data import Sample, make_batch
 from stages.detect.train.loss import focal_loss, giou_loss
-from stages.detect.train.model import AppleNet, Arch, YoloLayout
+from stages.detect.train.model import AppleNet, YoloLayout
+from stages.detect.train.settings import TrainSettings
 from stages.detect.yolo_decode import decode_yolo
 
 log = logging.getLogger(__name__)
 
 SIZE_MULTIPLE = 16
 """network input sides are multiples of the deepest stride [px]"""
-
-
-@dataclass(frozen=True)
-class TrainSettings:
-    """Everything that fixes a training run besides the data."""
-
-    steps: int = 3000
-    """optimiser steps [count]"""
-    per_source: int = 4
-    """crops per batch from each source (real, twin): balanced sampling [count]"""
-    crop: int = 192
-    """side of a training crop [px]"""
-    lr: float = 2e-3
-    """AdamW's peak learning rate, reached after ``warmup`` steps, cosine-annealed to 5 % of it"""
-    warmup: int = 150
-    """linear learning-rate warm-up [steps]"""
-    weight_decay: float = 1e-4
-    box_weight: float = 2.0
-    """weight of the GIoU loss against the heatmap focal loss [-]"""
-    ema: float = 0.998
-    """decay of the exponential moving average of the weights, which is what is validated and exported [-]"""
-    seed: int = 0
-    """seed of the initial weights and of every batch"""
-    arch: Arch = field(default_factory=Arch)
-    augment: AugmentSettings = field(default_factory=AugmentSettings)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["arch"], d["augment"] = self.arch.to_dict(), self.augment.to_dict()
-        return d
 
 
 def learning_rate(step: int, s: TrainSettings, total: int | None = None) -> float:
