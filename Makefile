@@ -10,7 +10,7 @@ STAGE ?=
 DOWNSTREAM ?=
 PYTEST_ARGS ?=
 
-.PHONY: help setup setup-test yield-map stage status test bench clean
+.PHONY: help setup setup-test yield-map stage status test bench clean train-detect
 
 help:
 	@echo "make yield-map [RUN=demo]        set up, run every stage, print the deliverables (reports/RUN/)"
@@ -18,6 +18,7 @@ help:
 	@echo "make status [RUN=demo]           freshness of every stage"
 	@echo "make test                        set up (incl. GDAL/QGIS clients), check the import contracts, run the test suite"
 	@echo "make bench                       run the benchmarks in bench/"
+	@echo "make train-detect                retrain the committed apple detector (stages/detect/weights, ~45 min on 2 cores)"
 	@echo "make clean RUN=name              delete a run's artifacts and reports"
 
 $(STAMP): pyproject.toml scripts/system-deps.sh
@@ -53,6 +54,15 @@ test: setup-test
 bench: setup
 	@# as modules from the repository root, so bench/ imports the shared worlds as tests.worlds
 	@set -e; for b in bench/*.py; do echo "== $$b"; $(PY) -m bench.$$(basename $$b .py); done
+
+train-detect: setup
+	@# the committed model (stages/detect/weights/MODEL_CARD.md): the real training split from ../shared/data and
+	@# twin orchards 1002-1004 generated into build/detect-twin; two stages, then the calibrated export
+	@$(ORCHARD) train-detect --steps 652 --out build/detect-stage1 --export-size
+	@$(ORCHARD) train-detect --init build/detect-stage1/apple_det.pt --seed 1 --lr 1e-3 --steps 570 \
+	    --out build/detect-stage2 --export-size
+	@$(ORCHARD) train-detect --export-from build/detect-stage2/apple_det.pt
+	@cp build/detect-stage2/apple_det.pt stages/detect/weights/apple_det.pt
 
 clean:
 	@test -n "$(RUN)" || { echo "usage: make clean RUN=<run>"; exit 2; }
