@@ -31,8 +31,9 @@ def test_model_card_names_every_committed_model_with_its_hash():
         assert hashlib.sha256((WEIGHTS / name).read_bytes()).hexdigest() == digest, name
 
 
-@pytest.mark.parametrize("run", ["demo", "calib", "vacaria_2025"])
+@pytest.mark.parametrize("run", ["vacaria_2025"])
 def test_runs_use_a_committed_model_at_its_input_size(run):
+    """The field run detects with the trained model (the twins keep the colour detector: data/runs/demo.yaml)."""
     import yaml
 
     doc = yaml.safe_load((ROOT / "data" / "runs" / f"{run}.yaml").read_text())

@@ -12,19 +12,20 @@ georef:
   # (camera optical frame: x right, y down, z forward; sim.params RigParams.lever_arm_m)
   lever_arm_m: [0.05, -0.55, -0.30]
 detect:
-  # the project's trained detector (stages/detect/weights/MODEL_CARD.md: trained on the real AppleBBCH81 training
-  # split and twin orchards 1002-1004, never this run's), exported for the twin's 512x320 frames at gain 1
-  backend: onnx
-  onnx:
-    model_path: ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx
-    input_size: 512
-    input_height: 320
-  # chosen on the calibration twin (data/runs/calib.yaml, seed 1), not on this one: the trained network's scores
-  # run lower than a YOLO's, so boxes from 0.4 refresh tracks and only those from 0.5 start one
-  conf_threshold: 0.4
+  # the colour detector, not the trained one (stages/detect/weights, the Vacaria run's): on this twin the trained
+  # network finds more boxes (box recall 0.42 -> 0.63) but the pipeline does worse with it, on calib (seed 1):
+  # apples with a landmark 77.3 -> 79.2 %, spurious landmarks 57 -> 193, second landmarks 219 -> 265, count
+  # error -0.9 -> +15.0 %, mass error +3.9 -> -15.2 % (`backend: onnx`, model_path
+  # ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx, input_size 512, input_height 320, conf_threshold 0.4,
+  # track.points.min_query_score 0.5)
+  # the colour detector splits a partly hidden apple's blush into discs and can return two boxes on one apple
+  # that overlap by IoU 0.3-0.45, which the paper's NMS at 0.45 (made for YOLO) keeps, and the tracker then
+  # follows one apple twice. Chosen on the calibration twin (data/runs/calib.yaml, seed 1), not on this one:
+  # second landmarks of an apple 274 -> 248, apples found 1017 -> 1013; twin precision 0.933 -> 0.955 and
+  # recall 0.525 -> 0.513 at IoU 0.3 (`orchard eval-detect`)
+  nms_iou: 0.3
 track:
   points:
-    min_query_score: 0.5
     # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps
     query_interval_frames: 4
     # and a track followed by flow alone ends after one query interval, as at the paper's 10 frames; on the
