@@ -16,7 +16,8 @@ YOLO-ONNX detector instead of the colour one (the tracker then follows its detec
     python -m bench.detect_track [--cache /tmp/bench-cache] [--preset demo] [--width 1280 --height 720]
                                  [--fps 30] [--duration 30] [--frames 0] [--workers 1 2]
                                  [--scheduler threads] [--backend color|onnx] [--model PATH]
-                                 [--runtime opencv|onnxruntime] [--repeats 1] [--json out.json]
+                                 [--runtime opencv|onnxruntime] [--input-size 640 --input-height 368]
+                                 [--repeats 1] [--json out.json]
 
 Against main's code (its stages on the path, this file as the script), in the same session:
 
@@ -88,8 +89,11 @@ def detect_config(args):
     if args.backend == "onnx" or args.model:
         if not args.model:
             raise SystemExit("--backend onnx needs --model PATH (an exported YOLO .onnx file)")
-        return DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(args.model), runtime=args.runtime))
-    return DetectConfig()
+        return DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(args.model), runtime=args.runtime,
+                                                            input_size=args.input_size,
+                                                            input_height=args.input_height),
+                            **({"conf_threshold": args.conf} if args.conf is not None else {}))
+    return DetectConfig(**({"conf_threshold": args.conf} if args.conf is not None else {}))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,6 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", choices=("color", "onnx"), default="color", help="detect backend")
     ap.add_argument("--model", type=Path, help="ONNX model file (sets --backend onnx)")
     ap.add_argument("--runtime", choices=("opencv", "onnxruntime"), default="opencv", help="ONNX inference engine")
+    ap.add_argument("--input-size", type=int, default=640, help="ONNX input width (detect.onnx.input_size)")
+    ap.add_argument("--input-height", type=int, default=None,
+                    help="ONNX input height (detect.onnx.input_height; default: square)")
+    ap.add_argument("--conf", type=float, default=None, help="detect.conf_threshold (default: the config's)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
