@@ -70,14 +70,7 @@ def test_local_cluster_gives_byte_identical_parquet(tiny, tmp_path, capsys):
     shutil.copytree(tiny / "data" / "artifacts" / "tiny" / "simulate", other / "data" / "artifacts" / "tiny" / "simulate")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert main(["-q", "run", "tiny", "--root", str(other), "--scheduler", cluster.scheduler_address]) == 0
-    compared = 0
-    for s in STAGES[1:]:
-        a = tiny / "data" / "artifacts" / "tiny" / s
-        b = other / "data" / "artifacts" / "tiny" / s
-        for f in sorted(a.glob("*.parquet")):
-            assert f.read_bytes() == (b / f.name).read_bytes(), f"{s}/{f.name} differs"
-            compared += 1
-    assert compared >= 15
+    _assert_same_parquet(tiny, other)
     p = Project(other, capsys)
     assert p.manifest("tiny", "detect")["scheduler"].startswith("tcp://")
 
@@ -279,6 +272,13 @@ def test_a_separately_started_cluster_gives_byte_identical_parquet(tiny, tmp_pat
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(timeout=30)
+    _assert_same_parquet(tiny, other)
+    assert Project(other, capsys).manifest("tiny", "detect")["scheduler"] == address
+    assert all(p.poll() is not None for p in procs)
+
+
+def _assert_same_parquet(tiny, other) -> None:
+    """Every stage's Parquet of the tiny run in ``other`` is byte-identical to that in ``tiny`` (at least 15)."""
     compared = 0
     for s in STAGES[1:]:
         a = tiny / "data" / "artifacts" / "tiny" / s
@@ -287,5 +287,3 @@ def test_a_separately_started_cluster_gives_byte_identical_parquet(tiny, tmp_pat
             assert f.read_bytes() == (b / f.name).read_bytes(), f"{s}/{f.name} differs"
             compared += 1
     assert compared >= 15
-    assert Project(other, capsys).manifest("tiny", "detect")["scheduler"] == address
-    assert all(p.poll() is not None for p in procs)
