@@ -1,4 +1,4 @@
-"""Progress bars of a run on the terminal: the engine's reporter for :mod:`stages.progress`, and when to draw.
+"""Progress bars of a run on the terminal: the engine's reporter for :mod:`stages.common.progress`, and when to draw.
 
 Bars (tqdm: items done/total, rate, ETA) go to stderr only when it is a terminal and no CI system is named
 by the ``CI`` environment variable (CI logs keep one line per event), and never with ``--no-progress``.
@@ -13,7 +13,7 @@ import sys
 from collections.abc import Mapping
 from typing import TextIO
 
-from stages.progress import Bar
+from stages.common.progress import Bar
 
 CI_OFF = ("", "0", "false", "no")
 """values of ``CI`` that do not mean a CI system (unset, or switched off)"""
@@ -30,7 +30,7 @@ def wanted(no_progress: bool, stream: TextIO | None = None, env: Mapping[str, st
 
 
 class TerminalBars:
-    """A :class:`stages.progress.Reporter` drawing tqdm bars on ``stream``, each labelled with :attr:`stage`."""
+    """A :class:`stages.common.progress.Reporter` drawing tqdm bars on ``stream``, each labelled with :attr:`stage`."""
 
     def __init__(self, stream: TextIO | None = None):
         self.stream = stream

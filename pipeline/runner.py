@@ -33,7 +33,7 @@ from pipeline.scheduler import DaskMap, SchedulerSpec
 from pipeline.store import STORAGE_ERRNOS, ArtifactStore, plain_json, quick_check, verify_entry
 from schemas.reports.base import report_json, validate_report
 from schemas.table import TableRef, read_table
-from stages.progress import reporting
+from stages.common.progress import reporting
 
 log = logging.getLogger(__name__)
 PROJECT_ROOT = Path(__file__).resolve().parent.parent

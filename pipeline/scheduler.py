@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence, TypeVar
 
 from pipeline.errors import SchedulerError
-from stages.progress import Reporter
+from stages.common.progress import Reporter
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -58,7 +58,7 @@ class DaskMap:
 
     The distributed client (or local cluster) is created on first use, so a run
     in which every stage is up to date starts nothing. With ``bars`` (a
-    :class:`stages.progress.Reporter`), every map of more than one item shows a
+    :class:`stages.common.progress.Reporter`), every map of more than one item shows a
     bar of its partitions done.
     """
 

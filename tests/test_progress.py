@@ -6,7 +6,7 @@ import io
 import threading
 
 from pipeline.progress import TerminalBars, wanted
-from stages.progress import reporting, tracked
+from stages.common.progress import reporting, tracked
 
 
 class _Recorder:

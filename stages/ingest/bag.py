@@ -15,7 +15,7 @@ from stages.ingest.frame_checks import encoded_frame, raw_frame_problem
 from stages.ingest.paths import check_bag_path
 from stages.ingest.pointcloud import decode_xyzi
 from stages.ingest.values import check_camera, check_fix
-from stages.progress import tracked
+from stages.common.progress import tracked
 
 log = logging.getLogger(__name__)
 

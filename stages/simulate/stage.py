@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from stages.progress import tracked
+from stages.common.progress import tracked
 from stages.simulate.config import SimConfig
 
 log = logging.getLogger(__name__)
