@@ -175,12 +175,11 @@ def test_progress_bars_change_no_artifact_byte(tiny, tmp_path, capsys):
     import subprocess
     import sys
 
+    from pipeline.cli import main
     from pipeline.config import load_run_config
     from pipeline.graph import DAG
     from pipeline.runner import Runner, RunOptions
     from pipeline.runs import RunPaths
-
-    from pipeline.cli import main
 
     assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date (other tests edit the config)
     other = tmp_path / "proj"
@@ -278,12 +277,37 @@ def test_a_separately_started_cluster_gives_byte_identical_parquet(tiny, tmp_pat
 
 
 def _assert_same_parquet(tiny, other) -> None:
-    """Every stage's Parquet of the tiny run in ``other`` is byte-identical to that in ``tiny`` (at least 15)."""
-    compared = 0
+    """Every stage's Parquet of the tiny run in ``other`` is byte-identical to that in ``tiny`` (at least 15).
+
+    A failure names every file that differs and, in each, the columns whose values differ, so that a rare
+    thread- or process-dependent result says where it comes from the first time it shows."""
+    compared, differ = 0, []
     for s in STAGES[1:]:
         a = tiny / "data" / "artifacts" / "tiny" / s
         b = other / "data" / "artifacts" / "tiny" / s
         for f in sorted(a.glob("*.parquet")):
-            assert f.read_bytes() == (b / f.name).read_bytes(), f"{s}/{f.name} differs"
+            if f.read_bytes() != (b / f.name).read_bytes():
+                differ.append(f"{s}/{f.name} ({_differing_columns(f, b / f.name)})")
             compared += 1
+    assert not differ, "differ: " + "; ".join(differ)
     assert compared >= 15
+
+
+def _differing_columns(a: Path, b: Path) -> str:
+    """The columns of two Parquet files whose values differ (NaN equal to NaN), with the count of rows."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    ta, tb = pq.read_table(a), pq.read_table(b)
+    if ta.schema != tb.schema or ta.num_rows != tb.num_rows:
+        return f"schema or rows differ: {ta.num_rows} vs {tb.num_rows} rows"
+    cols = []
+    for name in ta.column_names:
+        x, y = ta[name].to_numpy(zero_copy_only=False), tb[name].to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            differs = ~((x == y) | (np.isnan(x) & np.isnan(y)))
+        else:
+            differs = np.array([repr(u) != repr(v) for u, v in zip(x, y, strict=True)], bool)
+        if differs.any():
+            cols.append(f"{name}: {int(differs.sum())} rows")
+    return ", ".join(cols) or "same values, other bytes"
