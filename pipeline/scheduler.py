@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence, TypeVar
+from typing import TypeVar
 
 from pipeline.errors import SchedulerError
 from stages.common.progress import Reporter
@@ -53,6 +54,21 @@ class SchedulerSpec:
         return f"{name}:{workers}" if name in LOCAL + ("local-cluster",) else name
 
 
+def _one_native_thread_per_task(name: str):
+    """BLAS and OpenMP limited to one thread while local Dask threads run partitions, as a Dask worker's nanny
+    limits them (``OMP_NUM_THREADS=1`` etc.): a partition then computes with the same native kernels and thread
+    partitioning on the threaded default and on a cluster, and two tasks do not oversubscribe the cores. The
+    limit is process-wide, so it is set once around the whole map and restored after; the processes scheduler's
+    workers are separate processes and keep their own settings."""
+    import contextlib
+
+    if name != "threads":
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
 class DaskMap:
     """A :class:`stages.parallel.PartitionMap` running each item as a Dask task.
 
@@ -77,7 +93,7 @@ class DaskMap:
             import dask
 
             tasks = [dask.delayed(fn, pure=False)(x) for x in items]
-            with self._progress(len(items)):
+            with self._progress(len(items)), _one_native_thread_per_task(name):
                 return list(dask.compute(*tasks, scheduler=name, num_workers=workers))
         client = self.client()
         futures = client.map(fn, items, pure=False)

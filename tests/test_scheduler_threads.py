@@ -1,0 +1,22 @@
+"""The threaded default runs partitions with the native thread limits of a Dask worker (one BLAS/OpenMP thread)."""
+
+from __future__ import annotations
+
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from pipeline.scheduler import DaskMap, SchedulerSpec
+
+
+def _blas_threads(_item: int) -> int:
+    """The largest thread count of the BLAS libraries loaded in this process."""
+    return max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+
+def test_threaded_partitions_see_one_blas_thread_and_the_limit_is_restored_after():
+    import numpy  # noqa: F401  (loads its BLAS, so threadpoolctl sees one)
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        seen = DaskMap(SchedulerSpec("threads", 2))(_blas_threads, [0, 1, 2, 3])
+        after = _blas_threads(0)
+    assert seen == [1, 1, 1, 1]
+    assert after == 2
