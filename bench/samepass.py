@@ -25,6 +25,10 @@ spurious landmarks (most observations on no labelled box):
   fragment, or spanning two apples);
 - ``background``: most observations touch no apple (a leaf, a branch, a trunk).
 
+For each spurious landmark the apple most of its observations overlap (any truth box with a visible part) is
+named too: when that apple has a landmark of its own, the spurious one is in effect a duplicate; when it is
+a visible apple without one, the landmark is a find that the labelling rule does not credit.
+
 Several runs are scored side by side (each from its own ``data/artifacts/RUN``, or ``--artifacts DIR/RUN``).
 ``--variants`` also reruns detect (only when the variant changes it) -> track -> triangulate -> refine ->
 yieldmap of each run in this process, with its config plus the variant's fields, against ``stored`` (the
@@ -224,6 +228,7 @@ def spurious_causes(run: Run, min_iou: float) -> list[dict]:
     for k in np.flatnonzero(run.lab.apple == NONE):
         r = rows_of[int(run.landmark_id[k])]
         best_lab, best_unlab = np.zeros(len(r)), np.zeros(len(r))
+        under = np.full(len(r), NONE)
         for n, i in enumerate(r):
             fid = run.obs["frame_id"][i]
             lo, hi = np.searchsorted(ab["frame_id"], fid, "left"), np.searchsorted(ab["frame_id"], fid, "right")
@@ -232,13 +237,17 @@ def spurious_causes(run: Run, min_iou: float) -> list[dict]:
                 lb = ab["labelled"][lo:hi]
                 best_lab[n] = iou[lb].max() if lb.any() else 0.0
                 best_unlab[n] = iou[~lb].max() if (~lb).any() else 0.0
+                under[n] = ab["apple"][lo + int(np.argmax(iou))] if iou.max() >= min_iou else NONE
         unlabelled = (best_unlab >= min_iou) & (best_unlab > best_lab)
         edge = (best_lab > 0) & ~unlabelled
         votes = {"unlabelled_apple": int(unlabelled.sum()), "apple_edge": int(edge.sum()),
                  "background": int((~unlabelled & ~edge).sum())}
         cause = max(SPURIOUS_CAUSES, key=lambda c: (votes[c], -SPURIOUS_CAUSES.index(c)))
+        apple = int(np.bincount(under[under != NONE]).argmax()) if (under != NONE).any() else NONE
         out.append({"landmark": int(run.landmark_id[k]), "observations": len(r), "cause": cause,
-                    "detected_share": round(float(run.obs["detected"][r].mean()), 3)})
+                    "detected_share": round(float(run.obs["detected"][r].mean()), 3), "apple_under": apple,
+                    "apple_under_visible": bool(apple != NONE and run.truth.visible[apple]),
+                    "apple_under_has_landmark": bool(apple != NONE and (run.lab.apple == apple).any())})
     return out
 
 
@@ -258,6 +267,9 @@ def summary(run: Run) -> tuple[dict, list[dict], list[dict]]:
         "mass_error_pct": round(v["mass_error_pct"], 2), "radius_mae_mm": m.get("radius_mae_mm") and round(
             m["radius_mae_mm"], 2), "position_error_median_m": round(i["position_error_median_m"], 4),
         "same_pass_causes": count(dups, DUP_CAUSES), "spurious_causes": count(spur, SPURIOUS_CAUSES),
+        "spurious_on_an_apple_with_a_landmark": sum(r["apple_under_has_landmark"] for r in spur),
+        "spurious_only_landmark_of_a_visible_apple": sum(r["apple_under_visible"] and not r["apple_under_has_landmark"]
+                                                         for r in spur),
         "split_iou_p10_50_90": q([r["iou"] for r in dups if "iou" in r]),
         "break_gap_frames_p10_50_90": q([r["gap"] for r in dups if r["cause"].startswith("break")]),
         "spurious_observations_p10_50_90": q([r["observations"] for r in spur]),
