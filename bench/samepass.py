@@ -34,13 +34,17 @@ Several runs are scored side by side (each from its own ``data/artifacts/RUN``, 
 yieldmap of each run in this process, with its config plus the variant's fields, against ``stored`` (the
 config as it is, rerun the same way, so the comparison is like for like).
 
-    python -m bench.samepass calib [demo] [--artifacts DIR] [--variants stored 'r25={"track": {"points":
+``--separability`` asks whether two boxes of one apple in a frame can be told from the boxes of two
+neighbouring apples by their overlap, centre distance or score (:func:`separability`).
+
+    python -m bench.samepass calib [demo] [--artifacts DIR] [--separability] [--variants stored 'r25={"track": {"points":
         {"duplicate_radius_px": 25}}}'] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import time
@@ -71,7 +75,7 @@ class Run:
     all_boxes: dict
     """every truth box with a visible part: frame_id, apple (index into truth), xyxy, labelled"""
     det: dict
-    """detections: frame_id, xyxy"""
+    """detections: frame_id, xyxy, score"""
     truth: object
     evaluation: dict
     """the yield summary's evaluation section"""
@@ -117,7 +121,7 @@ def label(art: Path, tables: dict[str, pa.Table], evaluation: dict) -> Run:
     lab = idn.label_landmarks(boxes, obs_t, ids, cam, t.row, t.lines, min_iou)
     o = _cols(obs_t, ("track_id", "frame_id", "u_px", "v_px", "w_px", "h_px"))
     oxy = _xyxy(o)
-    dc = _cols(tables["detections"], ("frame_id", "x1_px", "y1_px", "x2_px", "y2_px"))
+    dc = _cols(tables["detections"], ("frame_id", "x1_px", "y1_px", "x2_px", "y2_px", "score"))
     dxy = np.column_stack([dc["x1_px"], dc["y1_px"], dc["x2_px"], dc["y2_px"]]).astype(np.float64)
     obs = {"track_id": o["track_id"], "frame_id": o["frame_id"].astype(np.int64), "xyxy": oxy,
            "apple": idn.observation_apples(boxes, o["frame_id"].astype(np.int64), oxy, min_iou),
@@ -131,7 +135,8 @@ def label(art: Path, tables: dict[str, pa.Table], evaluation: dict) -> Run:
     all_boxes = {"frame_id": tc["frame_id"][seen][s], "apple": apple[seen][s],
                  "xyxy": np.column_stack([tc[k][seen] for k in ("x1_px", "y1_px", "x2_px", "y2_px")])[s],
                  "labelled": tc["labelled"][seen][s].astype(bool)}
-    return Run(art, ids, obs, lab, boxes, all_boxes, {"frame_id": dc["frame_id"], "xyxy": dxy}, t, evaluation)
+    return Run(art, ids, obs, lab, boxes, all_boxes, {"frame_id": dc["frame_id"], "xyxy": dxy,
+                                                                         "score": dc["score"]}, t, evaluation)
 
 
 def _is_detection(fid: np.ndarray, xyxy: np.ndarray, det_fid: np.ndarray, det_xyxy: np.ndarray) -> np.ndarray:
@@ -276,6 +281,54 @@ def summary(run: Run) -> tuple[dict, list[dict], list[dict]]:
     }, dups, spur
 
 
+RULES = {"iou > 0.15": lambda f: f["iou"] > 0.15, "iou > 0.25": lambda f: f["iou"] > 0.25,
+         "iomin > 0.4": lambda f: f["iomin"] > 0.4, "centre distance < 0.5 size": lambda f: f["dist"] < 0.5,
+         "centre distance < 0.6 size": lambda f: f["dist"] < 0.6,
+         "lower score < 0.65 and iou > 0.15": lambda f: (f["min_score"] < 0.65) & (f["iou"] > 0.15)}
+"""candidate rules for "two detections in one frame are one apple", scored by :func:`separability`"""
+
+
+def separability(run: Run, scores: np.ndarray) -> dict:
+    """Can one frame's two boxes on one apple be told from boxes on two neighbouring apples?
+
+    Every pair of detections of a frame whose centres lie within 1.5 box sizes (sqrt(w h), the larger) is
+    labelled by the truth boxes it overlaps most (IoU >= the identity IoU): one apple, or two labelled
+    apples. Returns the counts of both kinds, the quantiles (10, 50, 90 %) of each pair feature per kind,
+    and for every rule of :data:`RULES` how many pairs of each kind it would merge."""
+    from stages.yieldmap.identity import observation_apples
+
+    det = run.det
+    order = np.argsort(det["frame_id"], kind="stable")
+    fid, xyxy, sc = det["frame_id"][order], det["xyxy"][order], scores[order]
+    apple = observation_apples(run.boxes, fid.astype(np.int64), xyxy, run.evaluation["identity"]["box_iou"])
+    feats: dict[str, list] = {k: [] for k in ("same", "iou", "iomin", "dist", "min_score")}
+    bounds = np.flatnonzero(np.r_[True, fid[1:] != fid[:-1], True])
+    for lo, hi in itertools.pairwise(bounds):
+        if hi - lo < 2:
+            continue
+        b, a = xyxy[lo:hi], apple[lo:hi]
+        iou = _iou(b, b)
+        area = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+        inter = iou * (area[:, None] + area[None, :]) / (1 + iou)
+        size = np.sqrt(area)
+        c = (b[:, :2] + b[:, 2:]) / 2
+        dist = np.linalg.norm(c[:, None] - c[None, :], axis=-1) / np.maximum.outer(size, size)
+        i, j = np.nonzero(np.triu((dist < 1.5) & (a[:, None] >= 0) & (a[None, :] >= 0), 1))
+        feats["same"].append(a[i] == a[j])
+        feats["iou"].append(iou[i, j])
+        feats["iomin"].append(inter[i, j] / np.minimum(area[i], area[j]))
+        feats["dist"].append(dist[i, j])
+        feats["min_score"].append(np.minimum(sc[lo:hi][i], sc[lo:hi][j]))
+    f = {k: np.concatenate(v) if v else np.zeros(0) for k, v in feats.items()}
+    same = f["same"].astype(bool)
+    q = lambda x: [round(float(p), 3) for p in np.percentile(x, [10, 50, 90])] if len(x) else None
+    return {"pairs_one_apple": int(same.sum()), "pairs_two_apples": int((~same).sum()),
+            "features_one_apple": {k: q(f[k][same]) for k in ("iou", "iomin", "dist", "min_score")},
+            "features_two_apples": {k: q(f[k][~same]) for k in ("iou", "iomin", "dist", "min_score")},
+            "rules_merge_one_apple_vs_two_apples": {name: [int((rule(f) & same).sum()), int((rule(f) & ~same).sum())]
+                                                    for name, rule in RULES.items()}}
+
+
 def overridden(cfg, update: dict):
     """The run config ``cfg`` with ``update`` ({section: {field: value or nested dict}}) merged in."""
     def merge(model, upd):
@@ -337,14 +390,20 @@ def main(argv: list[str] | None = None) -> None:
                     help="also rerun detect/track -> yieldmap of each run in this process with each variant "
                          "NAME={\"section\": {\"field\": value}} (JSON merged into the run's config; 'stored' "
                          "rerun with the config as it is)")
+    ap.add_argument("--separability", action="store_true",
+                    help="also: can two boxes of one apple in a frame be told from boxes of two apples (stored runs)")
     ap.add_argument("--json", type=Path, help="write the summaries and every record here")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     out = {}
     for name in args.runs:
-        s, dups, spur = summary(load(name, args.artifacts))
+        stored = load(name, args.artifacts)
+        s, dups, spur = summary(stored)
         out[name] = {"summary": s, "same_pass": dups, "spurious": spur}
         print(name, "stored", json.dumps(s), flush=True)
+        if args.separability:
+            out[name]["separability"] = separability(stored, stored.det["score"])
+            print(name, "separability", json.dumps(out[name]["separability"]), flush=True)
         for v in args.variants:
             label_, _, spec = v.partition("=")
             run, sec = rerun(name, args.artifacts, json.loads(spec) if spec else {})
