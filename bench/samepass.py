@@ -30,7 +30,7 @@ named too: when that apple has a landmark of its own, the spurious one is in eff
 a visible apple without one, the landmark is a find that the labelling rule does not credit.
 
 Several runs are scored side by side (each from its own ``data/artifacts/RUN``, or ``--artifacts DIR/RUN``).
-``--variants`` also reruns detect (only when the variant changes it) -> track -> triangulate -> refine ->
+``--variants`` also reruns detect and track (only when the variant changes them) -> triangulate -> refine ->
 yieldmap of each run in this process, with its config plus the variant's fields, against ``stored`` (the
 config as it is, rerun the same way, so the comparison is like for like).
 
@@ -341,9 +341,9 @@ def overridden(cfg, update: dict):
 
 
 def rerun(run: str, artifacts: Path, update: dict) -> tuple[Run, dict]:
-    """Detect (only when ``update`` changes it; else the stored detections), track, triangulate, refine and
-    yieldmap of the stored run in this process, its config with ``update``; the labelled result and the
-    stages' wall times [s] (serial, one process)."""
+    """Detect and track (only when ``update`` changes them; else the stored detections and tracks),
+    triangulate, refine and yieldmap of the stored run in this process, its config with ``update``; the
+    labelled result and the stages' wall times [s] (serial, one process)."""
     from pipeline.config import load_run_config
     from pipeline.runs import RunPaths
     from schemas.reports.georef import GeorefReport
@@ -367,7 +367,8 @@ def rerun(run: str, artifacts: Path, update: dict) -> tuple[Run, dict]:
     dets = detect(frames, camera, config=cfg.detect)["detections"] if "detect" in update else read("detect",
                                                                                                    "detections")
     sec["detect"] = time.perf_counter() - t0
-    tr = track(frames, dets, poses, camera, config=cfg.track)["tracks"]
+    retrack = "detect" in update or "track" in update
+    tr = track(frames, dets, poses, camera, config=cfg.track)["tracks"] if retrack else read("track", "tracks")
     sec["track"] = time.perf_counter() - t0 - sec["detect"]
     tri = triangulate(tr, poses, camera, config=cfg.triangulate)
     ref = refine(poses, camera, tri["landmarks_init"], tri["observations_init"], truth, config=cfg.refine,
