@@ -83,3 +83,48 @@ def perturb(graph: Graph, p: Problem, pos_m: float, rot_deg: float, point_m: flo
     for j in range(p.n_landmarks):
         v.insert(landmark_key(j), p.point[j] + rng.normal(0, point_m, 3))
     return Graph(graph.graph, v, graph.arrival, graph.landmark_arrival, graph.kinds, graph.n_frames)
+
+
+@dataclass
+class TwoRowWorld:
+    """Two passes, each along its own row: pass 1 (frames ``< n``) at y = 0 looking north at a wall at
+    y = 2 m, pass 2 at y = ``row_spacing_m`` looking north at the next row's wall. True poses ``R``, ``C``,
+    apples ``X`` (row 1 first), their ``row`` (0 or 1) and the stage's inputs."""
+
+    R: np.ndarray
+    C: np.ndarray
+    X: np.ndarray
+    row: np.ndarray
+    frame_poses: pa.Table
+    camera: pa.Table
+    landmarks_init: pa.Table
+    observations: pa.Table
+
+
+def _renumbered(tracks: pa.Table, track_offset: int, frame_offset: int) -> pa.Table:
+    """``tracks`` with ``track_offset`` added to every track id and ``frame_offset`` to every frame id."""
+    for name, offset in (("track_id", track_offset), ("frame_id", frame_offset)):
+        i = tracks.schema.get_field_index(name)
+        field = tracks.schema.field(name)
+        tracks = tracks.set_column(i, field, pa.array(tracks.column(name).to_numpy() + offset, type=field.type))
+    return tracks
+
+
+def two_row_world(n_frames: int = 60, n_apples: int = 30, row_spacing_m: float = 3.5, noise_px: float = 0.5,
+                  drift_m: float = 0.05, prior_sigma_m: float = 0.02, seed: int = 0) -> TwoRowWorld:
+    """Each pass is a :func:`row_world` of its own apples; the second is moved by ``row_spacing_m`` north with
+    its wall, which leaves its pixels unchanged. Fused centres are the true ones plus a smooth error of
+    ``drift_m``; fused rotations are true; priors are the true centres plus white noise."""
+    shift = np.array([0.0, row_spacing_m, 0.0])
+    w1, w2 = (row_world(n_frames=n_frames, n_apples=n_apples, step_m=0.06, noise_px=noise_px, seed=seed + k)
+              for k in (0, 1))
+    R, C = np.concatenate([w1.R, w2.R]), np.concatenate([w1.C, w2.C + shift])
+    X = np.concatenate([w1.X, w2.X + shift])
+    tracks = pa.concat_tables([w1.tracks, _renumbered(w2.tracks, track_offset=n_apples, frame_offset=n_frames)])
+    rng = np.random.default_rng(seed + 200)
+    C_f = C + smooth_jitter(rng, len(C), drift_m, frames=20)
+    prior = C + rng.normal(0.0, prior_sigma_m, C.shape)
+    fp = frame_poses_table(R, C_f, prior)
+    tri = triangulate(tracks, fp, w1.camera, config=TriangulateConfig(dedup=False))
+    row = np.r_[np.zeros(n_apples, np.int64), np.ones(n_apples, np.int64)]
+    return TwoRowWorld(R, C, X, row, fp, w1.camera, tri["landmarks_init"], tri["observations_init"])
