@@ -37,6 +37,14 @@ refine:
   # APE goes 0.276 -> 0.264 m and 3.17 -> 3.24 deg; at 1 m the reprojection factors correct the drift
   # (0.276 -> 0.140 m, 3.17 -> 1.90 deg; `python bench/refine.py --demo data/artifacts/demo/simulate/work`).
   landmark_prior_sigma_m: 1.0
+  # the paper's 1 cm per frame between the fused poses claims their displacement far better than it is: on the
+  # calibration twin (seed 1) the fused displacement over 36-120 frames (3-10 s) was off by 0.19-0.36 m, a
+  # random walk of 3.2-3.3 cm per frame, not 1 cm (0.3 deg per frame for the rotation holds). GTSAM measures the
+  # translation in the first pose's camera frame, so the overconfident factors turn the refined rotations to
+  # follow the fused positions' drift. At 3 cm on calib: rotation APE 2.28 -> 1.88 deg, translation 0.051 ->
+  # 0.052 m, landmark error median 0.067 -> 0.063 m (`python -m bench.refine_rotation calib`, which prints
+  # that error growth; tests/test_refine_between.py isolates the fault)
+  between_translation_sigma_m: 0.03
 yieldmap:
   rows:
     # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left

@@ -128,3 +128,34 @@ def two_row_world(n_frames: int = 60, n_apples: int = 30, row_spacing_m: float =
     tri = triangulate(tracks, fp, w1.camera, config=TriangulateConfig(dedup=False))
     row = np.r_[np.zeros(n_apples, np.int64), np.ones(n_apples, np.int64)]
     return TwoRowWorld(R, C, X, row, fp, w1.camera, tri["landmarks_init"], tri["observations_init"])
+
+
+@dataclass
+class DriftWorld:
+    """True poses ``R``, ``C``; fused poses with the true rotations and the centres ``C_fused`` (drifting);
+    priors at the true centres plus 2 cm noise, reported by an RTK receiver (2 cm / 4 cm, status 2)."""
+
+    R: np.ndarray
+    C: np.ndarray
+    C_fused: np.ndarray
+    frame_poses: pa.Table
+    camera: pa.Table
+    landmarks_init: pa.Table
+    observations: pa.Table
+
+
+def drifting_positions_world(n_frames: int = 150, step_m: float = 0.1, drift_m: float = 0.1,
+                             period_frames: int = 60, seed: int = 3) -> DriftWorld:
+    """A 15 m pass along a wall of 80 apples (1 px noise, the path swaying 10 cm and 3 deg) whose fused
+    rotations are exact and whose fused centres drift by ``drift_m`` per axis with a period of
+    ``period_frames`` frames (the twin's fused error: a drift of tens of cm over seconds)."""
+    w = row_world(n_frames=n_frames, n_apples=80, step_m=step_m, noise_px=1.0, seed=seed, sway_m=0.1, sway_deg=3.0)
+    phase = 2 * np.pi * np.arange(n_frames) / period_frames
+    C_f = w.C + drift_m * np.stack([np.sin(phase + 1.0), np.sin(phase), np.cos(phase)], 1)
+    prior = w.C + np.random.default_rng(seed + 1).normal(0.0, 0.02, w.C.shape)
+    fp = frame_poses_table(w.R, C_f, prior)
+    for name, value in (("prior_sigma_h_m", 0.02), ("prior_sigma_u_m", 0.04), ("prior_status", 2)):
+        field = fp.schema.field(name)
+        fp = fp.set_column(fp.schema.get_field_index(name), field, pa.array(np.full(n_frames, value), type=field.type))
+    tri = triangulate(w.tracks, fp, w.camera, config=TriangulateConfig())
+    return DriftWorld(w.R, w.C, C_f, fp, w.camera, tri["landmarks_init"], tri["observations_init"])
