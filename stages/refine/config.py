@@ -169,7 +169,10 @@ class RefineConfig(StageConfig):
     triangulation's RANSAC inliers"""
     between_translation_sigma_m: float = Field(0.01, gt=0)
     """translation sigma of the between factor of consecutive frames (Table 2: 0.01 m); a gap of g frame
-    ids (frames without a pose) widens it by sqrt(g) [m]"""
+    ids (frames without a pose) widens it by sqrt(g) [m]. GTSAM measures it in the first pose's camera frame,
+    so a sigma tighter than the fused displacement's real error turns the refined rotations after the fused
+    positions' drift; the twins' run files use the error measured on the calibration twin, 3 cm per frame
+    (``python -m bench.refine_rotation calib`` prints its growth over 1-120 frames)"""
     between_rotation_sigma_deg: float = Field(0.3, gt=0)
     """rotation sigma of the between factor of consecutive frames (Table 2: 0.3 deg), widened likewise [deg]"""
     enu_translation_sigma_m: float = Field(0.5, gt=0)
