@@ -203,11 +203,12 @@ STAGES = [
                  Output("semantic_map_ply", "file", publish=True)),
     ),
     StageSpec(
-        name="branches", enabled=_has_camera, func="stages.branches:branches",
+        name="branches", enabled=_has_camera, func="stages.branches:branches", workdir=True,
         inputs=(Input("semantic.semantic_points", "semantic_points", lazy=True),
                 Input("refine.poses_refined", "poses_refined")),
         outputs=(Output("branch_capsules", "table", br.CAPSULES),
-                 Output("branches_report", "json", "schemas.reports.branches:BranchesReport")),
+                 Output("branches_report", "json", "schemas.reports.branches:BranchesReport"),
+                 Output("capsules_ply", "file", publish=True)),
     ),
     StageSpec(
         name="yieldmap", enabled=_has_camera, func="stages.yieldmap:yield_map", external=yield_sources,
@@ -229,7 +230,9 @@ STAGES = [
                 Input("georef.georef", "georef"), Input("yieldmap.yield_summary", "yield_summary"),
                 Input("ingest.camera", "camera"), Input("yieldmap.size_grades", "size_grades"),
                 Input("semantic.fruit_clusters", "fruit_clusters"), Input("semantic.canopy", "canopy"),
-                Input("semantic.occupancy", "occupancy")),
+                Input("semantic.occupancy", "occupancy"),
+                Input("branches.branch_capsules", "branch_capsules", optional=True),
+                Input("branches.branches_report", "branches_report", optional=True)),
         outputs=tuple(Output(n, "file", publish=True) for n in (
             "gpkg", "kml", "kmz", "geotiff", "ply", "summary_csv", "mot", "seqinfo", "tum_fused", "tum_refined",
             "trees_csv", "map_pdf", "map_png", "occupancy_geotiff")),
@@ -247,7 +250,9 @@ STAGES = [
                 Input("yieldmap.size_grades", "size_grades"),
                 Input("export.map_png", "map_png"),
                 Input("semantic.semantic_points", "semantic_points", optional=True),
-                Input("simulate.truth", "truth", optional=True)),
+                Input("simulate.truth", "truth", optional=True),
+                Input("branches.branches_report", "branches_report", optional=True),
+                Input("branches.branch_capsules", "branch_capsules", optional=True)),
         outputs=(Output("report", "file", publish=True),),
     ),
 ]

@@ -13,7 +13,7 @@ STAGES = ["simulate", "ingest", "georef", "placerec", "detect", "track", "triang
           "branches", "yieldmap", "export", "report"]
 DELIVERABLES = ["yield_map.gpkg", "yield_map.kml", "yield_map.kmz", "yield_map.pdf", "yield_map.png", "mass.tif",
                 "landmarks.ply", "summary.csv", "trees.csv", "tracks_mot.txt", "seqinfo.ini", "trajectory_fused.tum",
-                "trajectory_refined.tum", "report.html", "semantic_map.ply", "occupancy.tif"]
+                "trajectory_refined.tum", "report.html", "semantic_map.ply", "occupancy.tif", "capsules.ply"]
 
 pytestmark = pytest.mark.slow  # the tiny DAG through the CLI and a LocalCluster (a minute and more)
 

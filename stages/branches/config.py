@@ -32,6 +32,22 @@ class TokenConfig(StageConfig):
     """a token with fewer neighbours has no reliable covariance (paper: a median needs six agreeing samples)"""
 
 
+class ScaleOrderConfig(StageConfig):
+    """Coefficients of the scale order (paper 000 Eq. 5). The paper fixes them after validation and does not
+    publish them; here each term spans about [0, 1] over its range (radius 0-``max_radius_m``, range
+    0-``workspace_m``) and the four weigh the same. Not a field of :class:`BranchesConfig`: the geometric
+    baseline does not use the scale order; it joins that config with the learned mixer that consumes it."""
+
+    alpha_per_m: float = Field(10.0, ge=0)
+    """α: weight of the provisional radius [1/m] (1 / 0.10 m, the thickest branch's radius)"""
+    beta: float = Field(1.0, ge=0)
+    """β: weight of the anisotropy deficit 1 - linearity [-]"""
+    gamma_per_m: float = Field(1.0 / 3.5, ge=0)
+    """γ: weight of the range to the drive [1/m] (1 / 3.5 m, the workspace crop)"""
+    delta: float = Field(1.0, ge=0)
+    """δ: weight of the (subtracted) confidence [-]"""
+
+
 class CapsuleConfig(StageConfig):
     """Branch-likeness, centreline segments and radii (paper 000 §Multi-Head Geometry Decoder, geometric)."""
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -22,6 +23,7 @@ from stages.branches import clearance as cl
 from stages.branches.capsules import Capsules, branch_like, fit_capsules
 from stages.branches.config import BranchesConfig
 from stages.branches.morton import morton_order
+from stages.branches.ply import write_capsules_ply
 from stages.branches.tokens import Tokens, tokens
 from stages.common.occupancy import GroundHeight
 from stages.common.poses import Poses
@@ -81,14 +83,16 @@ def capsules_with_clearance(tok: Tokens, points: np.ndarray, sw: cl.Sweep, floor
     return caps.take(keep), d[keep], stamp[keep], int(driven_through.sum())
 
 
-def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: BranchesConfig) -> dict:
+def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: BranchesConfig,
+             workdir: Path | None = None) -> dict:
     """Branch capsules of the semantic LiDAR map.
 
     Inputs: ``semantic_points`` (lazy SEMANTIC_POINTS: the map in ENU with its labels), ``poses_refined``
-    (camera-to-ENU per frame: the drive). Outputs: ``branch_capsules`` (CAPSULES) and ``branches_report``.
+    (camera-to-ENU per frame: the drive). Outputs: ``branch_capsules`` (CAPSULES), ``branches_report`` and, with
+    a ``workdir`` (the engine gives one), the file ``capsules_ply`` (:mod:`stages.branches.ply`).
     """
     if semantic_points.num_rows == 0:
-        return _without_lidar(config)
+        return _with_ply(_without_lidar(config), workdir)
     t = semantic_points.read(columns=["x_m", "y_m", "z_m", "class_id"])
     xyz = np.stack([t.column(k).to_numpy() for k in ("x_m", "y_m", "z_m")], 1).astype(np.float64)
     cls = t.column("class_id").to_numpy()
@@ -108,7 +112,19 @@ def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: Bran
         "wood_labels_used": wood, "driven_through": driven})
     log.info("branches: %d points -> %d tokens (%d branch-like) -> %d capsules, %d hazards", len(points),
              len(tok.xyz), like, len(caps.radius), int(hazard.sum()))
-    return {"branch_capsules": table, "branches_report": report}
+    return _with_ply({"branch_capsules": table, "branches_report": report}, workdir)
+
+
+def _with_ply(out: dict, workdir: Path | None) -> dict:
+    """``out`` and, with a ``workdir``, the capsules PLY of its ``branch_capsules``."""
+    if workdir is None:
+        return out
+    t = out["branch_capsules"]
+    col = lambda *names: np.stack([t.column(n).to_numpy() for n in names], 1) if t.num_rows else np.zeros((0, 3))
+    path = write_capsules_ply(Path(workdir) / "capsules.ply", col("start_x_m", "start_y_m", "start_z_m"),
+                              col("end_x_m", "end_y_m", "end_z_m"), t.column("radius_m").to_numpy(),
+                              t.column("clearance_m").to_numpy())
+    return {**out, "capsules_ply": path}
 
 
 def capsule_table(caps: Capsules, d: np.ndarray, stamp: np.ndarray, hazard: np.ndarray) -> pa.Table:

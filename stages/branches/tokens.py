@@ -31,7 +31,8 @@ class Tokens:
     token, ``range_m (T,)`` distance to the drive, ``point_token (N,)`` the token of each input point (in the
     input's order); features ``linearity``, ``planarity``, ``scattering`` (T,) [-], ``density (T,)`` [1/m^3],
     ``confidence (T,)`` [-], ``direction (T, 3)`` the unit principal axis (sign fixed: largest component > 0),
-    ``n_neighbours (T,)``."""
+    ``n_neighbours (T,)``, ``radius_m (T,)`` the provisional radius ``sqrt(λ2 + λ3)`` [m] (points spread evenly
+    round a circle of radius r have variance r²/2 along each of two orthogonal axes)."""
 
     xyz: np.ndarray
     cell_m: np.ndarray
@@ -45,6 +46,7 @@ class Tokens:
     confidence: np.ndarray
     direction: np.ndarray
     n_neighbours: np.ndarray
+    radius_m: np.ndarray
 
     def take(self, order: np.ndarray) -> Tokens:
         """The tokens in ``order`` (a permutation); ``point_token`` renumbered to match."""
@@ -53,7 +55,7 @@ class Tokens:
         return Tokens(self.xyz[order], self.cell_m[order], self.n_points[order], self.range_m[order],
                       inv[self.point_token], self.linearity[order], self.planarity[order],
                       self.scattering[order], self.density[order], self.confidence[order], self.direction[order],
-                      self.n_neighbours[order])
+                      self.n_neighbours[order], self.radius_m[order])
 
 
 def cell_sizes(range_m: np.ndarray, cfg: TokenConfig) -> np.ndarray:
@@ -92,12 +94,12 @@ def cells(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig, factor: int = 
 
 def covariance_features(xyz: np.ndarray, cell_m: np.ndarray, cfg: TokenConfig, workers: int = -1,
                         chunk: int = 65536) -> tuple[np.ndarray, ...]:
-    """Per token: linearity, planarity, scattering, density [1/m^3], confidence, unit direction ``(T, 3)`` and
-    neighbour count, from its at most ``neighbours`` nearest tokens within ``radius_cells * cell_m``; the
+    """Per token: linearity, planarity, scattering, density [1/m^3], confidence, unit direction ``(T, 3)``,
+    neighbour count and provisional radius ``sqrt(λ2 + λ3)`` [m], from its at most ``neighbours`` nearest tokens within ``radius_cells * cell_m``; the
     neighbour search runs on ``workers`` threads (-1: all; the exact search gives the same result on any)."""
     T = len(xyz)
     k = min(cfg.neighbours, max(T, 1))
-    out = [np.zeros(T) for _ in range(5)] + [np.zeros((T, 3)), np.zeros(T, np.int64)]
+    out = [np.zeros(T) for _ in range(5)] + [np.zeros((T, 3)), np.zeros(T, np.int64), np.zeros(T)]
     if T == 0:
         return tuple(out)
     tree = cKDTree(xyz)
@@ -122,6 +124,7 @@ def covariance_features(xyz: np.ndarray, cell_m: np.ndarray, cfg: TokenConfig, w
         out[4][a:b] = K / cfg.neighbours
         out[5][a:b] = canonical_sign(v[:, :, 2])
         out[6][a:b] = K
+        out[7][a:b] = np.sqrt(l2 + l3)
     return tuple(out)
 
 
@@ -157,5 +160,5 @@ def tokens(xyz: np.ndarray, range_m: np.ndarray, cfg: TokenConfig, workers: int 
         coarse = _coarse_features(xyz, range_m, token, len(centre), cfg, workers)
         use = (coarse[0] > fine[0]) & (coarse[6] >= cfg.min_neighbours)
         fine = tuple(np.where(use.reshape((-1,) + (1,) * (f.ndim - 1)), c, f) for f, c in zip(fine, coarse))
-    lin, plan, scat, dens, conf, direction, K = fine
-    return Tokens(centre, size, n, rng, token, lin, plan, scat, dens, conf, direction, K)
+    lin, plan, scat, dens, conf, direction, K, radius = fine
+    return Tokens(centre, size, n, rng, token, lin, plan, scat, dens, conf, direction, K, radius)

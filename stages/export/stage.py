@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from schemas.reports.branches import BranchesReport
 from schemas.reports.georef import GeorefReport
 from schemas.reports.yield_summary import YieldSummary
 from stages.common.frames import RunFrames
@@ -15,6 +16,9 @@ from stages.export.base import ExportBundle
 from stages.export.config import ExportConfig
 
 log = logging.getLogger(__name__)
+
+DEFAULT_MARGIN_M = 0.06
+"""the hazards style's margin when no branches report says it [m] (paper 000: 60 mm)"""
 
 
 def _centres(poses: pa.Table) -> np.ndarray:
@@ -28,6 +32,7 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
            frame_poses: pa.Table, tracks: pa.Table, georef: GeorefReport, yield_summary: YieldSummary,
            camera: pa.Table | None = None, size_grades: pa.Table | None = None,
            fruit_clusters: pa.Table | None = None, canopy: pa.Table | None = None, occupancy: pa.Table | None = None,
+           branch_capsules: pa.Table | None = None, branches_report: BranchesReport | None = None,
            *, config: ExportConfig, workdir: Path, run_name: str = "") -> dict[str, Path]:
     """Write every deliverable into ``workdir``.
 
@@ -35,7 +40,9 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
     ``yield_summary``; ``poses_refined`` and ``frame_poses`` (the refined and
     the fused trajectory, ENU); ``tracks`` (for the MOT file); ``georef``
     (origin and projected CRS); ``camera`` (image size for ``seqinfo.ini``); the optional ``size_grades``
-    (written into the GeoPackage as the attribute table ``size_grades``). Returns output name -> file:
+    (written into the GeoPackage as the attribute table ``size_grades``); the optional ``branch_capsules``
+    and ``branches_report`` (the branches stage's: the capsules below its hazard threshold become the GeoPackage
+    layer ``hazards``, :mod:`stages.export.hazards_layer`). Returns output name -> file:
     ``gpkg`` yield_map.gpkg, ``kml`` yield_map.kml, ``geotiff`` mass.tif,
     ``ply`` landmarks.ply, ``summary_csv`` summary.csv, ``mot`` tracks_mot.txt, ``trees_csv``
     trees.csv, ``seqinfo``
@@ -58,6 +65,11 @@ def export(apples: pa.Table, grid: pa.Table, rows: pa.Table, trees: pa.Table, po
 
         append_layers(files["gpkg"], bundle.frames, fruit_clusters, canopy, occupancy, config.gpkg_version)
         files["occupancy_geotiff"] = write_occupancy_tif(workdir / "occupancy.tif", bundle.frames, occupancy)
+    if branch_capsules is not None:
+        from stages.export.hazards_layer import append_hazards
+
+        margin = branches_report.margin_m if branches_report is not None else DEFAULT_MARGIN_M
+        append_hazards(files["gpkg"], bundle.frames, branch_capsules, margin)
     return files
 
 

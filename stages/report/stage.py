@@ -12,10 +12,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from schemas.reports.branches import BranchesReport
 from schemas.reports.refine import RefineReport
 from schemas.reports.yield_summary import YieldSummary
 from schemas.types import Intrinsics
-from stages.report import figures, page, semantic_section
+from stages.report import branches_section, figures, page, semantic_section
 from stages.report import yield_tables as yt
 from stages.report.config import ReportConfig
 from stages.report.residuals import reprojection
@@ -29,6 +30,10 @@ def _xyz(t: pa.Table, sort: str | None = None) -> np.ndarray:
     if sort:
         t = t.sort_by(sort)
     return np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], axis=1)
+
+
+def _first_stamp(poses: pa.Table) -> int | None:
+    return int(pc.min(poses.column("stamp_ns")).as_py()) if poses.num_rows else None
 
 
 def _map_section(map_png: Path | None) -> str:
@@ -45,7 +50,9 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
            landmarks_refined: pa.Table,
            camera: pa.Table, refine_report: RefineReport | None = None, trees: pa.Table | None = None,
            size_grades: pa.Table | None = None, map_png: Path | None = None,
-           semantic_points: pa.Table | None = None, truth: Path | None = None, *, provenance: dict,
+           semantic_points: pa.Table | None = None, truth: Path | None = None,
+           branches_report: BranchesReport | None = None, branch_capsules: pa.Table | None = None, *,
+           provenance: dict,
            config: ReportConfig, workdir: Path) -> dict[str, Path]:
     """Write ``report.html`` into ``workdir``.
 
@@ -56,7 +63,8 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
     (the same, merged landmarks relabelled by refine's association), ``camera`` (intrinsics); the
     optional ``refine_report``; ``map_png``, the export stage's printable map sheet (embedded with the name
     of what drew it: QGIS's print layout or the matplotlib fallback); ``provenance`` from the engine (run,
-    version, config, every stage's manifest summary).
+    version, config, every stage's manifest summary); the optional ``branches_report`` and ``branch_capsules``
+    (the branch obstacles' section: :mod:`stages.report.branches_section`).
     """
     intr = Intrinsics.from_camera_table(camera)
     accepted = landmarks_init.filter(pc.equal(landmarks_init.column("status"), "accepted"))
@@ -86,6 +94,8 @@ def report(yield_summary: YieldSummary, apples: pa.Table, grid: pa.Table, rows: 
         "fig_radius": figures.radius_histogram(apples.column("radius_mm").to_numpy(), dpi),
         "harvest_caption": " and the harvest (diamonds)" if harvest_given else "",
         "semantic": semantic_section.section(semantic_points, s, truth, dpi, config.max_points),
+        "branches": branches_section.section(branches_report, branch_capsules, _xyz(poses_refined, "stamp_ns"),
+                                             _first_stamp(poses_refined), dpi),
         "diagnostics": page.diagnostics_section(s, before.stats(), after.stats(), refine_report),
         "map_section": _map_section(map_png),
         "provenance": page.provenance_section(provenance),
