@@ -148,6 +148,20 @@ def test_qgis_opens_the_hazards_layer_with_its_graduated_style(out, tmp_path):
                    "attr": "clearance_m", "ranges": 3, "crs": f"EPSG:{w.georef.crs_epsg}"}
 
 
+@pytest.mark.clients
+def test_gdal_validate_gpkg_accepts_the_geopackage_with_the_hazards_layer(out):
+    py = "/usr/bin/python3"
+    has = Path(py).exists() and subprocess.run([py, "-c", "import osgeo_utils.samples.validate_gpkg"],
+                                                capture_output=True, check=False).returncode == 0
+    if not has:
+        if os.environ.get("ORCHARD_REQUIRE_CLIENTS") == "1":
+            pytest.fail("GDAL's validate_gpkg is required (ORCHARD_REQUIRE_CLIENTS=1) but absent")
+        pytest.skip("GDAL's validate_gpkg (Debian python3-gdal) is not installed")
+    r = subprocess.run([py, "-m", "osgeo_utils.samples.validate_gpkg", str(out[0]["gpkg"])], capture_output=True,
+                       text=True, timeout=120, check=False)
+    assert r.returncode == 0 and r.stdout.strip() == "" and r.stderr.strip() == "", r.stdout + r.stderr
+
+
 def test_the_capsules_ply_is_a_closed_outward_prism_per_capsule(tmp_path):
     import open3d as o3d
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-import pyarrow as pa
 import pytest
 
 from schemas.ground_truth import read_scene
