@@ -29,18 +29,28 @@ def twin(tmp_path_factory):
     return bt.make(tmp_path_factory.mktemp("branch-twin"))
 
 
-def _found(twin: bt.Twin, keep: np.ndarray, path) -> tuple[np.ndarray, np.ndarray]:
-    """Per truth cylinder: found by a capsule (half its axis covered), and its map point count."""
+def _found(twin: bt.Twin, keep: np.ndarray, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per truth cylinder: found by a capsule (half its axis covered), its map point count and its diameter
+    [mm]."""
     ref = bt.labelled_map(twin, keep, path)
     caps = branches(ref, twin.poses, config=CFG)["branch_capsules"]
     cyl = ev.read_cylinders(twin.truth, parse_origin(read_scene(twin.truth)["origin"], "scene.json"))
     n_obs, _, _ = ev.observed(ref.read(columns=["x_m", "y_m", "z_m", "scan_id", "point_index"]), twin.truth, cyl)
     s, e, _, _ = ev.capsule_arrays(caps)
-    return ev.axis_coverage(cyl.start, cyl.end, cyl.r0, cyl.r1, s, e) >= ev.FOUND_COVERAGE, n_obs
+    return ev.axis_coverage(cyl.start, cyl.end, cyl.r0, cyl.r1, s, e) >= ev.FOUND_COVERAGE, n_obs, cyl.diameter_mm
+
+
+def _by_bin(found: np.ndarray, seen: np.ndarray, diameter_mm: np.ndarray) -> str:
+    """Recall [%] per diameter bin of the paper over the cylinders ``seen``, as text for the log."""
+    out = []
+    for a, b in ev.BINS_MM:
+        m = seen & (diameter_mm >= a) & (diameter_mm < b)
+        out.append(f"{a}-{b - 1} mm {100 * found[m].mean():.0f} % of {int(m.sum())}" if m.any() else f"{a}-{b - 1} mm -")
+    return ", ".join(out)
 
 
 def test_recall_under_15_30_45_pct_structured_point_loss(twin, tmp_path):
-    found0, n_obs = _found(twin, np.ones(len(twin.scan_id), bool), tmp_path / "full.parquet")
+    found0, n_obs, dmm = _found(twin, np.ones(len(twin.scan_id), bool), tmp_path / "full.parquet")
     seen = n_obs >= ev.MIN_OBSERVED_POINTS  # the cylinders observed without loss: the denominator at every level
     n = int(seen.sum())
     r0 = found0[seen].mean()
@@ -48,10 +58,11 @@ def test_recall_under_15_30_45_pct_structured_point_loss(twin, tmp_path):
     for loss in LOSSES:
         keep = bt.keep_after_loss(twin, loss, seed=int(100 * loss))
         assert abs((1 - keep.mean()) - loss) < 0.02  # the loss asked for, on the returns
-        found, _ = _found(twin, keep, tmp_path / f"loss{int(100 * loss)}.parquet")
+        found, _, _ = _found(twin, keep, tmp_path / f"loss{int(100 * loss)}.parquet")
         recall[loss] = found[seen].mean()
         log.warning("branches on the small twin: recall %.1f %% at %.0f %% structured loss (%.1f %% without; paper "
-                    "%.1f %%), %d observed cylinders", 100 * recall[loss], 100 * loss, 100 * r0, PAPER_PCT[loss], n)
+                    "%.1f %%), %d observed cylinders; by diameter %s (without loss: %s)", 100 * recall[loss],
+                    100 * loss, 100 * r0, PAPER_PCT[loss], n, _by_bin(found, seen, dmm), _by_bin(found0, seen, dmm))
     # enough cylinders for the recall to mean something, and the geometry finds most of them without loss
     assert n >= 100 and r0 >= 0.5
     for loss in LOSSES:
