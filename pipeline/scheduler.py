@@ -58,8 +58,10 @@ def _one_native_thread_per_task(name: str):
     """BLAS and OpenMP limited to one thread while local Dask threads run partitions, as a Dask worker's nanny
     limits them (``OMP_NUM_THREADS=1`` etc.): a partition then computes with the same native kernels and thread
     partitioning on the threaded default and on a cluster, and two tasks do not oversubscribe the cores. The
-    limit is process-wide, so it is set once around the whole map and restored after; the processes scheduler's
-    workers are separate processes and keep their own settings."""
+    limit of a pthreads-threaded BLAS (NumPy's, SciPy's) is process-wide, so it is set once around the whole
+    map and restored after. An OpenMP setting belongs to the calling thread and does not reach Dask's threads:
+    stages that call OpenMP code pin it in their own thread (``stages.common.ground``). The processes
+    scheduler's workers are separate processes and keep their own settings."""
     import contextlib
 
     if name != "threads":

@@ -8,8 +8,12 @@ from pipeline.scheduler import DaskMap, SchedulerSpec
 
 
 def _blas_threads(_item: int) -> int:
-    """The largest thread count of the BLAS libraries loaded in this process."""
-    return max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+    """The largest thread count of the pthreads-threaded BLAS libraries loaded here (NumPy's and SciPy's).
+
+    An OpenMP-threaded BLAS (faiss's) keeps its count per calling thread, which no limit set around the map
+    reaches from another thread; the stages that call OpenMP code pin it themselves (stages.common.ground)."""
+    return max(i["num_threads"] for i in threadpool_info()
+               if i["user_api"] == "blas" and i.get("threading_layer") == "pthreads")
 
 
 def test_threaded_partitions_see_one_blas_thread_and_the_limit_is_restored_after():
