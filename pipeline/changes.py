@@ -32,7 +32,7 @@ from schemas.table import read_table
 log = logging.getLogger(__name__)
 
 STATUS_COLOURS = (("matched", "matched (same apple on both dates)", (26, 152, 80, 255)),
-                  ("gone", "gone (dropped or picked)", (215, 48, 39, 255)),
+                  ("gone", "not found on the later date where its drive looked", (215, 48, 39, 255)),
                   ("new", "new on the later date", (44, 123, 182, 255)),
                   ("unseen_on_b", "not seen on the later date", (180, 180, 180, 255)),
                   ("unseen_on_a", "not seen on the first date", (120, 120, 120, 255)))
@@ -196,7 +196,7 @@ def write_outputs(root: Path, run_b: str, table: pa.Table, report: ChangesReport
     out = RunPaths(root, run_b).reports
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "apple_changes.parquet", out / "apple_changes.gpkg", out / "apple_changes.json"]
-    tmp = [f.with_name(f".{f.name}.tmp") for f in files]
+    tmp = [f.with_name(f".tmp-{f.name}") for f in files]
     for f in tmp:
         f.unlink(missing_ok=True)
     pq.write_table(table, tmp[0])

@@ -7,7 +7,8 @@ import pyarrow as pa
 from schemas.table import Column, TableSchema, enu_xyz
 
 STATUSES = ("matched", "gone", "new", "unseen_on_b", "unseen_on_a")
-"""matched: the same apple on both dates; gone: on date A, not on B although B's drive saw its place; new: on
+"""matched: the same apple on both dates; gone: on date A, not found on B although B's drive saw its place
+(dropped, picked, or missed by the detector on date B: the report's truth section measures which); new: on
 date B, not on A although A's drive saw it; unseen_on_b / unseen_on_a: the other date's drive did not see it"""
 
 APPLE_CHANGES = TableSchema(
@@ -24,13 +25,14 @@ APPLE_CHANGES = TableSchema(
         Column("northing_m", pa.float64(), "northing in date A's projected CRS", unit="m", frame="projected"),
         Column("latitude_deg", pa.float64(), "geodetic latitude", unit="deg", frame="wgs84"),
         Column("longitude_deg", pa.float64(), "geodetic longitude", unit="deg", frame="wgs84"),
-        Column("radius_a_mm", pa.float64(), "radius on date A (NaN when not on date A)", unit="mm"),
-        Column("radius_b_mm", pa.float64(), "radius on date B (NaN when not on date B)", unit="mm"),
-        Column("growth_mm", pa.float64(), "radius change B - A of a matched apple (NaN otherwise)", unit="mm"),
+        Column("radius_a_mm", pa.float64(), "radius on date A (null when not on date A)", unit="mm", nullable=True),
+        Column("radius_b_mm", pa.float64(), "radius on date B (null when not on date B)", unit="mm", nullable=True),
+        Column("growth_mm", pa.float64(), "radius change B - A of a matched apple (null otherwise)", unit="mm",
+               nullable=True),
         Column("growth_sd_mm", pa.float64(), "standard deviation of that change: both radii's sd in quadrature",
-               unit="mm"),
+               unit="mm", nullable=True),
         Column("distance_m", pa.float64(), "distance between the two dates' aligned landmarks of a matched apple",
-               unit="m"),
+               unit="m", nullable=True),
         Column("row_id", pa.int32(), "date A's orchard row of the apple (null when none or not on date A)",
                nullable=True),
         Column("tree_id", pa.int64(), "date A's tree of the apple (null when none or not on date A)", nullable=True),

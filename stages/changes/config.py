@@ -30,15 +30,26 @@ class AlignConfig(StageConfig):
 
 
 class MatchConfig(StageConfig):
-    """One-to-one assignment of date B's apples to date A's after alignment."""
+    """One-to-one assignment of date B's apples to date A's after alignment.
 
-    gate_m: float = Field(0.1, gt=0)
-    """largest distance of a matched pair after alignment [m]: half the typical spacing of fruit in a cluster
-    plus the maps' residual scatter"""
-    position_sigma_m: float = Field(0.04, gt=0)
-    """position scatter of one apple between two aligned maps, the unit of the distance cost [m]"""
-    size_weight: float = Field(0.25, ge=0)
-    """weight of the size term ((growth - block growth) / its sigma)^2 beside the distance term [-]"""
+    A landmark's error is largest along the camera's depth (across the row for a side-looking camera): each
+    pair's offset is split into depth, lateral and vertical parts, each in units of its own scatter, measured
+    on the mutual-nearest pairs of the two aligned maps (robust sd per axis)."""
+
+    gate_sigmas: float = Field(3.37, gt=0)
+    """largest Mahalanobis distance of a matched pair in those per-axis sigmas [sigma]: 3.37 would keep 99 % of
+    the true pairs (chi-square, 3 degrees of freedom) if the sigmas were theirs; the mutual-nearest pairs they
+    come from are the closer ones, so they run ~0.6x the true pairs' and the gate is tighter than it reads
+    (on the calibration pair: precision 0.87, recall 0.73 at 3.37; 0.82, 0.76 at 4)"""
+    max_gate_m: float = Field(0.3, gt=0)
+    """largest distance of a matched pair whatever the sigmas [m]"""
+    min_position_sigma_m: float = Field(0.01, gt=0)
+    """least per-axis sigma (a near-perfect pair of maps would otherwise gate out their own noise) [m]"""
+    sigma_pairs_gate_m: float = Field(0.15, gt=0)
+    """mutual-nearest gate of the pairs whose offsets give the per-axis sigmas [m]"""
+    size_weight: float = Field(1.0, ge=0)
+    """weight of the size term ((growth - block growth) / its sigma)^2 beside the distance term [-]; chosen on
+    the calibration pair (calib, calib_d20: F1 of re-identification 0.793 at 1.0, 0.790 at 0.25, 0.783 at 0)"""
     min_radius_sd_mm: float = Field(2.0, gt=0)
     """least sigma of one radius in the size term (the Monte Carlo sd leaves out the segmentation error) [mm]"""
 

@@ -1,7 +1,9 @@
 """One-to-one re-identification of apples across two aligned dates, and whether the other date saw a place.
 
-Candidates are the pairs within ``gate_m``; the cost of a pair is its squared distance in units of
-``position_sigma_m`` plus a size term: its radius change against the block's median change (fruit grows by
+A pair's offset is split into the camera's depth direction (horizontal, from date A's nearest camera centre
+to the apple), the horizontal lateral direction and up, each in units of its robust scatter over the two
+maps' mutual-nearest pairs. Candidates lie within ``gate_sigmas`` of that Mahalanobis distance; a pair's cost
+is its square plus a size term: its radius change against the block's median change (fruit grows by
 about the same amount everywhere), in units of the two radii's combined sigma. The assignment minimises the
 summed cost per connected group of candidates (Hungarian method), so a cluster of touching apples is
 resolved as a whole and no apple of either date is used twice.
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stages.changes.align import mutual_pairs
 from stages.changes.config import CoverageConfig, MatchConfig
 from stages.common.projection import project, to_camera
 
@@ -20,45 +23,83 @@ from stages.common.projection import project, to_camera
 @dataclass(frozen=True)
 class Matches:
     """``ia, ib (k,)`` matched rows of dates A and B, ``distance_m (k,)``; ``block_growth_mm`` the median
-    radius change of the confident pairs that set the size term."""
+    radius change of the confident pairs that set the size term; ``sigma_m (3,)`` the depth, lateral and
+    vertical scatter of one pair."""
 
     ia: np.ndarray
     ib: np.ndarray
     distance_m: np.ndarray
     block_growth_mm: float
+    sigma_m: np.ndarray
 
 
 def block_growth_mm(a: np.ndarray, b: np.ndarray, ra_mm: np.ndarray, rb_mm: np.ndarray, gate_m: float) -> float:
-    """Median radius change [mm] of the mutual-nearest pairs within half the gate (0 without any)."""
-    from stages.changes.align import mutual_pairs
-
-    ia, ib = mutual_pairs(a, b, gate_m / 2)
+    """Median radius change [mm] of the mutual-nearest pairs within ``gate_m`` (0 without any)."""
+    ia, ib = mutual_pairs(a, b, gate_m)
     return float(np.median(rb_mm[ib] - ra_mm[ia])) if len(ia) else 0.0
 
 
+def depth_axes(points: np.ndarray, camera_centres: np.ndarray) -> np.ndarray:
+    """Unit horizontal direction ``(N, 2)`` from the nearest camera centre to each point (x east if none)."""
+    from scipy.spatial import cKDTree
+
+    out = np.tile([1.0, 0.0], (len(points), 1))
+    if not len(camera_centres) or not len(points):
+        return out
+    _, k = cKDTree(camera_centres[:, :2]).query(points[:, :2])
+    d = points[:, :2] - camera_centres[k, :2]
+    n = np.linalg.norm(d, axis=1)
+    ok = n > 1e-6
+    out[ok] = d[ok] / n[ok, None]
+    return out
+
+
+def split(offset: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Offsets ``(k, 3)`` [m] as (depth, lateral, up) parts along horizontal depth directions ``(k, 2)``."""
+    lateral = np.c_[-depth[:, 1], depth[:, 0]]
+    return np.c_[np.einsum("ij,ij->i", offset[:, :2], depth), np.einsum("ij,ij->i", offset[:, :2], lateral),
+                 offset[:, 2]]
+
+
+def axis_sigmas(a: np.ndarray, b: np.ndarray, depth: np.ndarray, cfg: MatchConfig) -> np.ndarray:
+    """Robust sd (1.4826 MAD) of the (depth, lateral, up) offsets of the mutual-nearest pairs [m]."""
+    ia, ib = mutual_pairs(a, b, cfg.sigma_pairs_gate_m)
+    if len(ia) < 10:
+        return np.full(3, cfg.sigma_pairs_gate_m / 2)
+    p = split(b[ib] - a[ia], depth[ia])
+    mad = 1.4826 * np.median(np.abs(p - np.median(p, axis=0)), axis=0)
+    return np.maximum(mad, cfg.min_position_sigma_m)
+
+
 def match(a: np.ndarray, b: np.ndarray, ra_mm: np.ndarray, rb_mm: np.ndarray, sa_mm: np.ndarray,
-          sb_mm: np.ndarray, cfg: MatchConfig) -> Matches:
-    """Match aligned apples ``a (M, 3)``, ``b (N, 3)`` [m] with radii ``ra, rb`` and their sigmas ``sa, sb`` [mm]."""
+          sb_mm: np.ndarray, depth: np.ndarray, cfg: MatchConfig) -> Matches:
+    """Match aligned apples ``a (M, 3)``, ``b (N, 3)`` [m] with radii ``ra, rb`` and their sigmas ``sa, sb``
+    [mm]; ``depth (M, 2)`` date A's horizontal depth direction at each of its apples."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     z = np.zeros(0, np.int64)
     if not len(a) or not len(b):
-        return Matches(z, z, np.zeros(0), 0.0)
-    growth = block_growth_mm(a, b, ra_mm, rb_mm, cfg.gate_m)
-    pairs = cKDTree(a).sparse_distance_matrix(cKDTree(b), cfg.gate_m, output_type="ndarray")
-    if not len(pairs):
-        return Matches(z, z, np.zeros(0), growth)
-    i, j, d = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64), pairs["v"]
+        return Matches(z, z, np.zeros(0), 0.0, np.full(3, np.nan))
+    sigma = axis_sigmas(a, b, depth, cfg)
+    growth = block_growth_mm(a, b, ra_mm, rb_mm, cfg.sigma_pairs_gate_m / 2)
+    reach = min(cfg.max_gate_m, cfg.gate_sigmas * float(sigma.max()))
+    pairs = cKDTree(a).sparse_distance_matrix(cKDTree(b), reach, output_type="ndarray")
+    i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    m2 = (split(b[j] - a[i], depth[i]) / sigma) ** 2
+    keep = m2.sum(1) <= cfg.gate_sigmas ** 2
+    i, j, m2 = i[keep], j[keep], m2[keep].sum(1)
+    if not len(i):
+        return Matches(z, z, np.zeros(0), growth, sigma)
     sd = np.hypot(np.maximum(sa_mm[i], cfg.min_radius_sd_mm), np.maximum(sb_mm[j], cfg.min_radius_sd_mm))
-    cost = (d / cfg.position_sigma_m) ** 2 + cfg.size_weight * ((rb_mm[j] - ra_mm[i] - growth) / sd) ** 2
+    cost = m2 + cfg.size_weight * ((rb_mm[j] - ra_mm[i] - growth) / sd) ** 2
     M = len(a)
     graph = coo_matrix((np.ones(len(i)), (i, M + j)), shape=(M + len(b), M + len(b)))
     _, comp = connected_components(graph, directed=False)
     ia, ib = _assign_groups(i, j, cost, comp[i])
     dist = np.linalg.norm(a[ia] - b[ib], axis=1)
-    return Matches(ia, ib, dist, growth)
+    return Matches(ia, ib, dist, growth, sigma)
 
 
 def _assign_groups(i: np.ndarray, j: np.ndarray, cost: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,7 @@ from schemas.changes import APPLE_CHANGES
 from schemas.types import Intrinsics
 from stages.changes.align import Alignment, align
 from stages.changes.config import ChangesConfig
-from stages.changes.match import Matches, match, seen_by
+from stages.changes.match import Matches, depth_axes, match, seen_by
 from stages.common.frames import RunFrames
 
 log = logging.getLogger(__name__)
@@ -52,7 +52,8 @@ class Changes:
 def apple_changes(a: DateMap, b: DateMap, frames_a: RunFrames, config: ChangesConfig) -> Changes:
     """Compare date B with date A (``frames_a``: date A's ENU origin and projected CRS)."""
     al = align(a.xyz, b.xyz, config.align)
-    m = match(a.xyz, al.moved, a.radius_mm, b.radius_mm, a.radius_sd_mm, b.radius_sd_mm, config.match)
+    m = match(a.xyz, al.moved, a.radius_mm, b.radius_mm, a.radius_sd_mm, b.radius_sd_mm,
+              depth_axes(a.xyz, a.centre), config.match)
     a_seen_by_b = seen_by(a.xyz, al.block_rotation(b.R_wc), al.block(b.centre), b.K, config.coverage)
     b_seen_by_a = seen_by(al.moved, a.R_wc, a.centre, a.K, config.coverage)
     table = _table(a, b, al, m, a_seen_by_b, b_seen_by_a, frames_a)
@@ -92,8 +93,14 @@ def _table(a: DateMap, b: DateMap, al: Alignment, m: Matches, a_seen: np.ndarray
         "apple_id_b": np.r_[np.where(has_b, b.apple_id[np.maximum(matched_b, 0)], -1), b.apple_id[rest]]
         .astype(np.int64),
         "x_m": xyz[:, 0], "y_m": xyz[:, 1], "z_m": xyz[:, 2], "easting_m": en[:, 0], "northing_m": en[:, 1],
-        "latitude_deg": ll[:, 0], "longitude_deg": ll[:, 1], "radius_a_mm": ra, "radius_b_mm": rb,
-        "growth_mm": rb - ra, "growth_sd_mm": sd, "distance_m": np.r_[dist, np.full(len(rest), np.nan)],
+        "latitude_deg": ll[:, 0], "longitude_deg": ll[:, 1], "radius_a_mm": _or_null(ra), "radius_b_mm": _or_null(rb),
+        "growth_mm": _or_null(rb - ra), "growth_sd_mm": _or_null(sd),
+        "distance_m": _or_null(np.r_[dist, np.full(len(rest), np.nan)]),
         "row_id": pa.array(np.where(row >= 0, row, 0).astype(np.int32), mask=row < 0),
         "tree_id": pa.array(np.where(tree >= 0, tree, 0).astype(np.int64), mask=tree < 0),
     }, where="changes apple_changes")
+
+
+def _or_null(values: np.ndarray) -> pa.Array:
+    """float64 values with null where NaN (a value the apple does not have on one of the dates)."""
+    return pa.array(np.nan_to_num(values), pa.float64(), mask=np.isnan(values))
