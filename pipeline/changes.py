@@ -37,6 +37,8 @@ STATUS_COLOURS = (("matched", "matched (same apple on both dates)", (26, 152, 80
                   ("unseen_on_b", "not seen on the later date", (180, 180, 180, 255)),
                   ("unseen_on_a", "not seen on the first date", (120, 120, 120, 255)))
 """the GeoPackage layer's categories: green, red, blue and greys"""
+GPKG_VERSION = "1.3"
+"""GeoPackage version written, as the export stage's default (GDAL's own 1.4 is not read by older clients)"""
 
 
 @dataclass(frozen=True)
@@ -221,7 +223,8 @@ def _write_gpkg(path: Path, table: pa.Table, crs_epsg: int) -> None:
     layer = table.append_column(pa.field("geom", pa.binary(), metadata={b"ARROW:extension:name": b"geoarrow.wkb"}),
                                 geom)
     pyogrio.write_arrow(layer, path, layer="apple_changes", driver="GPKG", geometry_name="geom",
-                        geometry_type="Point", crs=f"EPSG:{crs_epsg}", layer_options={"FID": "fid"})
+                        geometry_type="Point", crs=f"EPSG:{crs_epsg}", layer_options={"FID": "fid"},
+                        dataset_options={"VERSION": GPKG_VERSION})
     cats = list(STATUS_COLOURS)
     style = {"f_table_catalog": "", "f_table_schema": "", "f_table_name": "apple_changes", "f_geometry_column": "geom",
              "styleName": "apple_changes", "styleQML": categorized_qml("status", cats, "marker", size_mm=2.0),
