@@ -43,7 +43,7 @@ M = TypeVar("M", bound=BaseModel)
 class RunConfig(BaseModel):
     """The whole configuration of a run."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True, populate_by_name=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
     description: str = ""
     """free text shown in reports"""

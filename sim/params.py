@@ -27,7 +27,7 @@ def _reference_density() -> float:
 class SimModel(BaseModel):
     """Base of the simulator's parameter groups: frozen, unknown keys are errors."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
 
 
 class SiteParams(SimModel):

@@ -16,6 +16,32 @@ from pathlib import Path
 
 import pytest
 
+
+def field_docs(model) -> dict[str, str]:
+    """The attribute docstrings of a pydantic model's fields (the string literal under each field), read from
+    the source of the model and its bases. The models do not read them at import
+    (``use_attribute_docstrings`` parses every class's source: a fifth of a no-op run's start-up), so the
+    tests that require every field documented read them here."""
+    import ast
+    import inspect
+    import textwrap
+
+    from pydantic import BaseModel
+
+    docs: dict[str, str] = {}
+    for cls in reversed(model.__mro__):
+        if cls is BaseModel or not (isinstance(cls, type) and issubclass(cls, BaseModel)):
+            continue
+        try:
+            body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+        except (OSError, TypeError):
+            continue
+        for a, b in zip(body, body[1:]):
+            if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr) \
+                    and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str):
+                docs[a.target.id] = b.value.value
+    return docs
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 HUSKY_BAG = SHARED_DATA / "ros1_bag_robot_localization" / "test1.bag"

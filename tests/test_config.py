@@ -30,14 +30,17 @@ def test_effective_config_round_trips_through_yaml():
 
 
 def test_every_config_field_is_documented():
+    from tests.conftest import field_docs
+
     def walk(model, prefix=""):
+        docs = field_docs(model)
         for name, f in model.model_fields.items():
-            yield f"{prefix}{name}", f
+            yield f"{prefix}{name}", f.description or docs.get(name)
             ann = f.annotation
             if isinstance(ann, type) and hasattr(ann, "model_fields"):
                 yield from walk(ann, f"{prefix}{name}.")
 
-    undocumented = [n for n, f in walk(RunConfig) if not f.description]
+    undocumented = [n for n, doc in walk(RunConfig) if not doc]
     assert not undocumented, undocumented
 
 

@@ -260,8 +260,10 @@ def test_every_parameter_is_documented():
     from stages.simulate.config import SimConfig
 
     models = [c for c in vars(P).values() if isinstance(c, type) and issubclass(c, P.SimModel) and c is not P.SimModel]
+    from tests.conftest import field_docs
+
     undocumented = [f"{m.__name__}.{f}" for m in models + [SimConfig] for f, info in m.model_fields.items()
-                    if not info.description]
+                    if not (info.description or field_docs(m).get(f))]
     assert len(models) >= 10 and undocumented == []
 
 

@@ -40,10 +40,13 @@ def _models(model: type[BaseModel]):
 
 
 def test_every_field_is_documented():
+    from tests.conftest import field_docs
+
     for m in _models(TrackConfig):
+        docs = field_docs(m)
         for name, f in m.model_fields.items():
             sub = isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)
-            assert sub or f.description, f"{m.__name__}.{name} has no docstring"
+            assert sub or f.description or docs.get(name), f"{m.__name__}.{name} has no docstring"
 
 
 def test_the_registry_has_exactly_the_configurable_trackers():

@@ -18,7 +18,7 @@ from schemas.errors import ConfigError, InputNotFoundError
 class Marker(BaseModel):
     """One square ArUco marker printed on the board, its sides parallel to the board's edges."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
 
     id: int = Field(ge=0)
     """marker id in the dictionary"""
@@ -35,7 +35,7 @@ class BoardSpec(BaseModel):
     the others, and any three found holes identify themselves.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
 
     width_m: float = Field(1.2, gt=0)
     """board width along x [m]"""
