@@ -1,0 +1,78 @@
+# A later date of a twin block for `orchard changes` (issue 11, item 5): the pipeline settings are calib's.
+description: "Across-dates evaluation twin, first date (orchard seed 2002, first 60 s): never tuned on"
+simulate:
+  preset: demo
+  seed: 2002
+  recording_seed: 2002
+  days_after: 0
+  max_duration_s: 60
+ingest:
+  source:
+    kind: synthetic
+georef:
+  # the twin's GNSS antenna sits on the mast: 5 cm right, 55 cm above and 30 cm behind the camera
+  # (camera optical frame: x right, y down, z forward; sim.params RigParams.lever_arm_m)
+  lever_arm_m: [0.05, -0.55, -0.30]
+detect:
+  # the colour detector, not the trained one (stages/detect/weights, the Vacaria run's): on this twin the trained
+  # network finds more boxes (box recall 0.42 -> 0.63) but the pipeline does worse with it, on calib (seed 1):
+  # apples with a landmark 77.3 -> 79.2 %, spurious landmarks 57 -> 193, second landmarks 219 -> 265, count
+  # error -0.9 -> +15.0 %, mass error +3.9 -> -15.2 % (`backend: onnx`, model_path
+  # ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx, input_size 512, input_height 320, conf_threshold 0.4,
+  # track.points.min_query_score 0.5)
+  # the colour detector splits a partly hidden apple's blush into discs and can return two boxes on one apple
+  # that overlap by IoU 0.3-0.45, which the paper's NMS at 0.45 (made for YOLO) keeps, and the tracker then
+  # follows one apple twice. Chosen on the calibration twin (data/runs/calib.yaml, seed 1), not on this one:
+  # second landmarks of an apple 274 -> 248, apples found 1017 -> 1013; twin precision 0.933 -> 0.955 and
+  # recall 0.525 -> 0.513 at IoU 0.3 (`orchard eval-detect`)
+  nms_iou: 0.3
+track:
+  points:
+    # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps
+    query_interval_frames: 4
+    # and a track followed by flow alone ends after one query interval, as at the paper's 10 frames; on the
+    # calibration twin (seed 1) this took second landmarks of an apple 248 -> 226 and apples found 1013 -> 1016
+    max_undetected_frames: 4
+refine:
+  # the paper's 5 cm landmark prior holds each landmark at its DLT point, which was triangulated through the
+  # drifting fused poses, and so holds the drift itself in place: on the twin, with ground-truth tracks, pose
+  # APE goes 0.276 -> 0.264 m and 3.17 -> 3.24 deg; at 1 m the reprojection factors correct the drift
+  # (0.276 -> 0.140 m, 3.17 -> 1.90 deg; `python bench/refine.py --demo data/artifacts/demo/simulate/work`).
+  landmark_prior_sigma_m: 1.0
+  # the paper's 1 cm per frame between the fused poses claims their displacement far better than it is: on the
+  # calibration twin (seed 1) the fused displacement over 36-120 frames (3-10 s) was off by 0.19-0.36 m, a
+  # random walk of 3.2-3.3 cm per frame, not 1 cm (0.3 deg per frame for the rotation holds). GTSAM measures the
+  # translation in the first pose's camera frame, so the overconfident factors turn the refined rotations to
+  # follow the fused positions' drift. At 3 cm on calib: rotation APE 2.28 -> 1.88 deg, translation 0.051 ->
+  # 0.052 m, landmark error median 0.067 -> 0.063 m (`python -m bench.refine_rotation calib`, which prints
+  # that error growth; tests/test_refine_between.py isolates the fault)
+  between_translation_sigma_m: 0.03
+yieldmap:
+  rows:
+    # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left
+    # of the rows' direction, NNE at 12 deg, so westwards) and trees from the rows' south end; row 1 is a
+    # pollinator row, so the first (easternmost) fruit row is row 2. A grower states both of the block; with
+    # them, inferred ids are the field's. `orchard sim-layout` writes the whole plan as a layout file.
+    origin_corner: south-east
+    first_row_id: 2
+  grades:
+    # the block's fruit-size spread as a packing house's records give it: the twin's design (sim preset demo:
+    # diameter sd 7 mm on a mean of 80 mm, CV 0.0875), not measured from its truth; the summary then also gives
+    # the grade distribution with the measurement noise removed
+    fruit_cv: 0.0875
+semantic:
+  # the demo's semantic settings (data/runs/demo.yaml), so that the calibration twin scores the configuration
+  # the demo runs
+  fusion:
+    frame_stride: 3
+    box_mask: box
+  grid:
+    relabel: unlabelled
+  completion:
+    enabled: true
+    trunk_height_m: 0.5
+    ground_height_m: 0.1
+  clusters:
+    eps_m: 0.03
+    min_points: 8
+    min_radius_m: 0.02
