@@ -85,3 +85,14 @@ def test_the_ground_band_takes_back_what_the_cloth_bridged():
     out = complete(lab, h, CompletionConfig(enabled=True, trunk_height_m=0.5, ground_height_m=0.1,
                                             min_band_points=1))
     assert out.tolist() == [MapClass.GROUND, MapClass.GROUND, MapClass.WOOD]
+
+
+def test_the_leader_zone_makes_points_over_a_trunk_wood_at_any_height():
+    # points 2 cm and 10 cm from a trunk axis, at 1.5 m; a fruit 2 cm from it keeps its label
+    h = np.array([1.5, 1.5, 1.5])
+    lab = np.array([MapClass.LEAF, MapClass.LEAF, MapClass.FRUIT], np.int8)
+    cfg = CompletionConfig(enabled=True, leader_radius_m=0.05, min_band_points=1)
+    out = complete(lab, h, cfg, np.array([0.02, 0.10, 0.02]))
+    assert out.tolist() == [MapClass.WOOD, MapClass.LEAF, MapClass.FRUIT]
+    # without trunk distances (no trees found) the zone is skipped
+    assert complete(lab, h, cfg)[0] == MapClass.LEAF

@@ -28,7 +28,7 @@ def _T(R, t):
     return T
 
 
-def _tf_table(pairs: dict[str, np.ndarray]) -> "sensors.pa.Table":
+def _tf_table(pairs: dict[str, np.ndarray]) -> sensors.pa.Table:
     cols = {k: [] for k in sensors.TRANSFORMS.names}
     for child, T in pairs.items():
         q = matrix_to_quat(T[None, :3, :3])[0]

@@ -171,3 +171,16 @@ def test_the_culled_float32_view_keeps_every_point_a_full_projection_sees(seed, 
     pos = np.searchsorted(np.sort(got.idx), want)
     srt = np.argsort(got.idx)
     assert np.allclose(got.uv[srt][pos], np.c_[u[want], v[want]], atol=2e-3)
+
+
+def test_fruit_pixels_add_fruit_evidence_outside_boxes_only_when_asked():
+    # one point on a fruit-coloured pixel and no detection: the paper's fusion gives it nothing, pixel_fruit
+    # gives it the pixel's own log-odds (as a leaf pixel gives leaf)
+    xyz = np.array([[0.0, 2.0, 0.0]])
+    index = ColumnIndex.build(xyz, 1.0)
+    for on in (False, True):
+        cfg = FusionConfig(pixel_fruit=on)
+        v = view(index, K, R_NORTH, np.zeros(3), cfg, True)
+        i, c, inc = frame_evidence(v, _masks(MapClass.FRUIT, 0.8), np.zeros((0, 4)), np.zeros(0), K, cfg, Steps())
+        L, _ = reduce([accumulate([v.idx], [(v.idx[i], c, inc)], 1)], 1)
+        assert L[0, 2] == (quantised_logodds(np.array([0.8]), cfg)[0] if on else 0) and not L[0, :2].any()

@@ -28,6 +28,13 @@ MAX_HALF_WIDTH_M = 1.2
 """canopy points farther than this across the row from their trunk belong to no tree [m]"""
 
 
+def _dot2(xy: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``xy (N, 2) . v (2,)`` elementwise, not by BLAS: OpenBLAS's threaded matrix-vector product may round
+    differently with its thread count (a Dask worker runs it on one thread), so the metrics would not be bit
+    for bit the same under every scheduler."""
+    return xy[:, 0] * v[0] + xy[:, 1] * v[1]
+
+
 def row_direction(centres: np.ndarray) -> np.ndarray:
     """Unit XY direction ``(2,)`` of the rows: the length-weighted axial mean of the trajectory's steps."""
     d = np.diff(np.asarray(centres, np.float64)[:, :2], axis=0)
@@ -61,11 +68,20 @@ def find_trees(xyz: np.ndarray, height: np.ndarray, along: np.ndarray) -> Trees:
     n = np.bincount(lab[ok])
     xy = np.stack([np.bincount(lab[ok], p[ok, k]) for k in (0, 1)], 1) / n[:, None]
     z = np.bincount(lab[ok], p[ok, 2] - height[band][ok]) / n
-    across = xy @ np.array([-along[1], along[0]])
+    across = _dot2(xy, np.array([-along[1], along[0]]))
     order = np.argsort(across)
     row = np.zeros(len(xy), np.int64)
     row[order] = np.cumsum(np.r_[0, np.diff(across[order]) > ROW_GAP_M])
     return Trees(np.c_[xy, z], row)
+
+
+def trunk_distance(xy: np.ndarray, trees: Trees) -> np.ndarray:
+    """XY distance ``(N,)`` [m] of points ``xy (N, 2)`` to the nearest trunk (inf without trees)."""
+    from scipy.spatial import cKDTree
+
+    if not len(trees.base):
+        return np.full(len(xy), np.inf)
+    return cKDTree(trees.base[:, :2]).query(xy)[0]
 
 
 @dataclass(frozen=True)
@@ -89,8 +105,8 @@ def assign(xy: np.ndarray, trees: Trees, along: np.ndarray, tree_radius_m: float
         return np.full(len(xy), -1, np.int64)
     _, t = cKDTree(trees.base[:, :2]).query(xy)
     d = xy - trees.base[t, :2]
-    a = d @ along
-    c = d @ np.array([-along[1], along[0]])
+    a = _dot2(d, along)
+    c = _dot2(d, np.array([-along[1], along[0]]))
     return np.where((np.abs(a) <= tree_radius_m) & (np.abs(c) <= MAX_HALF_WIDTH_M), t, -1)
 
 
@@ -113,8 +129,8 @@ def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, tree
             continue
         d = P[s, :2] - trees.base[t, :2]
         h[t] = np.percentile(H[s], 99)
-        w[t] = np.subtract(*np.percentile(d @ across_dir, [98, 2]))
-        ln[t] = np.subtract(*np.percentile(d @ along, [98, 2]))
+        w[t] = np.subtract(*np.percentile(_dot2(d, across_dir), [98, 2]))
+        ln[t] = np.subtract(*np.percentile(_dot2(d, along), [98, 2]))
         vol[t] = len(np.unique(np.floor(P[s] / voxel_m).astype(np.int64), axis=0)) * voxel_m ** 3
         leaf[t] = int((Lb[s] == MapClass.LEAF).sum())
     return Canopy(h, w, ln, vol, np.nan_to_num(leaf).astype(np.int64), tree)

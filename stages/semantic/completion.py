@@ -14,6 +14,10 @@ Then, when ``trunk_height_m`` is set, every point lower than that above the grou
 ``wood``: a trained tree's clear trunk below its first branches carries no leaves, and the camera, which sees
 the trunk against the leaves behind it, calls it leaf more often than not.
 
+When ``leader_radius_m`` is set, every non-fruit point closer than that in XY to a trunk found in the map
+(:func:`stages.semantic.canopy.find_trees`) becomes ``wood`` at every height: the central leader of a trellised
+tree (palmette, spindle) stands over its trunk, seen by the camera through the leaves.
+
 Last, when ``ground_height_m`` is set, every non-fruit point lower than that above the local ground (the median
 of the CSF's ground points in its cell) becomes ``ground``: the cloth, stiff by design, bridges furrows and
 slopes and leaves their points above it, where the trunk zone would call them wood.
@@ -32,14 +36,18 @@ N_CLASSES = 4
 """MapClass values 0-3"""
 
 
-def complete(labels: np.ndarray, height: np.ndarray, config: CompletionConfig) -> np.ndarray:
-    """Labels ``(N,)`` with every unlabelled point of ``labels`` filled; ``height (N,)`` [m] above the ground."""
+def complete(labels: np.ndarray, height: np.ndarray, config: CompletionConfig,
+             trunk_distance: np.ndarray | None = None) -> np.ndarray:
+    """Labels ``(N,)`` with every unlabelled point of ``labels`` filled; ``height (N,)`` [m] above the ground,
+    ``trunk_distance (N,)`` [m] XY distance to the nearest trunk (needed for the leader zone)."""
     out = np.asarray(labels, np.int8).copy()
     if not len(out) or not (out >= 0).any():
         return out
     out = height_prior(out, height, config.height_bin_m, config.min_band_points)
     if config.trunk_height_m is not None:
         out[(height < config.trunk_height_m) & (out != MapClass.FRUIT)] = int(MapClass.WOOD)
+    if config.leader_radius_m is not None and trunk_distance is not None:
+        out[(trunk_distance < config.leader_radius_m) & (out != MapClass.FRUIT)] = int(MapClass.WOOD)
     if config.ground_height_m is not None:
         out[(height < config.ground_height_m) & (out != MapClass.FRUIT)] = int(MapClass.GROUND)
     return out

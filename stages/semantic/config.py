@@ -118,6 +118,9 @@ class FusionConfig(StageConfig):
     box_excludes_pixels: bool = True
     """a point that gets a detection's fruit evidence in a frame gets no wood/leaf pixel evidence from that frame
     (the paper labels a point from the one mask it falls in); False: both add up"""
+    pixel_fruit: bool = False
+    """pixels the segmenter calls fruit add fruit evidence like wood and leaf pixels do, also outside the
+    detection boxes (apples the detector missed); False: fruit evidence comes from the boxes only (the paper)"""
     min_box_depth_m: float = Field(0.5, gt=0)
     """D3D = max(W3D, this) [m] (paper Eq. 8: 0.5 m)"""
     frame_stride: int = Field(1, ge=1)
@@ -169,6 +172,10 @@ class CompletionConfig(StageConfig):
     ground_height_m: float | None = Field(None, gt=0)
     """non-fruit points lower than this above the local ground become ground [m] (what the cloth filter
     bridged over); None: the CSF's ground only"""
+    leader_radius_m: float | None = Field(None, gt=0)
+    """non-fruit points closer than this in XY to a trunk found in the map become wood, at every height [m]: a
+    trellised tree's central leader stands over its trunk, and the camera, which sees it through the leaves,
+    calls it leaf; None: no leader zone"""
     height_bin_m: float = Field(0.2, gt=0)
     """height band of the class prior above the ground [m]"""
     min_band_points: int = Field(50, ge=1)
@@ -186,6 +193,10 @@ class ClusterConfig(StageConfig):
     """least cluster radius (half the largest extent) [m] (paper: 0.03)"""
     max_radius_m: float = Field(0.08, gt=0)
     """largest cluster radius [m] (paper: 0.08)"""
+    centre_offset_m: float = Field(0.0, ge=0)
+    """a cluster's centre is moved this far from its points' centroid, horizontally away from the nearest point of
+    the drive [m]: the LiDAR sees the near face of a fruit only, whose centroid lies about half a radius in front
+    of the fruit's centre (a uniformly sampled hemisphere: r / 2); 0: the centroid (the paper)"""
 
 
 class CanopyConfig(StageConfig):

@@ -74,6 +74,7 @@ def cluster_score(clusters: pa.Table, points: pa.Table, obj: np.ndarray, true_cl
 def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "grid") -> np.ndarray:
     """MapClass ``(M,)`` of every map point after the ablation's ``step`` (column ``class_<step>``) and the
     completion; ``grid`` gives the stage's labels before its KNN smoothing."""
+    from stages.semantic.canopy import find_trees, trunk_distance
     from stages.semantic.completion import complete
     from stages.semantic.stage import heights_above_ground
 
@@ -81,7 +82,10 @@ def completed_labels(points: pa.Table, config: CompletionConfig, step: str = "gr
     xyz = np.stack([points.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     ground = csf_ground(points)
     if config.enabled:
-        cls[~ground] = complete(cls[~ground], heights_above_ground(xyz[ground], xyz[~ground]), config)
+        h = heights_above_ground(xyz[ground], xyz[~ground])
+        # the trunks' positions do not depend on the row direction (it only numbers the rows)
+        trunk_m = trunk_distance(xyz[~ground, :2], find_trees(xyz[~ground], h, np.array([1.0, 0.0])))
+        cls[~ground] = complete(cls[~ground], h, config, trunk_m)
     return cls
 
 

@@ -273,6 +273,8 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
             cols.append(np.full(len(r), N_FUSED - 1, np.int64))
             inc.append(np.full(len(r), box_inc[j], np.int64))
     pixel = (cls == MapClass.WOOD) | (cls == MapClass.LEAF)
+    if cfg.pixel_fruit:
+        pixel |= cls == MapClass.FRUIT
     if cfg.box_excludes_pixels:
         pixel &= ~in_box
     px = np.flatnonzero(pixel)

@@ -156,10 +156,11 @@ def _finite(v: float) -> float:
     return float(v) if np.isfinite(v) else -1.0
 
 
-def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, config: SemanticConfig
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
+              config: SemanticConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
-    and the ablation's labels by step name. ``height (M,)`` [m] above the ground (for the completion)."""
+    and the ablation's labels by step name. ``height (M,)`` [m] above the ground and ``trunk_m (M,)`` [m] XY
+    distance to the nearest trunk (for the completion)."""
     q = config.fusion.logodds_quantum
     fused = {}
     for name in parts[0] if parts else variants(config):
@@ -177,7 +178,7 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
     if config.ablation:
         ablation["grid"] = labels.copy()
     if config.completion.enabled:
-        labels = complete(labels, height, config.completion)
+        labels = complete(labels, height, config.completion, trunk_m)
     if config.smooth.enabled:
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
     return labels, L.astype(np.float64) * q, n_obs, ablation
@@ -215,16 +216,16 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     parts = pmap(fn, tasks) if tasks else []
     clock.lap("fusion")
     height = heights_above_ground(lm.xyz[is_ground], xyz)
-    labels, L, n_obs, ablation = label_map(parts, xyz, height, config)
+    along = cn.row_direction(poses.centre)
+    trees = cn.find_trees(xyz, height, along)
+    labels, L, n_obs, ablation = label_map(parts, xyz, height, cn.trunk_distance(xyz[:, :2], trees), config)
     clock.lap("refinement")
 
     cls = np.full(len(lm.xyz), int(MapClass.GROUND), np.int8)
     cls[above] = labels
-    along = cn.row_direction(poses.centre)
-    trees = cn.find_trees(xyz, height, along)
     canopy = cn.canopy_metrics(xyz, height, labels, trees, along, config.canopy.tree_radius_m, config.canopy.voxel_m)
     fruit = labels == MapClass.FRUIT
-    cl = fruit_clusters(xyz[fruit], config.clusters)
+    cl = fruit_clusters(xyz[fruit], config.clusters, poses.centre[:, :2])
     cl_tree = cn.assign(cl.centre[:, :2], trees, along, config.canopy.tree_radius_m) if len(cl.centre) else \
         np.zeros(0, np.int64)
     occ = occupancy_grid(xyz, height, config.occupancy.cell_m, config.occupancy.min_height_m,
