@@ -105,15 +105,20 @@ def score(run: str, points, clusters, canopy) -> dict:
     true, obj = ev.point_truth(points, truth)
     cs = ev.cluster_score(clusters, points, obj, true, truth, origin)
     steps = ev.ablation(points, true)
-    completion = load_run_config(RunPaths(ROOT, run)).semantic.completion
+    cfg = load_run_config(RunPaths(ROOT, run)).semantic
+    completion = cfg.completion
     steps = {**{k: v for k, v in steps.items() if k != "smoothing"},
              "completion": ev.iou(ev.completed_labels(points, completion), true), "smoothing": steps["smoothing"]}
+    if cfg.reflectance.enabled:  # the final labels are the smoothing's with the intensity bands after it
+        steps["smoothing"] = ev.iou(_smoothed(points, ev.completed_labels(points, completion), cfg), true)
+        steps["reflectance"] = ev.iou(points.column("class_id").to_numpy(), true)
     completed = {s: ev.iou(ev.completed_labels(points, completion, s), true) for s in ("projection", "depth_check",
                                                                                         "box_3d")}
     n_obs = points.column("n_observations").to_numpy()
     ground = ev.csf_ground(points)
     return {"ablation_iou_pct": steps,
-            "ablation_completed_iou_pct": {**completed, "grid": steps["completion"], "smoothing": steps["smoothing"]},
+            "ablation_completed_iou_pct": {**completed, "grid": steps["completion"], "smoothing": steps["smoothing"],
+                                           **({"reflectance": steps["reflectance"]} if "reflectance" in steps else {})},
             "observed_iou_pct": ev.observed_iou(points, true),
             "non_ground_points": int((~ground).sum()), "observed_points": int((n_obs > 0).sum()),
             "unlabelled_points": int((points.column("class_id").to_numpy() < 0).sum()),
@@ -122,6 +127,20 @@ def score(run: str, points, clusters, canopy) -> dict:
                          "row_count_error_pct": {r: ev.count_error_pct(*v) for r, v in cs.per_row.items()},
                          "matched": cs.matched, "precision": cs.precision, "recall": cs.recall},
             "canopy": ev.canopy_score(canopy, truth, origin)}
+
+
+def _smoothed(points, labels: np.ndarray, cfg) -> np.ndarray:
+    """``labels`` of the map after the stage's KNN smoothing of its non-ground points (the reflectance row's
+    predecessor)."""
+    from stages.semantic import evaluate as ev
+    from stages.semantic.consistency import knn_smooth
+
+    ground = ev.csf_ground(points)
+    xyz = np.stack([points.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    out = labels.copy()
+    if cfg.smooth.enabled:
+        out[~ground] = knn_smooth(xyz[~ground], labels[~ground], cfg.smooth.k, cfg.smooth.majority, cfg.smooth.threads)
+    return out
 
 
 def score_artifacts(run: str) -> dict:

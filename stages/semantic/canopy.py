@@ -111,8 +111,9 @@ def assign(xy: np.ndarray, trees: Trees, along: np.ndarray, tree_radius_m: float
 
 
 def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, trees: Trees, along: np.ndarray,
-                   tree_radius_m: float, voxel_m: float) -> Canopy:
-    """Metrics of the wood, leaf and fruit points ``xyz (N, 3)`` (heights ``(N,)`` [m], ``labels (N,)``)."""
+                   tree_radius_m: float, voxel_m: float, height_pct: float = 99.9, width_pct: float = 99.5) -> Canopy:
+    """Metrics of the wood, leaf and fruit points ``xyz (N, 3)`` (heights ``(N,)`` [m], ``labels (N,)``): height
+    the ``height_pct`` percentile, width and length the ``width_pct`` to ``100 - width_pct`` spread."""
     T = len(trees.base)
     canopy = (labels == MapClass.WOOD) | (labels == MapClass.LEAF) | (labels == MapClass.FRUIT)
     tree = np.where(canopy, assign(xyz[:, :2], trees, along, tree_radius_m), -1)
@@ -128,9 +129,9 @@ def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, tree
         if bounds[t + 1] - bounds[t] < 10:
             continue
         d = P[s, :2] - trees.base[t, :2]
-        h[t] = np.percentile(H[s], 99)
-        w[t] = np.subtract(*np.percentile(_dot2(d, across_dir), [98, 2]))
-        ln[t] = np.subtract(*np.percentile(_dot2(d, along), [98, 2]))
+        h[t] = np.percentile(H[s], height_pct)
+        w[t] = np.subtract(*np.percentile(_dot2(d, across_dir), [width_pct, 100 - width_pct]))
+        ln[t] = np.subtract(*np.percentile(_dot2(d, along), [width_pct, 100 - width_pct]))
         vol[t] = len(np.unique(np.floor(P[s] / voxel_m).astype(np.int64), axis=0)) * voxel_m ** 3
         leaf[t] = int((Lb[s] == MapClass.LEAF).sum())
     return Canopy(h, w, ln, vol, np.nan_to_num(leaf).astype(np.int64), tree)

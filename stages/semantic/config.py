@@ -182,6 +182,24 @@ class CompletionConfig(StageConfig):
     """a band with fewer camera-labelled points uses the whole map's prior [-]"""
 
 
+class ReflectanceConfig(StageConfig):
+    """Intensity bands of the classes (:mod:`stages.semantic.reflectance`), in the LiDAR's intensity unit."""
+
+    enabled: bool = False
+    """relabel the points whose return intensity lies outside their class's band (not in the paper: off)"""
+    wood: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of bark returns [sensor intensity unit]"""
+    leaf: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of leaf returns [sensor intensity unit]"""
+    fruit: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of fruit returns [sensor intensity unit]"""
+    ground: tuple[float, float] = (0.0, 0.0)
+    """intensities ``[low, high)`` of soil returns [sensor intensity unit]: a wood point lower than
+    ``ground_max_height_m`` in this band is ground (what the cloth filter left above it); empty: none"""
+    ground_max_height_m: float = Field(0.0, ge=0)
+    """height above the local ground under which the ground band applies [m]"""
+
+
 class ClusterConfig(StageConfig):
     """Fruit clusters: DBSCAN on fruit points (paper 004 §3.3)."""
 
@@ -204,6 +222,13 @@ class CanopyConfig(StageConfig):
 
     voxel_m: float = Field(0.10, gt=0)
     """voxel side of the canopy volume [m]"""
+    height_percentile: float = Field(99.9, gt=50, le=100)
+    """a tree's canopy height is this percentile of its points' heights above the ground [%]: the top is sparse
+    (a few hundred of a tree's ~20 000 points lie in its last 20 cm), so the 99th percentile stood ~20 cm low and
+    the maximum ~5 cm high on the tuning twin (seed 1001)"""
+    width_percentile: float = Field(99.5, gt=50, le=100)
+    """a tree's canopy width is the spread between this percentile and its complement of its points' across-row
+    offsets [%] (99.5: 0.5 to 99.5; 98-2 stood ~10 cm narrow on the tuning twin)"""
     tree_radius_m: float = Field(0.6, gt=0)
     """canopy points within this along-row distance of a tree's trunk belong to it [m] (half the ~1 m spacing
     plus overlap is cut at the midpoint between trunks)"""
@@ -245,6 +270,8 @@ class SemanticConfig(StageConfig):
     """multi-scale column-grid refinement"""
     completion: CompletionConfig = CompletionConfig()
     """labels for the points no camera labelled, after the grid and before the smoothing"""
+    reflectance: ReflectanceConfig = ReflectanceConfig()
+    """the LiDAR intensity's class bands, after the completion and before the smoothing"""
     smooth: SmoothConfig = SmoothConfig()
     """KNN boundary smoothing"""
     clusters: ClusterConfig = ClusterConfig()

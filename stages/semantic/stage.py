@@ -52,6 +52,7 @@ from stages.semantic.fusion import (
 )
 from stages.semantic.masks import make_segmenter
 from stages.semantic.ply import write_ply
+from stages.semantic.reflectance import apply_bands, representative_intensity
 
 log = logging.getLogger(__name__)
 
@@ -121,14 +122,17 @@ def _detections_by_frame(detections: pa.Table) -> dict[int, tuple[np.ndarray, np
 
 
 def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticConfig
-              ) -> tuple[LidarMap, np.ndarray, dict, int, int]:
-    """The map, its ground mask and the ground note: voxel grid, CSF on it, the ground thinned to
-    ``ground_voxel_m``, the statistical outlier filter on the rest (where the fusion needs clean points)."""
-    t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])
+              ) -> tuple[LidarMap, np.ndarray, dict, int, int, np.ndarray]:
+    """The map, its ground mask, the ground note, scans kept and dropped, and each map point's representative
+    return intensity: voxel grid, CSF on it, the ground thinned to ``ground_voxel_m``, the statistical outlier
+    filter on the rest (where the fusion needs clean points)."""
+    t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m", "intensity"])
     xyz = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     m = config.map
-    cloud = scans_to_enu(t.column("scan_id").to_numpy(), t.column("stamp_ns").to_numpy(), xyz, poses, T_cl,
-                         m.max_pose_gap_ns, m.max_range_m)
+    scan_id = t.column("scan_id").to_numpy()
+    cloud = scans_to_enu(scan_id, t.column("stamp_ns").to_numpy(), xyz, poses, T_cl, m.max_pose_gap_ns,
+                         m.max_range_m)
+    intensity = t.column("intensity").to_numpy()
     del t, xyz
     grid = voxel_grid(cloud, m.voxel_m)
     is_ground, note = _ground(grid.xyz, config)
@@ -137,8 +141,9 @@ def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticCo
     lm = concat(ground, rest)
     log.info("lidar map: %d raw points -> %d voxels of %.3f m (%d ground, thinned to %d), %d outliers removed",
              grid.raw_points, len(grid.xyz), m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
+    inten = representative_intensity(scan_id, intensity, lm.scan_id, lm.point_index)
     return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, cloud.scans_kept, \
-        cloud.scans_dropped
+        cloud.scans_dropped, inten
 
 
 def _ground(xyz: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict]:
@@ -157,10 +162,12 @@ def _finite(v: float) -> float:
 
 
 def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
-              config: SemanticConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+              intensity: np.ndarray, config: SemanticConfig
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
     and the ablation's labels by step name. ``height (M,)`` [m] above the ground and ``trunk_m (M,)`` [m] XY
-    distance to the nearest trunk (for the completion)."""
+    distance to the nearest trunk (for the completion), ``intensity (M,)`` of the representative returns (for
+    the reflectance bands)."""
     q = config.fusion.logodds_quantum
     fused = {}
     for name in parts[0] if parts else variants(config):
@@ -181,6 +188,8 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
         labels = complete(labels, height, config.completion, trunk_m)
     if config.smooth.enabled:
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
+    if config.reflectance.enabled:
+        labels = apply_bands(labels, intensity, height, config.reflectance)
     return labels, L.astype(np.float64) * q, n_obs, ablation
 
 
@@ -205,7 +214,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                                      Path(extrinsic_file[0]) if extrinsic_file else None)
     poses = Poses.from_table(poses_refined)
     clock = _Clock()
-    lm, is_ground, ground_note, scans, scans_dropped = load_map(lidar, poses, T_cl, config)
+    lm, is_ground, ground_note, scans, scans_dropped, intensity = load_map(lidar, poses, T_cl, config)
     clock.lap("map and ground")
     above = ~is_ground
     xyz = lm.xyz[above]
@@ -218,12 +227,15 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     height = heights_above_ground(lm.xyz[is_ground], xyz)
     along = cn.row_direction(poses.centre)
     trees = cn.find_trees(xyz, height, along)
-    labels, L, n_obs, ablation = label_map(parts, xyz, height, cn.trunk_distance(xyz[:, :2], trees), config)
+    labels, L, n_obs, ablation = label_map(parts, xyz, height, cn.trunk_distance(xyz[:, :2], trees),
+                                           intensity[above], config)
     clock.lap("refinement")
 
     cls = np.full(len(lm.xyz), int(MapClass.GROUND), np.int8)
     cls[above] = labels
-    canopy = cn.canopy_metrics(xyz, height, labels, trees, along, config.canopy.tree_radius_m, config.canopy.voxel_m)
+    cp = config.canopy
+    canopy = cn.canopy_metrics(xyz, height, labels, trees, along, cp.tree_radius_m, cp.voxel_m,
+                               cp.height_percentile, cp.width_percentile)
     fruit = labels == MapClass.FRUIT
     cl = fruit_clusters(xyz[fruit], config.clusters, poses.centre[:, :2])
     cl_tree = cn.assign(cl.centre[:, :2], trees, along, config.canopy.tree_radius_m) if len(cl.centre) else \
