@@ -110,8 +110,11 @@ semantic:
     # the twins, not on this one: semtune 18 -> 47 clusters for 425 mapped apples (precision 0.89 -> 0.74, recall
     # 0.04 -> 0.08); calib 105 -> 305 for 1557 (count error 93 -> 80 %, precision 0.41 -> 0.30, recall 0.03 -> 0.06)
     eps_m: 0.03
-    min_points: 8
-    min_radius_m: 0.02
+    # with the intensity bands the fruit points are cleaner, and half the mapped apples hold under 10 points:
+    # 3 points and a 5 mm least radius (a speck of one voxel is no fruit) count more of them. semtune: 51 -> 123
+    # clusters for 425 mapped apples (count error 88 -> 71 %, precision 0.86 -> 0.63, recall 0.10 -> 0.18)
+    min_points: 3
+    min_radius_m: 0.005
     # the LiDAR sees a fruit's near face, whose centroid lies ~r / 2 = 2 cm in front of the centre (r ~ 4 cm):
     # semtune precision within 5 cm 0.78 -> 0.86 at the same count
     centre_offset_m: 0.02

@@ -16,7 +16,8 @@ from stages.report.markup import table
 COLOURS = {0: "#96704a", 1: "#783c14", 2: "#28aa28", 3: "#e6141e", -1: "#a0a0a0"}
 NAMES = {0: "ground", 1: "wood", 2: "leaf", 3: "fruit", -1: "unlabelled"}
 STEP_LABELS = {"projection": "projection only", "depth_check": "+ depth check", "box_3d": "+ 3D box constraint",
-               "grid": "+ multi-scale grid", "smoothing": "+ completion (when on), KNN smoothing"}
+               "grid": "+ multi-scale grid",
+               "smoothing": "+ completion, KNN smoothing, LiDAR intensity bands (each when on)"}
 
 
 def top_view(points: pa.Table, dpi: int, max_points: int) -> str:

@@ -2,7 +2,8 @@
 
 Paper 004 §2.2: the map (scans in ENU, voxel grid, outlier removal), ground by CSF, the map projected into every
 frame with the depth check and the 3D box constraint, log-odds fusion (partitioned by frames, summed exactly),
-the argmax, the multi-scale column grid and the KNN smoothing; then DBSCAN fruit clusters, trunks and canopy
+the argmax, the multi-scale column grid, the completion of unseen points (height prior, trunk and leader zones),
+the KNN smoothing and, when set, the LiDAR intensity's class bands; then DBSCAN fruit clusters, trunks and canopy
 metrics per tree, and the 2D occupancy grid.
 """
 
