@@ -118,6 +118,9 @@ class FusionConfig(StageConfig):
     box_excludes_pixels: bool = True
     """a point that gets a detection's fruit evidence in a frame gets no wood/leaf pixel evidence from that frame
     (the paper labels a point from the one mask it falls in); False: both add up"""
+    pixel_fruit: bool = False
+    """pixels the segmenter calls fruit add fruit evidence like wood and leaf pixels do, also outside the
+    detection boxes (apples the detector missed); False: fruit evidence comes from the boxes only (the paper)"""
     min_box_depth_m: float = Field(0.5, gt=0)
     """D3D = max(W3D, this) [m] (paper Eq. 8: 0.5 m)"""
     frame_stride: int = Field(1, ge=1)
@@ -169,10 +172,32 @@ class CompletionConfig(StageConfig):
     ground_height_m: float | None = Field(None, gt=0)
     """non-fruit points lower than this above the local ground become ground [m] (what the cloth filter
     bridged over); None: the CSF's ground only"""
+    leader_radius_m: float | None = Field(None, gt=0)
+    """non-fruit points closer than this in XY to a trunk found in the map become wood, at every height [m]: a
+    trellised tree's central leader stands over its trunk, and the camera, which sees it through the leaves,
+    calls it leaf; None: no leader zone"""
     height_bin_m: float = Field(0.2, gt=0)
     """height band of the class prior above the ground [m]"""
     min_band_points: int = Field(50, ge=1)
     """a band with fewer camera-labelled points uses the whole map's prior [-]"""
+
+
+class ReflectanceConfig(StageConfig):
+    """Intensity bands of the classes (:mod:`stages.semantic.reflectance`), in the LiDAR's intensity unit."""
+
+    enabled: bool = False
+    """relabel the points whose return intensity lies outside their class's band (not in the paper: off)"""
+    wood: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of bark returns [sensor intensity unit]"""
+    leaf: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of leaf returns [sensor intensity unit]"""
+    fruit: tuple[float, float] = (0.0, 65536.0)
+    """intensities ``[low, high)`` of fruit returns [sensor intensity unit]"""
+    ground: tuple[float, float] = (0.0, 0.0)
+    """intensities ``[low, high)`` of soil returns [sensor intensity unit]: a wood point lower than
+    ``ground_max_height_m`` in this band is ground (what the cloth filter left above it); empty: none"""
+    ground_max_height_m: float = Field(0.0, ge=0)
+    """height above the local ground under which the ground band applies [m]"""
 
 
 class ClusterConfig(StageConfig):
@@ -186,6 +211,10 @@ class ClusterConfig(StageConfig):
     """least cluster radius (half the largest extent) [m] (paper: 0.03)"""
     max_radius_m: float = Field(0.08, gt=0)
     """largest cluster radius [m] (paper: 0.08)"""
+    centre_offset_m: float = Field(0.0, ge=0)
+    """a cluster's centre is moved this far from its points' centroid, horizontally away from the nearest point of
+    the drive [m]: the LiDAR sees the near face of a fruit only, whose centroid lies about half a radius in front
+    of the fruit's centre (a uniformly sampled hemisphere: r / 2); 0: the centroid (the paper)"""
 
 
 class CanopyConfig(StageConfig):
@@ -193,6 +222,13 @@ class CanopyConfig(StageConfig):
 
     voxel_m: float = Field(0.10, gt=0)
     """voxel side of the canopy volume [m]"""
+    height_percentile: float = Field(99.9, gt=50, le=100)
+    """a tree's canopy height is this percentile of its points' heights above the ground [%]: the top is sparse
+    (a few hundred of a tree's ~20 000 points lie in its last 20 cm), so the 99th percentile stood ~20 cm low and
+    the maximum ~5 cm high on the tuning twin (seed 1001)"""
+    width_percentile: float = Field(99.5, gt=50, le=100)
+    """a tree's canopy width is the spread between this percentile and its complement of its points' across-row
+    offsets [%] (99.5: 0.5 to 99.5; 98-2 stood ~10 cm narrow on the tuning twin)"""
     tree_radius_m: float = Field(0.6, gt=0)
     """canopy points within this along-row distance of a tree's trunk belong to it [m] (half the ~1 m spacing
     plus overlap is cut at the midpoint between trunks)"""
@@ -234,6 +270,8 @@ class SemanticConfig(StageConfig):
     """multi-scale column-grid refinement"""
     completion: CompletionConfig = CompletionConfig()
     """labels for the points no camera labelled, after the grid and before the smoothing"""
+    reflectance: ReflectanceConfig = ReflectanceConfig()
+    """the LiDAR intensity's class bands, after the completion and before the smoothing"""
     smooth: SmoothConfig = SmoothConfig()
     """KNN boundary smoothing"""
     clusters: ClusterConfig = ClusterConfig()
