@@ -66,13 +66,42 @@ semantic:
   fusion:
     frame_stride: 3
     box_mask: box
+    # Chosen on the tuning twins semtune (seed 1001) and calib (seed 1), never on this one (issue 13):
+    # a 6 px z-buffer cell (3-5 cm at 2 m, fx 256 px) let a leaf at its edge hide the visible fruit and bark
+    # beside it, so the depth check cost mIoU (ablation 43.5 -> 40.2 on semtune); 3 px is ~2 cm at 2 m, the
+    # map's voxel, and the depth check then adds (43.5 -> 43.8)
+    zbuffer_cell_px: 3
+    # fruit-coloured pixels outside the detection boxes add fruit evidence (apples the detector missed), and the
+    # shaded half of an apple counts as fruit from redness 0.15 (bark is ~0.07): semtune fruit IoU 33.1 -> 35.2
+    pixel_fruit: true
+  segmenter:
+    color:
+      fruit_redness: 0.15
   grid:
     relabel: unlabelled
   completion:
     enabled: true
     trunk_height_m: 0.5
     ground_height_m: 0.1
+  reflectance:
+    # the LiDAR's return intensity (near-infrared reflectance: leaf bright, bark dark, fruit between, as in the
+    # twin's sensor model) rules out the classes whose band it is outside, after the smoothing (which would
+    # erase thin wood again); soil reflects like bark, so a wood point below 0.3 m in the soil band is ground.
+    # Bands from the twins' returns (semtune: bark 58-95, leaf 106-175, fruit 77-127, soil 42-70, 1st-99th
+    # percentiles): with the settings above, semtune mIoU 61.2 -> 80.7 %, calib 57.3 -> 79.4 %
+    enabled: true
+    wood: [0, 96]
+    leaf: [96, 65536]
+    fruit: [77, 128]
+    ground: [0, 72]
+    ground_max_height_m: 0.3
   clusters:
     eps_m: 0.03
-    min_points: 8
-    min_radius_m: 0.02
+    # with the intensity bands the fruit points are cleaner, and half the mapped apples hold under 10 points:
+    # 3 points and a 5 mm least radius (a speck of one voxel is no fruit) count more of them. semtune: 51 -> 123
+    # clusters for 425 mapped apples (count error 88 -> 71 %, precision 0.86 -> 0.63, recall 0.10 -> 0.18)
+    min_points: 3
+    min_radius_m: 0.005
+    # the LiDAR sees a fruit's near face, whose centroid lies ~r / 2 = 2 cm in front of the centre (r ~ 4 cm):
+    # semtune precision within 5 cm 0.78 -> 0.86 at the same count
+    centre_offset_m: 0.02
