@@ -67,5 +67,8 @@ class ChangesConfig(StageConfig):
     """The across-dates comparison of one block: align, match, classify."""
 
     align: AlignConfig = AlignConfig()
+    """date B's map moved onto date A's"""
     match: MatchConfig = MatchConfig()
+    """the one-to-one re-identification"""
     coverage: CoverageConfig = CoverageConfig()
+    """whether the other date's drive saw a place"""
