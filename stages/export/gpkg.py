@@ -20,7 +20,6 @@ The QGIS project with the print layout is added afterwards by
 from __future__ import annotations
 
 import logging
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +35,7 @@ from stages.export.styles import (
     categorized_sld,
     graduated_qml,
     graduated_sld,
+    layer_style_rows,
     single_qml,
     single_sld,
     with_aliases,
@@ -155,10 +155,7 @@ def _styles(b: ExportBundle) -> list[dict]:
     out.append(_style_row("trajectory_refined", single_qml(refined), single_sld("trajectory_refined", refined),
                           "refined camera trajectory (blue)"))
     out = [(layer, _aliased(layer, qml), *rest) for layer, qml, *rest in out]
-    now = datetime.now(UTC).replace(microsecond=0)
-    return [{"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer, "f_geometry_column": GEOM,
-             "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": default, "description": desc,
-             "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc, default in out]
+    return layer_style_rows(out, GEOM)
 
 
 def _aliased(layer: str, qml: str) -> str:

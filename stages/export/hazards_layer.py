@@ -10,7 +10,6 @@ up to the threshold (:func:`clearance_classes`).
 from __future__ import annotations
 
 import logging
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,12 @@ import pyarrow.compute as pc
 from schemas.branches import CAPSULES
 from stages.common.frames import RunFrames
 from stages.export.colors import Classes, ramp
-from stages.export.styles import graduated_qml, graduated_sld, with_aliases
+from stages.export.styles import (
+    graduated_qml,
+    graduated_sld,
+    layer_style_rows,
+    with_aliases,
+)
 
 log = logging.getLogger(__name__)
 
@@ -79,11 +83,9 @@ def append_hazards(gpkg: Path, frames: RunFrames, capsules: pa.Table, margin_m: 
     pyogrio.write_arrow(layer, gpkg, layer=LAYER, driver="GPKG", geometry_name=GEOM, geometry_type="LineString",
                         crs=f"EPSG:{frames.crs_epsg}", append=True, layer_options={"FID": "fid"})
     qml, sld = _style(t, margin_m)
-    row = {"f_table_catalog": "", "f_table_schema": "", "f_table_name": LAYER, "f_geometry_column": GEOM,
-           "styleName": LAYER, "styleQML": qml, "styleSLD": sld, "useAsDefault": True,
-           "description": "branch hazards: capsule centrelines with clearance below the threshold, graduated by "
-                          "clearance_m (darker: deeper in the swept volume)",
-           "owner": "orchard", "ui": "", "update_time": datetime.now(UTC).replace(microsecond=0)}
-    pyogrio.write_arrow(pa.Table.from_pylist([row]), gpkg, layer="layer_styles", driver="GPKG", append=True)
+    desc = ("branch hazards: capsule centrelines with clearance below the threshold, graduated by clearance_m "
+            "(darker: deeper in the swept volume)")
+    rows = layer_style_rows([(LAYER, qml, sld, desc)], GEOM)
+    pyogrio.write_arrow(pa.Table.from_pylist(rows), gpkg, layer="layer_styles", driver="GPKG", append=True)
     log.info("export: %s gains hazards (%d of %d capsules)", Path(gpkg).name, t.num_rows, capsules.num_rows)
     return t.num_rows

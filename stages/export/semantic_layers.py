@@ -9,7 +9,6 @@ through three projected corners (the small rotation between ENU and the projecte
 from __future__ import annotations
 
 import logging
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +20,7 @@ from stages.export.styles import (
     Symbol,
     graduated_qml,
     graduated_sld,
+    layer_style_rows,
     single_qml,
     single_sld,
 )
@@ -83,11 +83,8 @@ def append_layers(gpkg: Path, frames: RunFrames, clusters: pa.Table, canopy: pa.
     for name, table, gtype in layers:
         pyogrio.write_arrow(table, gpkg, layer=name, driver="GPKG", geometry_name=GEOM, geometry_type=gtype, crs=crs,
                             append=True, layer_options={"FID": "fid"})
-    now = datetime.now(UTC).replace(microsecond=0)
-    rows = [{"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer, "f_geometry_column": GEOM,
-             "styleName": layer, "styleQML": qml, "styleSLD": sld, "useAsDefault": True, "description": desc,
-             "owner": "orchard", "ui": "", "update_time": now} for layer, qml, sld, desc in _styles(canopy)]
-    pyogrio.write_arrow(pa.Table.from_pylist(rows), gpkg, layer="layer_styles", driver="GPKG", append=True)
+    pyogrio.write_arrow(pa.Table.from_pylist(layer_style_rows(_styles(canopy), GEOM)), gpkg, layer="layer_styles",
+                        driver="GPKG", append=True)
     log.info("export: %s gains fruit_clusters (%d), canopy (%d), occupancy (%d cells)", Path(gpkg).name,
              clusters.num_rows, canopy.num_rows, occupancy.num_rows)
 

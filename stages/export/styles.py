@@ -276,3 +276,18 @@ def single_sld(layer: str, symbol: Symbol) -> str:
     _sld_symbolizer(rule, symbol.kind, symbol.rgba, symbol.size_mm, symbol.dashed)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True)
+
+
+def layer_style_rows(styles, geometry_column: str = "geom") -> list[dict]:
+    """Rows of the GeoPackage's ``layer_styles`` table (the QGIS convention) for ``styles``: tuples ``(layer, qml,
+    sld, description)`` or ``(layer, qml, sld, description, default)``; every row stamped with the same time."""
+    from datetime import UTC, datetime
+
+    now = datetime.now(UTC).replace(microsecond=0)
+    rows = []
+    for layer, qml, sld, desc, *default in styles:
+        rows.append({"f_table_catalog": "", "f_table_schema": "", "f_table_name": layer,
+                     "f_geometry_column": geometry_column, "styleName": layer, "styleQML": qml, "styleSLD": sld,
+                     "useAsDefault": default[0] if default else True, "description": desc, "owner": "orchard",
+                     "ui": "", "update_time": now})
+    return rows
