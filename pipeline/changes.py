@@ -19,7 +19,7 @@ import pyarrow as pa
 
 from pipeline.errors import InputNotFoundError
 from pipeline.runs import RunPaths
-from schemas.changes import APPLE_CHANGES
+from schemas.changes import APPLE_CHANGES, STATUSES
 from schemas.reports.changes import (
     AlignmentSection,
     ChangesReport,
@@ -111,7 +111,16 @@ def date_map(run: RunArtifacts, to_origin: tuple[float, float, float]):
                    nullable("tree_id"), poses.R_wc, centre, Intrinsics.from_camera_table(run.camera))
 
 
-def compare(root: Path, run_a: str, run_b: str, config) -> tuple[pa.Table, ChangesReport]:
+@dataclass(frozen=True)
+class Comparison:
+    """Run B against run A: the ``apple_changes`` table, its report, and run A's projected CRS (the layer's)."""
+
+    table: pa.Table
+    report: ChangesReport
+    crs_epsg: int
+
+
+def compare(root: Path, run_a: str, run_b: str, config) -> Comparison:
     """The ``apple_changes`` table and report of run B against run A."""
     from stages.changes import apple_changes
     from stages.common.frames import RunFrames
@@ -132,13 +141,12 @@ def compare(root: Path, run_a: str, run_b: str, config) -> tuple[pa.Table, Chang
                                    local_offset_median_m=float(np.median(np.linalg.norm(al.local_offset_m, axis=1)))
                                    if len(al.local_offset_m) else 0.0,
                                    matched_distance_median_m=float(np.median(dist)) if len(dist) else None),
-        counts=CountsSection(**{s: int((status == s).sum()) for s in
-                                ("matched", "gone", "new", "unseen_on_b", "unseen_on_a")}),
+        counts=CountsSection(**{s: int((status == s).sum()) for s in STATUSES}),
         growth=GrowthSection(block_median_mm=ch.matches.block_growth_mm,
                              median_mm=float(np.median(growth)) if len(growth) else None,
                              mean_sd_mm=float(np.mean(sd)) if len(sd) else None),
         truth=truth_section(A, B, t) if A.truth is not None and B.truth is not None else None)
-    return t, report
+    return Comparison(t, report, A.crs_epsg)
 
 
 def true_apples(run: RunArtifacts) -> tuple[np.ndarray, dict[int, float]]:
@@ -189,7 +197,7 @@ def truth_section(A: RunArtifacts, B: RunArtifacts, table: pa.Table) -> TruthSec
         gone_true_share=float(dropped.mean()) if len(gone) else None)
 
 
-def write_outputs(root: Path, run_b: str, table: pa.Table, report: ChangesReport, crs_epsg: int) -> list[Path]:
+def write_outputs(root: Path, run_b: str, comparison: Comparison) -> list[Path]:
     """``reports/B/apple_changes.{parquet,gpkg,json}``, each written whole to a temporary name, then renamed."""
     import pyarrow.parquet as pq
 
@@ -201,9 +209,9 @@ def write_outputs(root: Path, run_b: str, table: pa.Table, report: ChangesReport
     tmp = [f.with_name(f".tmp-{f.name}") for f in files]
     for f in tmp:
         f.unlink(missing_ok=True)
-    pq.write_table(table, tmp[0])
-    _write_gpkg(tmp[1], table, crs_epsg)
-    tmp[2].write_text(json.dumps(report_json(report), indent=2) + "\n")
+    pq.write_table(comparison.table, tmp[0])
+    _write_gpkg(tmp[1], comparison.table, comparison.crs_epsg)
+    tmp[2].write_text(json.dumps(report_json(comparison.report), indent=2) + "\n")
     for t, f in zip(tmp, files, strict=True):
         t.replace(f)
     return files
@@ -211,12 +219,10 @@ def write_outputs(root: Path, run_b: str, table: pa.Table, report: ChangesReport
 
 def _write_gpkg(path: Path, table: pa.Table, crs_epsg: int) -> None:
     """One point layer ``apple_changes`` (easting/northing) with its default QGIS style by ``status``."""
-    from datetime import UTC, datetime
-
     import pyogrio
     import shapely
 
-    from stages.export.styles import categorized_qml, categorized_sld
+    from stages.export.styles import categorized_qml, categorized_sld, layer_style_rows
 
     geom = pa.array(shapely.to_wkb(shapely.points(table.column("easting_m").to_numpy(),
                                                    table.column("northing_m").to_numpy())), pa.binary())
@@ -226,12 +232,10 @@ def _write_gpkg(path: Path, table: pa.Table, crs_epsg: int) -> None:
                         geometry_type="Point", crs=f"EPSG:{crs_epsg}", layer_options={"FID": "fid"},
                         dataset_options={"VERSION": GPKG_VERSION})
     cats = list(STATUS_COLOURS)
-    style = {"f_table_catalog": "", "f_table_schema": "", "f_table_name": "apple_changes", "f_geometry_column": "geom",
-             "styleName": "apple_changes", "styleQML": categorized_qml("status", cats, "marker", size_mm=2.0),
-             "styleSLD": categorized_sld("apple_changes", "status", cats, "marker", 2.0), "useAsDefault": True,
-             "description": "apples by status between the two dates", "owner": "orchard", "ui": "",
-             "update_time": datetime.now(UTC).replace(microsecond=0)}
-    pyogrio.write_arrow(pa.Table.from_pylist([style]), path, layer="layer_styles", driver="GPKG", append=True)
+    rows = layer_style_rows([("apple_changes", categorized_qml("status", cats, "marker", size_mm=2.0),
+                              categorized_sld("apple_changes", "status", cats, "marker", 2.0),
+                              "apples by status between the two dates")])
+    pyogrio.write_arrow(pa.Table.from_pylist(rows), path, layer="layer_styles", driver="GPKG", append=True)
 
 
-__all__ = ["APPLE_CHANGES", "compare", "load_run", "write_outputs"]
+__all__ = ["APPLE_CHANGES", "Comparison", "compare", "load_run", "write_outputs"]

@@ -27,15 +27,16 @@ def register(subparsers) -> None:
 
 
 def cmd_changes(args) -> int:
-    from pipeline.changes import compare, load_run, write_outputs
+    from pipeline.changes import compare, write_outputs
     from pipeline.errors import ConfigError
     from pipeline.runs import RunPaths
     from stages.changes import ChangesConfig
 
     if args.run_a == args.run_b:
         raise ConfigError(f"changes: A and B are both {args.run_a!r}; name two runs of the block")
-    table, report = compare(args.root, args.run_a, args.run_b, ChangesConfig())
-    files = write_outputs(args.root, args.run_b, table, report, load_run(args.root, args.run_a).crs_epsg)
+    comparison = compare(args.root, args.run_a, args.run_b, ChangesConfig())
+    files = write_outputs(args.root, args.run_b, comparison)
+    report = comparison.report
     c = report.counts
     print(f"{args.run_b} against {args.run_a}: {c.matched} matched, {c.gone} gone, {c.new} new, {c.unseen_on_b} "
           f"unseen on {args.run_b}, {c.unseen_on_a} unseen on {args.run_a}; block yaw {report.alignment.yaw_deg:.3f} "

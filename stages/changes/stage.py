@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from schemas.changes import APPLE_CHANGES
+from schemas.changes import APPLE_CHANGES, STATUSES
 from schemas.types import Intrinsics
 from stages.changes.align import Alignment, align
 from stages.changes.config import ChangesConfig
@@ -57,8 +57,8 @@ def apple_changes(a: DateMap, b: DateMap, frames_a: RunFrames, config: ChangesCo
     a_seen_by_b = seen_by(a.xyz, al.block_rotation(b.R_wc), al.block(b.centre), b.K, config.coverage)
     b_seen_by_a = seen_by(al.moved, a.R_wc, a.centre, a.K, config.coverage)
     table = _table(a, b, al, m, a_seen_by_b, b_seen_by_a, frames_a)
-    counts = {s: int(np.sum(table.column("status").to_numpy(zero_copy_only=False) == s))
-              for s in ("matched", "gone", "new", "unseen_on_b", "unseen_on_a")}
+    status = np.asarray(table.column("status").to_pylist(), object)
+    counts = {s: int((status == s).sum()) for s in STATUSES}
     log.info("changes: %d apples on date A, %d on date B: %s; block yaw %.3f deg, shift %s m; growth median %.1f mm",
              len(a.xyz), len(b.xyz), counts, np.degrees(al.yaw_rad), np.round(al.translation_m, 3),
              m.block_growth_mm)
