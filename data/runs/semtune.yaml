@@ -63,3 +63,9 @@ semantic:
     # the LiDAR sees a fruit's near face, whose centroid lies ~r / 2 = 2 cm in front of the centre (r ~ 4 cm):
     # semtune precision within 5 cm 0.78 -> 0.86 at the same count
     centre_offset_m: 0.02
+branches:
+  # with the reflectance bands above the semantic map's wood labels are good enough to drop its leaf points:
+  # on calib (tuning twin) recall of observed cylinders 6-10 / 11-20 / 21-40 / 41-94 mm 0.4 / 0.3 / 0.0 / 3.5 ->
+  # 16.9 / 29.5 / 39.9 / 86.1 %, Chamfer 145 -> 64 mm, precision 61 %, 91 clearance pairs (was 1)
+  # (python -m bench.branches --run calib --no-speed --set use_wood_labels=true)
+  use_wood_labels: true

@@ -134,5 +134,7 @@ class BranchesConfig(StageConfig):
     """bits per axis of the Morton code b (Eq. 4) [-]; 21 fills a 63-bit integer"""
     use_wood_labels: bool = False
     """drop the map points the semantic stage labels leaf when it labels any point wood (fruit is always
-    dropped); off by default: on the calibration twin 74 % of its wood labels are ground, and of the true
-    wood points 51 % are labelled leaf and 0.6 % wood"""
+    dropped). Off by default: a field run's labels come from the camera's colours alone, and on the
+    calibration twin without the LiDAR reflectance bands 74 % of those wood labels were ground and 51 % of the
+    true wood points were labelled leaf, 0.6 % wood. The twin runs, whose semantic map uses the reflectance
+    bands, turn it on (their run files give the calib numbers)"""
