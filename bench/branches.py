@@ -2,7 +2,8 @@
 estimate on the same points; and (``--run``) the stage on a run's artifacts scored against its twin's truth.
 
     python -m bench.branches                       # speed on a synthetic 65,536-point frame
-    python -m bench.branches --run calib           # + the stage on calib's artifacts, scored against truth
+    python -m bench.branches --run calib           # + the stage on calib's artifacts with the run file's
+                                                   #   branches settings, scored against truth
     python -m bench.branches --run calib --set capsules.min_linearity=0.7   # a config change (tuning on calib)
     python -m bench.branches --run calib --true-poses   # + on a map built with the twin's true poses
     python -m bench.branches --no-speed --ouster /tmp/branches_ouster.png   # the real Ouster row scan
@@ -270,6 +271,17 @@ def bench_ouster(png: Path) -> dict:
             "capsules": rep["capsules"], "hazards": rep["hazards"], "by_diameter_mm": rep["capsules_by_diameter_mm"]}
 
 
+def run_branches_config(run: str | None) -> BranchesConfig:
+    """The ``branches`` section of ``data/runs/<run>.yaml`` (the settings the run's own stage used), or the
+    defaults without a run."""
+    if run is None:
+        return BranchesConfig()
+    from pipeline.config import load_run_config
+    from pipeline.runs import RunPaths
+
+    return load_run_config(RunPaths(Path.cwd(), run)).branches
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", help="also run the stage on this run's artifacts and score it against the twin")
@@ -280,7 +292,7 @@ def main() -> None:
                     help="with --run: also the stage on a map built with the twin's true poses (perception only)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    cfg = with_overrides(BranchesConfig(), args.set)
+    cfg = with_overrides(run_branches_config(args.run), args.set)
     out = {} if args.no_speed else {"speed": bench_speed(cfg)}
     if args.run:
         out["run"] = bench_run(args.run, cfg)
