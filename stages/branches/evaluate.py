@@ -17,7 +17,8 @@ axis.
   that cylinder's radius at the capsule's projection on it;
 - *clearance error* [mm]: over matched pairs where either clearance is within 0.5 m of the swept volume (paper),
   ``e = d_capsule - d_cylinder`` with both computed against the same swept volume (so the error is the
-  perception's); the *unsafe overestimation rate* is the share with ``e > m``; observed cylinders within
+  perception's), ``d_cylinder`` the least clearance of the true wood the capsule covers (the cylinders' axis
+  points within ``r + TOL_M`` of its centreline, on one cylinder or several of a branch); the *unsafe overestimation rate* is the share with ``e > m``; observed cylinders within
   0.5 m that no capsule matches are counted apart (a miss also overstates the free space).
 """
 
@@ -168,6 +169,23 @@ def _chamfer(a: np.ndarray, b: np.ndarray) -> float | None:
     return float(500.0 * (ab + ba))
 
 
+def covered_clearance(cap_samples: np.ndarray, cap_seg: np.ndarray, n_caps: int, cyl: Cylinders,
+                      sweep: cl.Sweep, vehicle: VehicleConfig) -> np.ndarray:
+    """Per capsule ``(C,)``, the true clearance [m] of the wood it covers (inf: none): the least Eq. 6 clearance
+    of the cylinders' axis points (every ``STEP_M``, with their radius) that lie within their radius plus
+    ``TOL_M`` of the capsule's centreline (``cap_samples``, each of capsule ``cap_seg``). A capsule is compared
+    with the stretch of wood it stands for, which may run over several cylinders of a branch; a cylinder's
+    closest approach on a stretch no capsule covers is a miss, counted apart."""
+    tp, tseg, tt = _samples(cyl.start, cyl.end)
+    tr = cyl.r0[tseg] + tt * (cyl.r1 - cyl.r0)[tseg]
+    dist, nearest = cKDTree(cap_samples).query(tp, workers=-1)
+    on = dist <= tr + TOL_M
+    vol, _ = cl.volume_distance(tp[on], sweep, vehicle)
+    out = np.full(n_caps, np.inf)
+    np.minimum.at(out, cap_seg[nearest[on]], vol - tr[on] - vehicle.margin_m)
+    return out
+
+
 def _radius_and_clearance(s, e, r, d, cyl: Cylinders, seen: np.ndarray, sweep: cl.Sweep,
                           vehicle: VehicleConfig) -> dict:
     """Radius MAE of matched capsules and the clearance errors of matched pairs near the volume."""
@@ -179,8 +197,10 @@ def _radius_and_clearance(s, e, r, d, cyl: Cylinders, seen: np.ndarray, sweep: c
     match = dist <= r_true + TOL_M
     err_r = np.abs(r - r_true)[match]
     d_cyl, _ = cl.clearance(cyl.start, cyl.end, (cyl.r0 + cyl.r1) / 2, sweep, vehicle)
-    pair = match & ((d <= NEAR_M) | (d_cyl[j] <= NEAR_M))
-    ec = (d - d_cyl[j])[pair]
+    cp, cseg, _ = _samples(s, e)
+    d_part = covered_clearance(cp, cseg, len(d), cyl, sweep, vehicle)
+    pair = np.isfinite(d_part) & ((d <= NEAR_M) | (d_part <= NEAR_M))
+    ec = (d - d_part)[pair]
     near_seen = seen & (d_cyl <= NEAR_M)
     missed = near_seen & ~np.isin(np.arange(len(seen)), j[match])
     bins = _bin_of(2000.0 * r_true[match])
