@@ -158,7 +158,7 @@ def true_apples(run: RunArtifacts) -> tuple[np.ndarray, dict[int, float]]:
     from stages.yieldmap.evaluate import read_truth_in_run_frame
 
     t = read_truth_in_run_frame(run.truth, RunFrames(run.origin, run.crs_epsg), 1)
-    boxes = identity.read_boxes(run.truth, t.apple_id)
+    boxes = identity.read_visible_boxes(run.truth, t.apple_id)
     poses = Poses.from_table(run.poses)
     cam = dict(zip(poses.frame_id.tolist(), poses.centre))
     ids = run.apples.column("apple_id").to_numpy()

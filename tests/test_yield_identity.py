@@ -1,8 +1,10 @@
 """Identity-based evaluation (stages.yieldmap.identity): each landmark is the apple its observations' boxes are.
 
 A small yield world (tests.worlds.yieldmap.make_world) sees every apple from both corridors of its row in
-one track, with exact boxes; its truth's MOT boxes are those boxes. The map is then broken on purpose,
-once in each way the count can go wrong, and the table must name each error.
+one track, with exact boxes; its truth's boxes (MOT and visible-part boxes) are those boxes. The map is then
+broken on purpose, once in each way the count can go wrong, and the table must name each error. One more
+landmark sits on an apple that only ever shows a sliver (its boxes are in the visible-part table, outside the
+annotation rule): it is that apple's, not spurious.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import numpy as np
 import pytest
 
 from schemas import landmarks as ls
-from schemas.ground_truth import truth_path
+from schemas.ground_truth import BOXES, truth_path
 from schemas.reports.base import report_json
 from stages.yieldmap import YieldConfig, yield_map
 from stages.yieldmap.identity import NONE, majority, row_side
@@ -27,6 +29,35 @@ def _write_mot(world, folder) -> None:
     path = truth_path(folder, "mot_gt")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
+
+
+SLIVER_APPLE = 30
+"""an apple of the world with no observation box (seed 44): given a few unlabelled boxes"""
+SLIVER_FRAMES = list(range(10, 16))
+SLIVER_BOX = (400.0, -300.0, 12.0, 12.0)
+"""centre u, v, width, height [px] of its boxes (above the image, where no other box lies)"""
+
+
+def _write_boxes(world, folder) -> None:
+    """The truth's visible-part box table: every observation box, labelled; and the sliver apple's boxes,
+    unlabelled."""
+    o = world.observations.to_pydict()
+    u, v, w, h = SLIVER_BOX
+    n = len(SLIVER_FRAMES)
+    fid = np.r_[o["frame_id"], SLIVER_FRAMES].astype(np.int64)
+    aid = np.r_[np.asarray(o["track_id"]) - 1000, [SLIVER_APPLE] * n].astype(np.int64)
+    cu, cv = np.r_[o["u_px"], [u] * n], np.r_[o["v_px"], [v] * n]
+    cw, ch = np.r_[o["w_px"], [w] * n], np.r_[o["h_px"], [h] * n]
+    f32 = lambda a: np.asarray(a, np.float32)
+    box = {"x1_px": f32(cu - cw / 2), "y1_px": f32(cv - ch / 2), "x2_px": f32(cu + cw / 2), "y2_px": f32(cv + ch / 2)}
+    cols = {"frame_id": fid, "apple_id": aid, **box, **{f"full_{k}": a for k, a in box.items()},
+            "u_px": f32(cu), "v_px": f32(cv), "depth_m": f32(np.ones(len(fid))),
+            "visible_px": np.full(len(fid), 100, np.int32), "total_px": np.full(len(fid), 100, np.int32),
+            "visibility": f32(np.r_[np.ones(len(o["frame_id"])), [0.1] * n]),
+            "labelled": np.r_[np.ones(len(o["frame_id"]), bool), np.zeros(n, bool)]}
+    import pyarrow.parquet as pq
+
+    pq.write_table(BOXES.table(cols), truth_path(folder, "boxes"))
 
 
 def _sides(world, frame_id: np.ndarray, apple: int) -> np.ndarray:
@@ -46,6 +77,7 @@ def broken(tmp_path_factory):
                                   minlength=len(w.info["all_xyz"]))
     write_truth(w, folder, reference_density(0.080, 0.200), visible_frames=boxes_per_apple)
     _write_mot(w, folder)
+    _write_boxes(w, folder)
 
     lm, obs = w.landmarks_refined.to_pydict(), w.observations.to_pydict()
     tid = np.array(obs["track_id"])
@@ -74,9 +106,14 @@ def broken(tmp_path_factory):
                  ("h_px", 10.0), ("inlier", True)):
         obs[k] += [v] * n_sp
     obs["frame_id"][-n_sp:] = list(range(n_sp))
+    # a landmark on the sliver apple's unlabelled boxes
+    u, v, bw, bh = SLIVER_BOX
+    for k, val in (("track_id", 903), ("u_px", u), ("v_px", v), ("w_px", bw), ("h_px", bh), ("inlier", True)):
+        obs[k] += [val] * len(SLIVER_FRAMES)
+    obs["frame_id"] += SLIVER_FRAMES
     rows = {k: [v for v, t in zip(vals, lm["track_id"]) if t != 1000 + missed] for k, vals in lm.items()}
-    src = {900: across, 901: within, 902: within}
-    shift = {900: 0.05, 901: 0.02, 902: 1.0}
+    src = {900: across, 901: within, 902: within, 903: within}
+    shift = {900: 0.05, 901: 0.02, 902: 1.0, 903: 2.0}
     for t, a in src.items():
         i = lm["track_id"].index(1000 + a)
         for k in lm:
@@ -93,11 +130,13 @@ def test_each_error_is_named(broken):
     w, e, boxes_per_apple = broken
     visible = int((boxes_per_apple >= 5).sum())
     assert e["visible_apples"] == visible == w.landmarks_refined.num_rows
-    assert e["landmarks"] == visible - 1 + 3
+    assert e["landmarks"] == visible - 1 + 4
     # one missed apple
     assert e["apples_found"] == visible - 1 and e["recall"] == pytest.approx((visible - 1) / visible)
     # one second landmark from the other side, one from the same pass, one landmark on nothing
     assert (e["duplicates"], e["duplicates_same_pass"], e["duplicates_other_side"], e["spurious"]) == (2, 1, 1, 1)
+    # the landmark on the sliver apple is on an apple, one that is not visible by the annotation rule
+    assert e["landmarks_on_apples"] == e["landmarks"] - 1 and e["landmarks_on_rarely_seen"] == 1
     assert e["duplicates_share"] == pytest.approx(2 / e["landmarks"])
     assert e["spurious_share"] == pytest.approx(1 / e["landmarks"])
 

@@ -267,8 +267,9 @@ class GradeEvaluation(Section):
 
 
 class Identity(Section):
-    """Each landmark given the true apple whose labelled boxes hold most of its observations (the twin's MOT
-    truth, matched per frame by box overlap): recall, second landmarks of an apple by cause, spurious ones."""
+    """Each landmark given the true apple whose boxes hold most of its observations (the twin's visible-part box
+    of every apple in every frame it shows a pixel in, labelled by the annotation rule or not, matched per frame
+    by box overlap): recall, second landmarks of an apple by cause, spurious ones."""
 
     box_iou: float = Field(description="an observation's box is on a true apple at IoU >= this with its box [1]")
     landmarks: int = Field(description="landmarks evaluated")
@@ -283,7 +284,8 @@ class Identity(Section):
     duplicates_same_pass: int = Field(description="duplicates seen from the same row side as the apple's first "
                                                   "landmark (the same pass: a broken or doubled track)")
     duplicates_other_side: int = Field(description="duplicates seen from the row's other side (the other pass)")
-    spurious: int = Field(description="landmarks whose observations are mostly on no labelled apple")
+    spurious: int = Field(description="landmarks whose observations are mostly on no apple (no true apple's "
+                                      "visible-part box)")
     spurious_share: OptFloat = Field(description="spurious / landmarks [1]")
     majority_share_median: OptFloat = Field(description="median share of a landmark's observations on its "
                                                         "majority apple [1]")

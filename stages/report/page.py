@@ -152,7 +152,8 @@ def _pct(v) -> str | None:
 
 def identity_table(i: dict) -> str:
     """Recall, duplicates by cause, spurious landmarks and per-apple error, each landmark given the true apple
-    whose labelled boxes hold most of its observations: the count's two errors, which can cancel."""
+    whose boxes (visible parts, any visibility) hold most of its observations: the count's two errors, which
+    can cancel."""
     n = i["landmarks"]
     share = lambda k: _pct(k / n) if n else None
     rows = [
@@ -162,7 +163,9 @@ def identity_table(i: dict) -> str:
         ("second landmarks of an apple (duplicates)", f"{i['duplicates']:,}", _pct(i["duplicates_share"])),
         ("&nbsp;&nbsp;same pass (same row side)", f"{i['duplicates_same_pass']:,}", share(i["duplicates_same_pass"])),
         ("&nbsp;&nbsp;other row side", f"{i['duplicates_other_side']:,}", share(i["duplicates_other_side"])),
-        ("landmarks on no labelled apple (spurious)", f"{i['spurious']:,}", _pct(i["spurious_share"])),
+        ("landmarks on apples seen in too few frames to count as visible", f"{i['landmarks_on_rarely_seen']:,}",
+         share(i["landmarks_on_rarely_seen"])),
+        ("landmarks on no apple (spurious)", f"{i['spurious']:,}", _pct(i["spurious_share"])),
         ("position error per apple, median / p90 [m]",
          f"{_f(i['position_error_median_m'], 3)} / {_f(i['position_error_p90_m'], 3)}", None),
         ("apples mapped from both row sides: distance between the sides, median [m]",

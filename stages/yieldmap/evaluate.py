@@ -221,7 +221,7 @@ def _matched(t: Truth, apples: MapApples, match_radius_m: float) -> dict | None:
 
 def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews, min_iou: float) -> dict:
     """Recall, duplicates by cause, spurious landmarks and per-apple position error by box identity."""
-    boxes = identity.read_boxes(truth, t.apple_id)
+    boxes = identity.read_visible_boxes(truth, t.apple_id)
     lab = identity.label_landmarks(boxes, views.observations, views.landmark_id, views.camera_centre, t.row,
                                    t.lines, min_iou)
     out = identity.summarise(lab, apples.xyz, t.xyz, t.visible, min_iou)

@@ -1,9 +1,11 @@
-"""Identity-based evaluation: which true apple each landmark is, from the twin's labelled boxes (evaluation only).
+"""Identity-based evaluation: which true apple each landmark is, from the twin's truth boxes (evaluation only).
 
-Every observation (a tracked box in one frame) is given the true apple whose MOTChallenge truth box in that
-frame overlaps it most, at an IoU of at least ``min_iou`` (else no apple). A landmark is the apple that most
-of its observations are on ("none" counts as a candidate: a landmark whose observations are mostly on no
-labelled apple is *spurious*). Then, per true apple:
+Every observation (a tracked box in one frame) is given the true apple whose truth box in that frame overlaps
+it most, at an IoU of at least ``min_iou`` (else no apple). The truth boxes are every apple's visible-part box
+in every frame it has a rendered pixel in (:func:`read_visible_boxes`), not only the rows the annotation rule
+puts in the MOTChallenge truth (:func:`read_boxes`): a box on an apple that is 15 % visible in a frame is on
+that apple. A landmark is the apple that most of its observations are on ("none" counts as a candidate: a
+landmark whose observations are mostly on no apple at all is *spurious*). Then, per true apple:
 
 - *recall*: the share of visible apples (labelled in at least ``min_visible_frames`` frames) with at least
   one landmark;
@@ -55,6 +57,27 @@ def read_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
     s = np.argsort(fid, kind="stable")
     xyxy = np.column_stack([a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5]])
     return Boxes(fid[s], idx[s], xyxy[s])
+
+
+def read_visible_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
+    """The visible-part box of every true apple in every frame it has a rendered pixel in (the truth folder's
+    ``boxes`` table, labelled by the annotation rule or not), apples indexed like ``apple_ids``. An apple the
+    rule leaves out of the MOT truth in a frame (under 20 % visible, or small) is still that apple: a landmark
+    on it is a real apple's, not a spurious one."""
+    from schemas.ground_truth import read_truth
+
+    b = read_truth(truth, "boxes")
+    col = lambda c: b.column(c).to_numpy(zero_copy_only=False)
+    x1 = col("x1_px").astype(np.float64)
+    seen = np.isfinite(x1)
+    aid = col("apple_id").astype(np.int64)[seen]
+    order = np.argsort(apple_ids)
+    pos = np.clip(np.searchsorted(apple_ids[order], aid), 0, max(len(apple_ids) - 1, 0))
+    known = apple_ids[order][pos] == aid if len(apple_ids) else np.zeros(len(aid), bool)
+    fid = col("frame_id").astype(np.int64)[seen][known]
+    xyxy = np.column_stack([col(c).astype(np.float64)[seen][known] for c in ("x1_px", "y1_px", "x2_px", "y2_px")])
+    s = np.argsort(fid, kind="stable")
+    return Boxes(fid[s], order[pos[known]][s], xyxy[s])
 
 
 def observation_apples(boxes: Boxes, frame_id: np.ndarray, xyxy: np.ndarray, min_iou: float) -> np.ndarray:
