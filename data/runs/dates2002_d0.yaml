@@ -48,6 +48,14 @@ refine:
   # that error growth; tests/test_refine_between.py isolates the fault)
   between_translation_sigma_m: 0.03
 yieldmap:
+  size:
+    # the colour detector's boxes on the twin (issue 12, item 3): every measured view sizes the apple (the
+    # paper's 15 largest boxes favour boxes measured too large), each corrected for the detector's score response
+    # (measured by the run itself) and divided by its box-to-silhouette ratio at score 1. Chosen on the
+    # calibration twin (seed 1; python -m bench.sizing calib): identity-paired radius MAE 5.21-5.22 mm for
+    # box_scale 1.09-1.12, bias +0.65 / +0.35 / +0.05 / -0.26 mm; 1.1 keeps the visible-mass error smallest
+    top_views: 50
+    box_scale: 1.1
   rows:
     # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left
     # of the rows' direction, NNE at 12 deg, so westwards) and trees from the rows' south end; row 1 is a

@@ -51,6 +51,9 @@ class Size(Section):
     box_sigma_source: Literal["config", "estimated"]
     covariances_not_finite: int = Field(description="landmarks whose covariance was ignored")
     depth_sd_m: Spread = Field(description="landmark depth sd along the size views [m]")
+    score_slope: OptFloat = Field(None, description="the detector's box-size response to its score used, d ln(box) / "
+                                  "d score [1/score] (0: none; null: no scores)")
+    box_scale: float = Field(1.0, description="yield.size.box_scale: boxes over the fruit's silhouette at score 1 [-]")
 
 
 class GradeTotal(Section):
@@ -207,7 +210,8 @@ class HalfRowCalibration(Calibration):
 
 
 class Matched(Section):
-    """Landmarks matched one-to-one to true apples within ``radius_m``."""
+    """Landmarks matched one-to-one to true apples within ``radius_m``, nearest pairs first (by position alone:
+    in a cluster a landmark can pair with the neighbouring apple; :class:`IdentityRadius` pairs by identity)."""
 
     radius_m: float
     pairs: int
@@ -295,6 +299,31 @@ class Identity(Section):
                                                                "of those apples, median [m]")
 
 
+class RadiusBin(Section):
+    """The identity-paired radius error of the pairs in one bin."""
+
+    bin: str = Field(description="the bin: a half-open range of the split's quantity")
+    pairs: int
+    radius_mae_mm: OptFloat = Field(description="mean |map - true radius| [mm]")
+    radius_bias_mm: OptFloat = Field(description="mean (map - true radius) [mm]")
+
+
+class IdentityRadius(Section):
+    """Each true apple's first landmark by identity (:class:`Identity`: the landmark with most observations on
+    the apple's labelled boxes) against that apple: radius and mass errors, one pair per apple found."""
+
+    pairs: int = Field(description="apples paired with their first landmark")
+    radius_mae_mm: OptFloat = Field(description="mean |map - true radius| [mm]")
+    radius_bias_mm: OptFloat = Field(description="mean (map - true radius) [mm]")
+    radius_median_abs_mm: OptFloat = Field(description="median |map - true radius| [mm]")
+    mass_mae_g: OptFloat = Field(description="mean |map - true mass| [g]")
+    mass_bias_g: OptFloat = Field(description="mean (map - true mass) [g]")
+    by_max_visibility: list[RadiusBin] = Field(description="split by the apple's largest visible fraction in any "
+                                                           "frame (the twin's z-buffer) [1]")
+    by_size_views: list[RadiusBin] = Field(description="split by the landmark's number of size views")
+    by_radius_source: list[RadiusBin] = Field(description="split by the map's radius source (measured, imputed, ...)")
+
+
 class Evaluation(Section):
     """The yield map against the synthetic twin's truth (synthetic runs only)."""
 
@@ -310,6 +339,8 @@ class Evaluation(Section):
     diameter_robust_cv_truth: OptFloat = Field(None, description="robust CV of the visible true apples' diameters "
                                                "(1.4826 MAD of ln d), beside the map's diameter_robust_cv")
     identity: Identity | None = Field(None, description="null when the truth has no MOT boxes")
+    radius_by_identity: IdentityRadius | None = Field(None, description="radius and mass errors paired by "
+                                                      "identity; null when the truth has no MOT boxes")
 
 
 class CrossCheckRow(Section):

@@ -155,6 +155,20 @@ class SizeConfig(StageConfig):
     border_px: float | None = Field(2.0, ge=0)
     """views whose box comes within this distance of the image border are not used for size: the border cuts
     the fruit [px]; unset: every view counts"""
+    detected_only: bool = True
+    """only views whose box a detection refreshed in that frame (the tracks' ``source`` 'detected') size an
+    apple; a propagated box is an earlier frame's, moved by the flow. Needs the tracks (track.tracks); without
+    them every view counts"""
+    touch_gap_px: float | None = Field(1.0, ge=0)
+    """views whose box comes within this distance of another tracked box of the same frame (a cluster's merged
+    box, or one its neighbour cuts) are not used for size, unless the apple has no other view [px]; unset: off"""
+    score_slope: float | None = None
+    """the detector's box-size response to its score, ``d ln(box) / d score`` [1/score]: boxes are scaled to
+    what they would be at score 1 (:mod:`stages.yieldmap.box_response`); unset: measured by the run itself as
+    the within-apple slope of the view radius on the score (no truth needed); 0: no correction"""
+    box_scale: float = Field(1.0, gt=0)
+    """the detector's box over the fruit's silhouette at score 1 [-]: boxes are divided by it. 1 for boxes on
+    the fruit's outline (the paper's YOLO); a setting of the detector, chosen on a calibration twin"""
 
 
 class PlausibilityConfig(StageConfig):

@@ -17,6 +17,11 @@ References (issue 6, acceptance 2):
 - *identity*: each landmark is the true apple whose labelled boxes hold most
   of its observations (:mod:`stages.yieldmap.identity`): recall, duplicates by
   cause, spurious landmarks and the per-apple position error.
+- *radius by identity*: each apple found by identity against its first
+  landmark: radius and mass errors, split by the apple's largest visible
+  fraction, the landmark's size views and its radius source. Unlike the
+  nearest-neighbour pairs of *matched apples*, a landmark in a cluster is
+  never scored against the neighbouring apple (true radii differ by ~3.5 mm sd).
 
 Truth positions are ENU at the scene's own origin (``scene.json``); they are
 moved into the run's ENU frame through WGS84.
@@ -58,6 +63,8 @@ class Truth:
     """``(T,)`` index of each apple's row into the row arrays"""
     visible: np.ndarray
     """``(T,)`` labelled in at least ``min_visible_frames`` frames"""
+    max_visibility: np.ndarray
+    """``(T,)`` largest visible fraction of the apple in any frame [1]"""
     row_id: np.ndarray
     fruit_row: np.ndarray
     lines: list[np.ndarray]
@@ -73,6 +80,10 @@ class MapApples:
     mass_kg: np.ndarray
     mass_lo_kg: float
     mass_hi_kg: float
+    n_size_views: np.ndarray | None = None
+    """``(N,)`` size views per apple (for the split of the identity-paired radius error)"""
+    radius_source: np.ndarray | None = None
+    """``(N,)`` 'measured', 'implausible', 'outlier' or 'imputed'"""
 
 
 @dataclass(frozen=True)
@@ -112,7 +123,8 @@ def evaluate(truth: Path, frames: RunFrames, apples: MapApples, views: MapViews 
                                         corrected_grades)
         out["diameter_robust_cv_truth"] = robust_cv(t.radius_mm[t.visible])
     if views is not None:
-        out["identity"] = _identity(truth, t, apples, views, identity_min_iou)
+        out["identity"], lab = _identity(truth, t, apples, views, identity_min_iou)
+        out["radius_by_identity"] = identity.radius_errors(lab, apples, t)
     log.info("truth: %d landmarks vs %d visible (>= %d frames) apples (%s %%), %d on the trees",
              len(apples.xyz), int(t.visible.sum()), min_visible_frames, out["visible"]["count_error_pct"],
              len(t.mass_kg))
@@ -137,7 +149,8 @@ def read_truth_in_run_frame(truth: Path, frames: RunFrames, min_visible_frames: 
     return Truth(apple_id=t_apples.column("apple_id").to_numpy(), xyz=to_run(t_apples, ("x_m", "y_m", "z_m")), mass_kg=t_apples.column("mass_kg").to_numpy(),
                  radius_mm=t_apples.column("radius_mm").to_numpy(),
                  row=np.array([idx[int(r)] for r in t_apples.column("row_id").to_numpy()], np.int64),
-                 visible=t_apples.column("n_frames_visible").to_numpy() >= min_visible_frames, row_id=row_id,
+                 visible=t_apples.column("n_frames_visible").to_numpy() >= min_visible_frames,
+                max_visibility=t_apples.column("max_visibility").to_numpy().astype(np.float64), row_id=row_id,
                  fruit_row=t_rows.column("fruit_row").to_numpy(zero_copy_only=False),
                  lines=[np.array([s, e]) for s, e in zip(starts, ends)])
 
@@ -219,8 +232,10 @@ def _matched(t: Truth, apples: MapApples, match_radius_m: float) -> dict | None:
     }
 
 
-def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews, min_iou: float) -> dict:
-    """Recall, duplicates by cause, spurious landmarks and per-apple position error by box identity."""
+def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews,
+              min_iou: float) -> tuple[dict, identity.Labelled]:
+    """Recall, duplicates by cause, spurious landmarks and per-apple position error by box identity; and the
+    labelled landmarks."""
     boxes = identity.read_boxes(truth, t.apple_id)
     lab = identity.label_landmarks(boxes, views.observations, views.landmark_id, views.camera_centre, t.row,
                                    t.lines, min_iou)
@@ -234,4 +249,4 @@ def _identity(truth: Path, t: Truth, apples: MapApples, views: MapViews, min_iou
              out["spurious"], pct(out["spurious_share"]), out["position_error_median_m"] or float("nan"),
              out["position_error_p90_m"] or float("nan"), out["cross_side_distance_median_m"] or float("nan"),
              out["cross_side_apples"])
-    return out
+    return out, lab

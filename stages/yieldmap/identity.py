@@ -22,6 +22,7 @@ apple for being close to it: a second landmark of an apple is counted as such ho
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -195,6 +196,50 @@ def summarise(lab: Labelled, xyz: np.ndarray, truth_xyz: np.ndarray, visible: np
     }
 
 
+VISIBILITY_BINS = (0.0, 0.5, 0.8, 1.0)
+"""edges of the split by an apple's largest visible fraction [1] (the last bin includes 1)"""
+SIZE_VIEW_BINS = (0, 3, 6, 11)
+"""lower edges of the split by a landmark's size views (the last bin is open)"""
+
+
+def _bin_errors(err: np.ndarray, labels: list[str], which: np.ndarray) -> list[dict]:
+    """Pairs, mean |error| and mean error [mm] of ``err`` in each bin ``which`` indexes into ``labels``."""
+    out = []
+    for i, name in enumerate(labels):
+        e = err[which == i]
+        out.append({"bin": name, "pairs": len(e), "radius_mae_mm": float(np.mean(np.abs(e))) if len(e) else None,
+                    "radius_bias_mm": float(np.mean(e)) if len(e) else None})
+    return out
+
+
+def radius_errors(lab: Labelled, apples, truth) -> dict:
+    """Radius and mass errors of each true apple's first landmark against that apple (the ``radius_by_identity``
+    section, schemas.reports.yield_summary.IdentityRadius). ``apples``: the map's apples
+    (:class:`stages.yieldmap.evaluate.MapApples`, landmark order as ``lab``); ``truth``: the twin's apples
+    (:class:`stages.yieldmap.evaluate.Truth`)."""
+    first = np.flatnonzero(_first_per_apple(lab))
+    true = lab.apple[first]
+    dr = apples.radius_m[first] * 1000.0 - truth.radius_mm[true]
+    dm = (apples.mass_kg[first] - truth.mass_kg[true]) * 1000.0
+    mean = lambda v: float(np.mean(v)) if len(v) else None
+    vis = np.clip(np.searchsorted(VISIBILITY_BINS, truth.max_visibility[true], "right") - 1, 0,
+                  len(VISIBILITY_BINS) - 2)
+    vis_labels = [f"[{a:g}, {b:g}{']' if i == len(VISIBILITY_BINS) - 2 else ')'}"
+                  for i, (a, b) in enumerate(pairwise(VISIBILITY_BINS))]
+    out = {"pairs": len(first), "radius_mae_mm": mean(np.abs(dr)), "radius_bias_mm": mean(dr),
+           "radius_median_abs_mm": float(np.median(np.abs(dr))) if len(dr) else None,
+           "mass_mae_g": mean(np.abs(dm)), "mass_bias_g": mean(dm),
+           "by_max_visibility": _bin_errors(dr, vis_labels, vis), "by_size_views": [], "by_radius_source": []}
+    if apples.n_size_views is not None:
+        nv = np.searchsorted(SIZE_VIEW_BINS, apples.n_size_views[first], "right") - 1
+        nv_labels = [f"[{a}, {b})" for a, b in pairwise(SIZE_VIEW_BINS)] + [f">= {SIZE_VIEW_BINS[-1]}"]
+        out["by_size_views"] = _bin_errors(dr, nv_labels, nv)
+    if apples.radius_source is not None:
+        names = sorted(set(apples.radius_source[first].tolist()))
+        out["by_radius_source"] = _bin_errors(dr, names, np.searchsorted(names, apples.radius_source[first]))
+    return out
+
+
 def _cross_side(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
     """For apples with landmarks from both row sides: the distance between each side's first landmark [m]."""
     rows = np.flatnonzero((lab.apple != NONE) & (lab.side != 0))
@@ -206,5 +251,5 @@ def _cross_side(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
     return np.linalg.norm(xyz[head[both]] - xyz[head[both + 1]], axis=1)
 
 
-__all__ = ["NONE", "Boxes", "Labelled", "label_landmarks", "majority", "observation_apples", "read_boxes",
-           "row_side", "summarise"]
+__all__ = ["NONE", "SIZE_VIEW_BINS", "VISIBILITY_BINS", "Boxes", "Labelled", "label_landmarks", "majority",
+           "observation_apples", "radius_errors", "read_boxes", "row_side", "summarise"]

@@ -9,11 +9,12 @@ import numpy as np
 
 from schemas.errors import StageError
 from schemas.types import Intrinsics
+from stages.yieldmap import box_response
 from stages.yieldmap.config import YieldConfig
 from stages.yieldmap.plausibility import outliers
 from stages.yieldmap.size import apple_radius, box_sigma, sphere_volume
 from stages.yieldmap.uncertainty import VolumeDraws, covariance_factors, depth_sigma, draw_volumes
-from stages.yieldmap.views import SizeViews, size_views
+from stages.yieldmap.views import SizeViews, observation_scores, size_views
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +44,8 @@ class ApplesSizing:
     box_sigma_px: float
     box_sigma_source: str
     """'config' or 'estimated'"""
+    score_slope: float | None
+    """the detector's box-size response to its score used [1/score] (0: none; None: no scores)"""
     n_bad_cov: int
     """landmarks whose covariance is not finite"""
 
@@ -60,16 +63,26 @@ class ApplesSizing:
 
 
 def size_apples(config: YieldConfig, ids: np.ndarray, xyz: np.ndarray, cov: np.ndarray, observations,
-                poses_refined, intr: Intrinsics) -> ApplesSizing:
+                poses_refined, intr: Intrinsics, tracks=None) -> ApplesSizing:
     """Radius [m] of every landmark ``ids`` at ENU ``xyz`` ``(N, 3)`` with marginal covariances ``cov``
-    ``(N, 9)`` [m^2], from its largest-box views in ``observations`` through ``poses_refined``; implausible
-    or unmeasured radii take the median measured radius; Monte Carlo radius and volume draws."""
+    ``(N, 9)`` [m^2], from its largest-box views in ``observations`` through ``poses_refined`` (with ``tracks``:
+    detected boxes only, corrected for the detector's score response); implausible or unmeasured radii take the
+    median measured radius; Monte Carlo radius and volume draws."""
     sc, uc = config.size, config.uncertainty
     n = len(ids)
+    scores = observation_scores(observations, tracks) if tracks is not None else None
+    if scores is not None and not sc.detected_only:
+        scores = np.where(np.isfinite(scores), scores, 1.0)  # propagated boxes stay, uncorrected
     views = size_views(ids, xyz, observations, poses_refined, top=sc.top_views, inliers_only=sc.views == "inliers",
                        min_depth_m=sc.min_depth_m, rank_by=sc.rank_by,
                        image_size=None if sc.border_px is None else (intr.width, intr.height),
-                       border_px=sc.border_px or 0.0)
+                       border_px=sc.border_px or 0.0, score=scores, touch_gap_px=sc.touch_gap_px)
+    slope = sc.score_slope if sc.score_slope is not None else box_response.score_slope(views, intr.fx, intr.fy,
+                                                                                      sc.model)
+    if slope or sc.box_scale != 1.0:
+        log.info("yield: boxes scaled to the fruit's silhouette: score response %.3f / score, box scale %.3f",
+                 slope, sc.box_scale)
+        views = box_response.corrected(views, slope, sc.box_scale)
     raw_radius = apple_radius(views, intr.fx, intr.fy, sc.model)
     lo_mm, hi_mm = sc.plausible_radius_mm
     implausible = np.isfinite(raw_radius) & ((raw_radius < lo_mm / 1000.0) | (raw_radius > hi_mm / 1000.0))
@@ -101,5 +114,5 @@ def size_apples(config: YieldConfig, ids: np.ndarray, xyz: np.ndarray, cov: np.n
         measured=measured, implausible=implausible, outlier=outlier, size_z=size_z, radius_m=radius_nom,
         radius_sd_m=np.std(draws.radius_m, axis=1) if draws is not None else np.zeros(0), n_views=views.n_views,
         depth_sd_m=d_sd, volume_m3=sphere_volume(radius_nom) if n else np.zeros(0), box_sigma_px=sigma,
-        box_sigma_source=sigma_src, n_bad_cov=n_bad_cov, views=views,
+        box_sigma_source=sigma_src, score_slope=None if scores is None else float(slope), n_bad_cov=n_bad_cov, views=views,
         volume_draws_m3=draws.volume_m3 if draws is not None else np.zeros((0, uc.samples)))

@@ -66,14 +66,16 @@ class MapInputs:
 def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined: pa.Table, camera: pa.Table,
               georef: GeorefReport, layout: Path | Sequence[Path] | None = None,
               harvest: Path | Sequence[Path] | None = None, truth: Path | None = None,
-              fruit_clusters: pa.Table | None = None, *, config: YieldConfig) -> dict:
+              fruit_clusters: pa.Table | None = None, tracks: pa.Table | None = None, *,
+              config: YieldConfig) -> dict:
     """Size, mass and spatial totals of the refined apple landmarks.
 
     Inputs: ``landmarks_refined`` (ENU positions and 3x3 marginal covariances),
     ``observations`` (box sizes per view), ``poses_refined`` (camera-to-ENU per
     frame, for the depths), ``camera`` (intrinsics), ``georef`` (the georef report:
     origin and projected CRS), an optional row/tree ``layout`` file, an optional
-    ``harvest`` CSV, and for synthetic runs the twin's ``truth`` folder.
+    ``harvest`` CSV, for synthetic runs the twin's ``truth`` folder, and the ``tracks`` (which boxes a detection
+    measured, with its score, for the size views).
     Outputs: ``apples``, ``grid``, ``rows``, ``trees``, ``size_grades`` (schemas in
     :mod:`schemas.yieldmap`) and ``yield_summary`` (a
     :class:`schemas.reports.yield_summary.YieldSummary`: totals with intervals,
@@ -83,7 +85,7 @@ def yield_map(landmarks_refined: pa.Table, observations: pa.Table, poses_refined
     intr = Intrinsics.from_camera_table(camera)
     lm, ids, xyz, cov = _landmarks(landmarks_refined)
     n = len(ids)
-    sizing = size_apples(config, ids, xyz, cov, observations, poses_refined, intr)
+    sizing = size_apples(config, ids, xyz, cov, observations, poses_refined, intr, tracks)
     rho = reference_density(config.density.reference_diameter_m, config.density.reference_mass_kg)
     intervals = partial(_intervals, config, sizing, rho)
     per_apple = intervals(np.arange(n), n)
@@ -217,7 +219,8 @@ def _evaluate(config: YieldConfig, truth: Path | None, frames: RunFrames, xyz: n
     from stages.yieldmap.evaluate_trees import MapTrees
 
     ec = config.evaluation
-    apples = MapApples(xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]), float(total.hi_kg[0]))
+    apples = MapApples(xyz, sizing.radius_m, per_apple.mass_kg, float(total.lo_kg[0]), float(total.hi_kg[0]),
+                       sizing.n_views, sizing.source)
     tcsa = trees.column("tcsa_cm2").to_numpy(zero_copy_only=False).astype(float)
     map_trees = MapTrees(tree_set.xy, tree_set.tree_id, trees.column("count").to_numpy(), tcsa)
     views = None

@@ -83,7 +83,8 @@ def size(config: YieldConfig, sz: ApplesSizing) -> Size:
     return Size(top_views=config.size.top_views, views=config.size.views,
                 views_per_apple=Spread(**_spread(sz.n_views.astype(float))), box_sigma_px=sz.box_sigma_px,
                 box_sigma_source=sz.box_sigma_source, covariances_not_finite=sz.n_bad_cov,
-                depth_sd_m=Spread(**_spread(sz.depth_sd_m)))
+                depth_sd_m=Spread(**_spread(sz.depth_sd_m)), score_slope=sz.score_slope,
+                box_scale=config.size.box_scale)
 
 
 def grid_summary(config: YieldConfig, frames: RunFrames, grid: Grid, cell_count: np.ndarray) -> GridSummary:

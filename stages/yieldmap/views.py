@@ -8,6 +8,17 @@ with depth ``>= min_depth`` whose box stays ``border_px`` clear of the image
 border are kept, padded into fixed-width arrays so the radius and its Monte Carlo
 are vectorised over apples. (Ranking by smallest depth instead of box area is an
 option: see ``SizeConfig.rank_by``.)
+
+Two more rules keep boxes that do not show the fruit's outline out (on the calibration twin, seed 1, the
+colour detector's boxes; per-view radius minus the true one, the twin's truth read by ``bench.sizing``):
+
+- *measured views only*: a tracker's propagated box (no detection in that frame) is an earlier frame's box
+  moved by the flow, not a measurement of this frame; it is most often an apple the detector lost behind a
+  leaf (mean -5.0 mm against +2.3 mm for detected views);
+- *no touching boxes*: a box that touches or overlaps another tracked box of the same frame (within
+  ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+5.4 mm against -1.9 mm for the
+  others, 38 % of the views). An apple whose every view touches another keeps them (its size is still
+  measured, not imputed).
 """
 
 from __future__ import annotations
@@ -35,6 +46,8 @@ class SizeViews:
     cam_m: np.ndarray
     rot: np.ndarray
     valid: np.ndarray
+    score: np.ndarray | None = None
+    """``(N, top)`` detector score of each view's box (NaN: unknown); None when no tracks were given"""
 
     @property
     def depth_m(self) -> np.ndarray:
@@ -52,12 +65,16 @@ class SizeViews:
 
 def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, poses: pa.Table, *, top: int,
                inliers_only: bool, min_depth_m: float, rank_by: str = "box",
-               image_size: tuple[int, int] | None = None, border_px: float = 0.0) -> SizeViews:
+               image_size: tuple[int, int] | None = None, border_px: float = 0.0,
+               score: np.ndarray | None = None, touch_gap_px: float | None = None) -> SizeViews:
     """The ``top`` largest views of each landmark ``track_id[k]`` at ``xyz[k]`` (ENU m), from refined ``poses``.
 
     ``rank_by="box"`` ranks views by box area ``w h`` (largest first), ``"depth"`` by landmark depth (closest first).
     With ``image_size = (width, height)`` [px], views whose box (centred on the observation) reaches within
-    ``border_px`` of the image border are dropped.
+    ``border_px`` of the image border are dropped. ``score`` ``(M,)`` per observation (:func:`observation_scores`):
+    observations with a NaN score (propagated boxes) are dropped and the kept views carry theirs. With
+    ``touch_gap_px``, views whose box comes within that distance of another observation's box in the same frame
+    are dropped, except for landmarks left with no other view.
     """
     n = len(track_id)
     obs_tid = observations.column("track_id").to_numpy()
@@ -73,11 +90,14 @@ def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, po
                  & (v - h / 2 >= border_px) & (v + h / 2 <= height - border_px))
     if inliers_only:
         keep &= observations.column("inlier").to_numpy(zero_copy_only=False)
+    if score is not None:
+        keep &= np.isfinite(score)
+    touch = touching(observations, touch_gap_px) if touch_gap_px is not None else np.zeros(len(w), bool)
 
     shape = (n, top)
     if n == 0:
         return SizeViews(np.zeros(shape), np.zeros(shape), np.zeros(shape + (3,)), np.zeros(shape + (3, 3)),
-                         np.zeros(shape, bool))
+                         np.zeros(shape, bool), None if score is None else np.zeros(shape))
     # landmark row of every observation (observations of unknown landmarks are dropped)
     order = np.argsort(track_id, kind="stable")
     pos = np.clip(np.searchsorted(track_id[order], obs_tid), 0, n - 1)
@@ -91,22 +111,68 @@ def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, po
 
     idx = np.flatnonzero(keep)
     lm, prow = lm[idx], prow[idx]
-    w, h = w[idx], h[idx]
+    w, h, touch = w[idx], h[idx], touch[idx]
+    sc = score[idx] if score is not None else np.full(len(idx), np.nan)
     rot = np.swapaxes(cams.R_wc[prow], 1, 2)  # ENU -> camera
     cam = cams.to_camera(xyz[lm], prow).reshape(-1, 3)
     front = cam[:, 2] >= min_depth_m
-    lm, w, h, cam, rot = lm[front], w[front], h[front], cam[front], rot[front]
+    lm, w, h, cam, rot, sc, touch = lm[front], w[front], h[front], cam[front], rot[front], sc[front], touch[front]
+    # touching views only for landmarks that have no other
+    free = np.bincount(lm[~touch], minlength=n)
+    use = ~touch | (free[lm] == 0)
+    lm, w, h, cam, rot, sc = lm[use], w[use], h[use], cam[use], rot[use], sc[use]
 
     # rank views of each landmark, largest box (or closest) first, and keep the first `top`
     rank_order = np.lexsort((-(w * h) if rank_by == "box" else cam[:, 2], lm))
-    lm, w, h, cam, rot = lm[rank_order], w[rank_order], h[rank_order], cam[rank_order], rot[rank_order]
+    lm, w, h, cam, rot, sc = (lm[rank_order], w[rank_order], h[rank_order], cam[rank_order], rot[rank_order],
+                              sc[rank_order])
     start = np.searchsorted(lm, np.arange(n))
     slot = np.arange(len(lm)) - start[lm]
     sel = slot < top
     out_w, out_h = np.zeros(shape), np.zeros(shape)
     out_c, out_r = np.zeros(shape + (3,)), np.zeros(shape + (3, 3))
+    out_s = np.full(shape, np.nan)
     valid = np.zeros(shape, bool)
     r, c = lm[sel], slot[sel]
-    out_w[r, c], out_h[r, c], out_c[r, c], out_r[r, c] = w[sel], h[sel], cam[sel], rot[sel]
+    out_w[r, c], out_h[r, c], out_c[r, c], out_r[r, c], out_s[r, c] = w[sel], h[sel], cam[sel], rot[sel], sc[sel]
     valid[r, c] = True
-    return SizeViews(out_w, out_h, out_c, out_r, valid)
+    return SizeViews(out_w, out_h, out_c, out_r, valid, out_s if score is not None else None)
+
+
+def observation_scores(observations: pa.Table, tracks: pa.Table) -> np.ndarray:
+    """Detector score ``(M,)`` of every observation's box in its frame: the track row with the same
+    ``(track_id, frame_id)`` (schemas.perception.TRACKS); NaN where that box was propagated, not detected, or
+    the track has no such row."""
+    key = lambda t: t.column("track_id").to_numpy().astype(np.int64) * (1 << 32) + t.column("frame_id").to_numpy()
+    obs_key, trk_key = key(observations), key(tracks)
+    detected = np.asarray(tracks.column("source").to_numpy(zero_copy_only=False) == "detected")
+    trk_score = tracks.column("score").to_numpy(zero_copy_only=False).astype(np.float64)
+    trk_score = np.where(detected, trk_score, np.nan)
+    out = np.full(len(obs_key), np.nan)
+    if not len(trk_key):
+        return out
+    order = np.argsort(trk_key, kind="stable")
+    pos = np.clip(np.searchsorted(trk_key[order], obs_key), 0, len(trk_key) - 1)
+    hit = trk_key[order][pos] == obs_key
+    out[hit] = trk_score[order][pos[hit]]
+    return out
+
+
+def touching(observations: pa.Table, gap_px: float) -> np.ndarray:
+    """``(M,)`` True where an observation's box comes within ``gap_px`` [px] of another observation's box in the
+    same frame (boxes centred on ``u_px, v_px`` with size ``w_px`` by ``h_px``)."""
+    fid = observations.column("frame_id").to_numpy()
+    u, v, w, h = (observations.column(c).to_numpy().astype(np.float64) for c in ("u_px", "v_px", "w_px", "h_px"))
+    order = np.argsort(fid, kind="stable")
+    f = fid[order]
+    start = np.searchsorted(f, f, "left")
+    count = np.searchsorted(f, f, "right") - start
+    # every ordered pair (i, j) of distinct observations of one frame, in the frame-sorted order
+    i = np.repeat(np.arange(len(f)), count)
+    j = np.repeat(start, count) + (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count))
+    pair = i != j
+    i, j = order[i[pair]], order[j[pair]]
+    near = ((np.abs(u[i] - u[j]) <= (w[i] + w[j]) / 2 + gap_px) & (np.abs(v[i] - v[j]) <= (h[i] + h[j]) / 2 + gap_px))
+    out = np.zeros(len(fid), bool)
+    out[i[near]] = True
+    return out
