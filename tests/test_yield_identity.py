@@ -86,11 +86,12 @@ def broken(tmp_path_factory):
     landmarks = ls.LANDMARKS_REFINED.table(rows)
     observations = ls.OBSERVATIONS.table(obs)
     y = yield_map(landmarks, observations, w.poses_refined, w.camera, w.georef, truth=folder, config=YieldConfig())
-    return w, report_json(y["yield_summary"])["evaluation"]["identity"], boxes_per_apple
+    evaluation = report_json(y["yield_summary"])["evaluation"]
+    return w, evaluation["identity"], boxes_per_apple, evaluation
 
 
 def test_each_error_is_named(broken):
-    w, e, boxes_per_apple = broken
+    w, e, boxes_per_apple, _ = broken
     visible = int((boxes_per_apple >= 5).sum())
     assert e["visible_apples"] == visible == w.landmarks_refined.num_rows
     assert e["landmarks"] == visible - 1 + 3
@@ -103,7 +104,7 @@ def test_each_error_is_named(broken):
 
 
 def test_positions_are_per_apple_and_across_sides(broken):
-    _, e, _ = broken
+    _, e, _, _ = broken
     # the world's landmarks sit on their apples; each apple's first landmark is the one with most views,
     # so the shifted second landmarks do not enter the position error (to a micrometre: the truth reaches
     # the run's ENU frame through WGS84)
@@ -113,6 +114,17 @@ def test_positions_are_per_apple_and_across_sides(broken):
     # the sides is the only one with landmarks of two sides, 5 cm apart
     assert e["cross_side_apples"] == 1
     assert e["cross_side_distance_median_m"] == pytest.approx(0.05, abs=1e-6)
+
+
+def test_radius_errors_pair_each_found_apple_with_its_first_landmark(broken):
+    _, e, _, evaluation = broken
+    r = evaluation["radius_by_identity"]
+    # one pair per apple found (visible or not); the world's boxes are exact, so each first landmark's radius is
+    # its apple's to float32 rounding (2^-24 relative: under 1e-5 mm on 50 mm)
+    assert r["pairs"] == e["apples_found"] + e["landmarks_on_rarely_seen"]
+    assert r["radius_mae_mm"] == pytest.approx(0.0, abs=1e-4)
+    assert sum(b["pairs"] for b in r["by_max_visibility"]) == r["pairs"]
+    assert sum(b["pairs"] for b in r["by_size_views"]) == r["pairs"]
 
 
 def test_majority_votes_per_segment():

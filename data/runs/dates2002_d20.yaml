@@ -50,12 +50,15 @@ refine:
 yieldmap:
   size:
     # the colour detector's boxes on the twin (issue 12, item 3): every measured view sizes the apple (the
-    # paper's 15 largest boxes favour boxes measured too large), each corrected for the detector's score response
-    # (measured by the run itself) and divided by its box-to-silhouette ratio at score 1. Chosen on the
-    # calibration twin (seed 1; python -m bench.sizing calib): identity-paired radius MAE 5.21-5.22 mm for
-    # box_scale 1.09-1.12, bias +0.65 / +0.35 / +0.05 / -0.26 mm; 1.1 keeps the visible-mass error smallest
+    # paper's 15 largest boxes favour boxes measured too large), each scaled by the detector's score response
+    # and divided by its box-to-silhouette ratio at score 1. Chosen on the calibration twin (seed 1), identity-
+    # paired radius MAE / bias (`python -m bench.sizing calib`): the run's own within-apple slope (0.83) with
+    # box_scale 1.1: 5.20 / +0.35 mm; that slope is diluted by the score's own noise, and the pair fitted on
+    # calib is steeper: slope 1.4 / 1.5 / 1.6 / 1.7 at box_scale 1.21 / 1.22 / 1.25 / 1.27 give 4.61 / 4.58 /
+    # 4.62 / 4.59 mm, bias +0.06 / +0.32 / +0.01 / -0.13 mm (the paper's sizing: 7.08 / +0.47 mm)
     top_views: 50
-    box_scale: 1.1
+    score_slope: 1.5
+    box_scale: 1.22
   rows:
     # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left
     # of the rows' direction, NNE at 12 deg, so westwards) and trees from the rows' south end; row 1 is a

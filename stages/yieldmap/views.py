@@ -9,16 +9,17 @@ border are kept, padded into fixed-width arrays so the radius and its Monte Carl
 are vectorised over apples. (Ranking by smallest depth instead of box area is an
 option: see ``SizeConfig.rank_by``.)
 
-Two more rules keep boxes that do not show the fruit's outline out (on the calibration twin, seed 1, the
-colour detector's boxes; per-view radius minus the true one, the twin's truth read by ``bench.sizing``):
+Two more rules keep boxes that do not show the fruit's outline out. On the calibration twin (seed 1, colour
+detector; ``python -m bench.sizing calib``, per inlier view of a landmark on a true apple, ln of the view radius
+over the true radius, mean +- sd):
 
 - *measured views only*: a tracker's propagated box (no detection in that frame) is an earlier frame's box
   moved by the flow, not a measurement of this frame; it is most often an apple the detector lost behind a
-  leaf (mean -5.0 mm against +2.3 mm for detected views);
+  leaf (-0.149 +- 0.259 against +0.024 +- 0.232 for detected boxes);
 - *no touching boxes*: a box that touches or overlaps another tracked box of the same frame (within
-  ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+5.4 mm against -1.9 mm for the
-  others, 38 % of the views). An apple whose every view touches another keeps them (its size is still
-  measured, not imputed).
+  ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+0.096 +- 0.226 against
+  -0.074 +- 0.237 for the others; 38 % of the views). An apple whose every view touches another keeps them
+  (its size is still measured, not imputed).
 """
 
 from __future__ import annotations
