@@ -52,7 +52,7 @@ APPLES = TableSchema(
         *_PROJ,
         *_LATLON,
         Column("altitude_m", pa.float64(), "height above the WGS84 ellipsoid", unit="m", frame="wgs84"),
-        Column("radius_mm", pa.float64(), "radius: median of D/2 over the largest-box views", unit="mm"),
+        Column("radius_mm", pa.float64(), "radius: median over the size views of each box's radius (box scaled to the fruit's silhouette)", unit="mm"),
         Column("radius_sd_mm", pa.float64(), "standard deviation of the radius (Monte Carlo)", unit="mm"),
         Column("diameter_mm", pa.float64(), "fruit diameter, twice the radius (the packing house's size)", unit="mm"),
         Column("grade", pa.string(), "size grade of the diameter, labelled by its bin in mm ('<65', '65-70', ...,"
@@ -64,7 +64,7 @@ APPLES = TableSchema(
                "the measured ones"),
         Column("size_z", pa.float64(), "robust z-score of the measured log-volume: (ln V - median) / (1.4826 MAD)"
                " over the measured apples (null: no measured size)", nullable=True),
-        Column("n_size_views", pa.int32(), "views used for the radius (largest boxes with positive depth)"),
+        Column("n_size_views", pa.int32(), "views used for the radius (detected boxes clear of the border and of other boxes, in front of the camera)"),
         Column("depth_m", pa.float64(), "median depth of the landmark in the size views' cameras (null: no size "
                "view, radius imputed)", unit="m", frame="camera", nullable=True),
         Column("depth_sd_m", pa.float64(), "standard deviation of that depth from the landmark covariance (null: no "

@@ -50,10 +50,10 @@ yieldmap:
     # the colour detector's boxes on the twin (issue 12, item 3): every measured view sizes the apple (the
     # paper's 15 largest boxes favour boxes measured too large), each scaled by the detector's score response
     # and divided by its box-to-silhouette ratio at score 1. Chosen on the calibration twin (seed 1), identity-
-    # paired radius MAE / bias (`python -m bench.sizing calib`): the run's own within-apple slope (0.83) with
-    # box_scale 1.1: 5.20 / +0.35 mm; that slope is diluted by the score's own noise, and the pair fitted on
-    # calib is steeper: slope 1.4 / 1.5 / 1.6 / 1.7 at box_scale 1.21 / 1.22 / 1.25 / 1.27 give 4.61 / 4.58 /
-    # 4.62 / 4.59 mm, bias +0.06 / +0.32 / +0.01 / -0.13 mm (the paper's sizing: 7.08 / +0.47 mm)
+    # paired radius MAE / bias (`python -m bench.sizing calib`): the run's own within-apple slope (0.84) with
+    # box_scale 1.1: 5.22 / +0.32 mm; that slope is diluted by the score's own noise, and the pair fitted on
+    # calib is steeper: slope 1.4 / 1.5 / 1.6 at box_scale 1.21 / 1.22 / 1.25 give 4.67 / 4.64 / 4.69 mm, bias
+    # +0.03 / +0.30 / -0.00 mm, visible mass -1.9 / +0.6 / -1.0 % (the paper's sizing: 7.08 / +0.47 mm, +1.65 %)
     top_views: 50
     score_slope: 1.5
     box_scale: 1.22

@@ -141,9 +141,26 @@ def evaluation_section(s: YieldSummary, extra: str = "", refine_report: RefineRe
             ("trajectory", "translation [m]", "rotation [deg]"),
             [(k, getattr(poses, k).translation_m.rmse, getattr(poses, k).rotation_deg.rmse) for k in ("fused", "refined")])
     out += extra
+    if e.get("radius_by_identity"):
+        out += identity_radius_table(e["radius_by_identity"])
     if "matched" in e:
-        out += "<h3>Landmarks matched to true apples</h3>" + kv(sorted(e["matched"].items()))  # the file's order
+        out += ("<h3>Landmarks matched to true apples (nearest neighbour within the match radius, one to one)</h3>"
+                + kv(sorted(e["matched"].items())))  # the file's order
     return out + "</section>"
+
+
+def identity_radius_table(r: dict) -> str:
+    """Radius and mass errors of each apple's first landmark by identity, and their split by the apple's
+    largest visible fraction, the landmark's size views and the radius source."""
+    rows = [("all", r["pairs"], _f(r["radius_mae_mm"], 2), _f(r["radius_bias_mm"], 2))]
+    for key, what in (("by_max_visibility", "largest visible fraction"), ("by_size_views", "size views"),
+                      ("by_radius_source", "radius source")):
+        rows += [(f"{what} {esc(b['bin'])}", b["pairs"], _f(b["radius_mae_mm"], 2), _f(b["radius_bias_mm"], 2))
+                 for b in r[key]]
+    return ("<h3>Radius by identity (each apple against its first landmark; mass MAE / bias "
+            f"{_f(r['mass_mae_g'], 1)} / {_f(r['mass_bias_g'], 1)} g)</h3>"
+            + table(("apples", "pairs", "radius MAE [mm]", "radius bias [mm]"),
+                    [[v if v is not None else "&mdash;" for v in row] for row in rows], left=1, raw=True))
 
 
 def _pct(v) -> str | None:
@@ -182,6 +199,7 @@ def diagnostics_section(s: YieldSummary, before: dict, after: dict, refine_repor
     out += "<h3>Size</h3>" + kv([
         ("views per apple (median)", sz.views_per_apple.median), ("size views used", sz.views),
         ("box-size noise sigma [px]", sz.box_sigma_px), ("box-size noise source", sz.box_sigma_source),
+        ("detector score response d ln(box) / d score", sz.score_slope), ("box scale at score 1", sz.box_scale),
         ("landmark depth sd, median [m]", sz.depth_sd_m.median),
         ("radius median / p05 / p95 [mm]", f"{_f(r.median)} / {_f(r.p05)} / {_f(r.p95)}"),
         ("radius sd per apple, median [mm]", r.sd_median),

@@ -18,7 +18,8 @@ stretched by ``sqrt(x^2 + z^2) / z``, 1/cos of the off-axis angle, which the pap
 formula reads as a bigger fruit. :func:`radius_from_extent` inverts it exactly; the
 view's radius is the mean of the radii from its width and its height.
 
-An apple's radius is the median of the view radii over its largest-box views.
+An apple's radius is the median of the view radii over its size views (:mod:`stages.yieldmap.views`), each
+box first scaled to the fruit's silhouette (:mod:`stages.yieldmap.box_response`).
 Volume ``V = 4/3 pi r^3`` and nominal mass ``m = rho_ref V`` with
 ``rho_ref = m_ref / (4/3 pi (d_ref / 2)^3)`` from the reference fruit (eq. 39).
 """

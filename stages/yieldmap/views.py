@@ -15,7 +15,7 @@ over the true radius, mean +- sd):
 
 - *measured views only*: a tracker's propagated box (no detection in that frame) is an earlier frame's box
   moved by the flow, not a measurement of this frame; it is most often an apple the detector lost behind a
-  leaf (-0.149 +- 0.259 against +0.024 +- 0.232 for detected boxes);
+  leaf (-0.156 +- 0.264 against +0.020 +- 0.233 for detected boxes);
 - *no touching boxes*: a box that touches or overlaps another tracked box of the same frame (within
   ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+0.096 +- 0.226 against
   -0.074 +- 0.237 for the others; 38 % of the views). An apple whose every view touches another keeps them
@@ -34,10 +34,11 @@ from stages.common.poses import Poses
 
 @dataclass(frozen=True)
 class SizeViews:
-    """Padded per-apple view arrays, shape ``(N, top)``; ``valid`` marks real entries.
+    """Padded per-apple view arrays, shape ``(N, T)`` (``T <= top``: the most views any apple keeps); ``valid``
+    marks real entries.
 
-    ``w_px``/``h_px``: box width/height [px]; ``cam_m``: ``(N, top, 3)`` the
-    landmark in that camera's optical frame [m]; ``rot``: ``(N, top, 3, 3)`` that
+    ``w_px``/``h_px``: box width/height [px]; ``cam_m``: ``(N, T, 3)`` the
+    landmark in that camera's optical frame [m]; ``rot``: ``(N, T, 3, 3)`` that
     camera's ENU-to-camera rotation ``R^T``, so a landmark displacement ``dX``
     moves ``cam_m`` by ``rot @ dX``.
     """
@@ -48,7 +49,7 @@ class SizeViews:
     rot: np.ndarray
     valid: np.ndarray
     score: np.ndarray | None = None
-    """``(N, top)`` detector score of each view's box (NaN: unknown); None when no tracks were given"""
+    """``(N, T)`` detector score of each view's box (NaN: unknown); None when no tracks were given"""
 
     @property
     def depth_m(self) -> np.ndarray:
@@ -130,6 +131,8 @@ def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, po
     start = np.searchsorted(lm, np.arange(n))
     slot = np.arange(len(lm)) - start[lm]
     sel = slot < top
+    # the padded width is the most views any landmark keeps (a generous ``top`` costs nothing downstream)
+    shape = (n, int(slot[sel].max()) + 1 if sel.any() else 1)
     out_w, out_h = np.zeros(shape), np.zeros(shape)
     out_c, out_r = np.zeros(shape + (3,)), np.zeros(shape + (3, 3))
     out_s = np.full(shape, np.nan)
@@ -141,22 +144,39 @@ def size_views(track_id: np.ndarray, xyz: np.ndarray, observations: pa.Table, po
 
 
 def observation_scores(observations: pa.Table, tracks: pa.Table) -> np.ndarray:
-    """Detector score ``(M,)`` of every observation's box in its frame: the track row with the same
-    ``(track_id, frame_id)`` (schemas.perception.TRACKS); NaN where that box was propagated, not detected, or
-    the track has no such row."""
-    key = lambda t: t.column("track_id").to_numpy().astype(np.int64) * (1 << 32) + t.column("frame_id").to_numpy()
-    obs_key, trk_key = key(observations), key(tracks)
+    """Detector score ``(M,)`` of every observation's box in its frame, from the track row of that box
+    (schemas.perception.TRACKS): the row with the same ``(track_id, frame_id)``, or, for an observation of a
+    landmark that refinement merged from several tracks (it carries the merged id), the row of its frame with the
+    same centre ``(u_px, v_px)``; NaN where that box was propagated, not detected, or no row has it."""
     detected = np.asarray(tracks.column("source").to_numpy(zero_copy_only=False) == "detected")
-    trk_score = tracks.column("score").to_numpy(zero_copy_only=False).astype(np.float64)
-    trk_score = np.where(detected, trk_score, np.nan)
-    out = np.full(len(obs_key), np.nan)
-    if not len(trk_key):
-        return out
-    order = np.argsort(trk_key, kind="stable")
-    pos = np.clip(np.searchsorted(trk_key[order], obs_key), 0, len(trk_key) - 1)
-    hit = trk_key[order][pos] == obs_key
-    out[hit] = trk_score[order][pos[hit]]
+    trk_score = np.where(detected, tracks.column("score").to_numpy(zero_copy_only=False).astype(np.float64), np.nan)
+    out = np.full(observations.num_rows, np.nan)
+    found = np.zeros(observations.num_rows, bool)
+    for cols in (("track_id", "frame_id"), ("frame_id", "u_px", "v_px")):
+        row = _lookup(_keys(tracks, cols), _keys(observations, cols))
+        new = ~found & (row >= 0)
+        out[new] = trk_score[row[new]]
+        found |= new
     return out
+
+
+def _keys(table: pa.Table, cols: tuple[str, ...]) -> np.ndarray:
+    """The rows of ``table`` as one structured key array over ``cols`` (floats compared by their float32 bits)."""
+    arrays = [table.column(c).to_numpy() for c in cols]
+    arrays = [a.astype(np.float32).view(np.int32) if a.dtype.kind == "f" else a.astype(np.int64) for a in arrays]
+    key = np.empty(len(arrays[0]), dtype=[(c, a.dtype) for c, a in zip(cols, arrays)])
+    for c, a in zip(cols, arrays):
+        key[c] = a
+    return key
+
+
+def _lookup(table_keys: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Row of ``table_keys`` equal to each ``query`` key (the first such row), -1 where none is."""
+    if not len(table_keys):
+        return np.full(len(query), -1, np.int64)
+    order = np.argsort(table_keys, kind="stable")
+    pos = np.clip(np.searchsorted(table_keys[order], query), 0, len(order) - 1)
+    return np.where(table_keys[order][pos] == query, order[pos], -1)
 
 
 def touching(observations: pa.Table, gap_px: float) -> np.ndarray:
