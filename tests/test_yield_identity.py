@@ -67,10 +67,10 @@ def _sides(world, frame_id: np.ndarray, apple: int) -> np.ndarray:
     return row_side(C, [np.array([world.row_starts[r], world.row_ends[r]])], np.zeros(len(C), np.int64))
 
 
-@pytest.fixture(scope="module")
-def broken(tmp_path_factory):
-    """The world and its map with one apple missed, one split across the row sides, one split within a pass
-    and one landmark on nothing; returns the world, the identity section and the boxes per true apple."""
+def _broken(tmp_path_factory, sliver: bool):
+    """The world and its map with one apple missed, one split across the row sides, one split within a pass,
+    one landmark on nothing and (``sliver``) one on the sliver apple; returns the world, the identity section,
+    the boxes per true apple and the whole evaluation."""
     w = make_world(rows=2, trees_per_row=3, seed=44)
     folder = tmp_path_factory.mktemp("identity") / "truth"
     boxes_per_apple = np.bincount(w.observations.column("track_id").to_numpy() - 1000,
@@ -106,14 +106,15 @@ def broken(tmp_path_factory):
                  ("h_px", 10.0), ("inlier", True)):
         obs[k] += [v] * n_sp
     obs["frame_id"][-n_sp:] = list(range(n_sp))
-    # a landmark on the sliver apple's unlabelled boxes
-    u, v, bw, bh = SLIVER_BOX
-    for k, val in (("track_id", 903), ("u_px", u), ("v_px", v), ("w_px", bw), ("h_px", bh), ("inlier", True)):
-        obs[k] += [val] * len(SLIVER_FRAMES)
-    obs["frame_id"] += SLIVER_FRAMES
+    src = {900: across, 901: within, 902: within}
+    shift = {900: 0.05, 901: 0.02, 902: 1.0}
+    if sliver:  # a landmark on the sliver apple's unlabelled boxes
+        u, v, bw, bh = SLIVER_BOX
+        for k, val in (("track_id", 903), ("u_px", u), ("v_px", v), ("w_px", bw), ("h_px", bh), ("inlier", True)):
+            obs[k] += [val] * len(SLIVER_FRAMES)
+        obs["frame_id"] += SLIVER_FRAMES
+        src[903], shift[903] = within, 2.0
     rows = {k: [v for v, t in zip(vals, lm["track_id"]) if t != 1000 + missed] for k, vals in lm.items()}
-    src = {900: across, 901: within, 902: within, 903: within}
-    shift = {900: 0.05, 901: 0.02, 902: 1.0, 903: 2.0}
     for t, a in src.items():
         i = lm["track_id"].index(1000 + a)
         for k in lm:
@@ -123,11 +124,23 @@ def broken(tmp_path_factory):
     landmarks = ls.LANDMARKS_REFINED.table(rows)
     observations = ls.OBSERVATIONS.table(obs)
     y = yield_map(landmarks, observations, w.poses_refined, w.camera, w.georef, truth=folder, config=YieldConfig())
-    return w, report_json(y["yield_summary"])["evaluation"]["identity"], boxes_per_apple
+    evaluation = report_json(y["yield_summary"])["evaluation"]
+    return w, evaluation["identity"], boxes_per_apple, evaluation
+
+
+@pytest.fixture(scope="module")
+def broken(tmp_path_factory):
+    return _broken(tmp_path_factory, sliver=True)
+
+
+@pytest.fixture(scope="module")
+def broken_exact(tmp_path_factory):
+    """As ``broken`` without the sliver apple's landmark (whose boxes are not its apple's size)."""
+    return _broken(tmp_path_factory, sliver=False)
 
 
 def test_each_error_is_named(broken):
-    w, e, boxes_per_apple = broken
+    w, e, boxes_per_apple, _ = broken
     visible = int((boxes_per_apple >= 5).sum())
     assert e["visible_apples"] == visible == w.landmarks_refined.num_rows
     assert e["landmarks"] == visible - 1 + 4
@@ -142,7 +155,7 @@ def test_each_error_is_named(broken):
 
 
 def test_positions_are_per_apple_and_across_sides(broken):
-    _, e, _ = broken
+    _, e, _, _ = broken
     # the world's landmarks sit on their apples; each apple's first landmark is the one with most views,
     # so the shifted second landmarks do not enter the position error (to a micrometre: the truth reaches
     # the run's ENU frame through WGS84)
@@ -152,6 +165,17 @@ def test_positions_are_per_apple_and_across_sides(broken):
     # the sides is the only one with landmarks of two sides, 5 cm apart
     assert e["cross_side_apples"] == 1
     assert e["cross_side_distance_median_m"] == pytest.approx(0.05, abs=1e-6)
+
+
+def test_radius_errors_pair_each_found_apple_with_its_first_landmark(broken_exact):
+    _, e, _, evaluation = broken_exact
+    r = evaluation["radius_by_identity"]
+    # one pair per apple found (visible or not); the world's boxes are exact, so each first landmark's radius is
+    # its apple's to float32 rounding (2^-24 relative: under 1e-5 mm on 50 mm)
+    assert r["pairs"] == e["apples_found"] + e["landmarks_on_rarely_seen"]
+    assert r["radius_mae_mm"] == pytest.approx(0.0, abs=1e-4)
+    assert sum(b["pairs"] for b in r["by_max_visibility"]) == r["pairs"]
+    assert sum(b["pairs"] for b in r["by_size_views"]) == r["pairs"]
 
 
 def test_majority_votes_per_segment():
