@@ -91,11 +91,41 @@ def per_view(art: Path, truth: Path, frames, intr) -> dict:
     touch = touching(obs, 1.0)[idx]
     stats = lambda m: {"views": int(m.sum()), "mean": float(np.mean(lr[m])) if m.any() else None,
                        "sd": float(np.std(lr[m])) if m.any() else None}
+    budget = _budget(truth, t, apple[idx], col["frame_id"][idx], row[idx], cam[front], intr)
     detected = np.isfinite(score)
     by_score = {f"[{a:.2f}, {b:.2f})": stats(detected & (score >= a) & (score < b))
                 for a, b in pairwise(SCORE_BINS)}
     return {"detected": stats(detected), "propagated": stats(~detected), "touching": stats(touch),
-            "not touching": stats(~touch), "detected, by score": by_score}
+            "not touching": stats(~touch), "detected, by score": by_score, "budget": budget}
+
+
+def _budget(truth: Path, t, apple: np.ndarray, frame_id: np.ndarray, landmark: np.ndarray, cam: np.ndarray,
+            intr) -> dict:
+    """Per-landmark radius MAE [mm] (median over its views, against its majority apple) from the twin's own boxes
+    at the landmark's position: the whole (amodal) box leaves only the landmark's depth error, the visible-pixel
+    box adds the occlusion; the detector's box is what the stage gets."""
+    from schemas.ground_truth import read_truth
+    from stages.yieldmap.size import view_radius
+
+    b = read_truth(truth, "boxes")
+    key = lambda f, a: f.astype(np.int64) * (1 << 32) + a
+    bkey = key(b.column("frame_id").to_numpy(), b.column("apple_id").to_numpy())
+    order = np.argsort(bkey)
+    q = key(frame_id, t.apple_id[apple])
+    pos = np.clip(np.searchsorted(bkey[order], q), 0, len(order) - 1)
+    ok = bkey[order][pos] == q
+    rowb = order[pos[ok]]
+    get = lambda c: b.column(c).to_numpy(zero_copy_only=False).astype(np.float64)[rowb]
+    out = {}
+    for name, (x1, y1, x2, y2) in (("whole box, landmark depth", ("full_x1_px", "full_y1_px", "full_x2_px",
+                                                                    "full_y2_px")),
+                                   ("visible box, landmark depth", ("x1_px", "y1_px", "x2_px", "y2_px"))):
+        r = view_radius(get(x2) - get(x1), get(y2) - get(y1), cam[ok], intr.fx, intr.fy) * 1000.0
+        good = np.isfinite(r)
+        lm, err = landmark[ok][good], (r - t.radius_mm[apple[ok]])[good]
+        per = [np.median(err[lm == k]) for k in np.unique(lm)]
+        out[name] = float(np.mean(np.abs(per)))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,7 +172,9 @@ def main(argv: list[str] | None = None) -> int:
         print(_row(name, out["yield_summary"]))
     frames = RunFrames.from_origin(geo.origin, geo.crs_epsg)
     views = per_view(art, truth, frames, Intrinsics.from_camera_table(inputs["camera"]))
-    print("\nper view: ln(view radius / true radius), paper model, raw boxes")
+    print("\nper view: ln(view radius / true radius), exact silhouette model, the boxes as detected")
+    for name, mae in views.pop("budget").items():
+        print(f"  per-landmark radius MAE from the twin's {name}: {mae:.2f} mm")
     for key, s in views.items():
         if key == "detected, by score":
             for b, st in s.items():
