@@ -112,3 +112,38 @@ def test_implausible_sizes_keep_their_count_and_take_the_imputed_radius():
     assert a.loc[victim, "radius_mm"] == pytest.approx(np.median(measured.radius_mm), rel=1e-9)
     assert report_json(y["yield_summary"])["count"] == w.landmarks_refined.num_rows
     assert report_json(y["yield_summary"])["count_implausible_size"] == 1
+
+
+def test_with_tracks_only_detected_boxes_size_and_the_score_response_is_undone():
+    w = make_world(rows=2, trees_per_row=3, seed=47)
+    truth_r = w.true_radius_m
+    obs = w.observations
+    n = obs.num_rows
+    # every third observation's box is a propagated one, 1.5 times too big; the others are detected with a score
+    # whose box response is known: box = silhouette * exp(0.8 (score - 1))
+    rng = np.random.default_rng(3)
+    propagated = np.arange(n) % 3 == 0
+    score = rng.uniform(0.6, 1.0, n)
+    gain = np.where(propagated, 1.5, np.exp(0.8 * (score - 1.0)))
+    boxes = {c: obs.column(c).to_numpy() * gain for c in ("w_px", "h_px")}
+    obs2 = obs.set_column(obs.schema.get_field_index("w_px"), "w_px", pa.array(boxes["w_px"], pa.float32()))
+    obs2 = obs2.set_column(obs2.schema.get_field_index("h_px"), "h_px", pa.array(boxes["h_px"], pa.float32()))
+    t = w.tracks
+    tracks = t.set_column(t.schema.get_field_index("source"), "source",
+                          pa.array(np.where(propagated, "propagated", "detected")))
+    tracks = tracks.set_column(tracks.schema.get_field_index("score"), "score",
+                               pa.array(np.where(propagated, np.nan, score), pa.float32(), mask=propagated))
+    cfg = YieldConfig(size=SizeConfig(border_px=None, touch_gap_px=None, top_views=100))
+    y = yield_map(*_args(w, observations=obs2), tracks=tracks, config=cfg)
+    r = y["apples"].column("radius_mm").to_numpy() / 1000.0
+    s = report_json(y["yield_summary"])["size"]
+    # the slope is measured within apples on the log radius, whose derivative in the log box is 1 - O(r^2 / z^2)
+    # (silhouette_extent's z^2 - r^2 terms; r / z <= 0.05 here, so within 0.25 %): 0.8 to 2e-3
+    assert s["score_slope"] == pytest.approx(0.8, abs=2e-3)
+    # the boxes are exact up to the known gain, which is undone up to the slope's error times (score - 1) <= 0.4:
+    # every radius to 1e-3
+    np.testing.assert_allclose(r, truth_r, rtol=1e-3)
+    # without the tracks the propagated and the low-score boxes size the apples, and no radius is right
+    y0 = yield_map(*_args(w, observations=obs2), config=cfg)
+    r0 = y0["apples"].column("radius_mm").to_numpy() / 1000.0
+    assert np.all(np.abs(r0 / truth_r - 1.0) > 1e-3)
