@@ -76,7 +76,7 @@ def per_view(art: Path, truth: Path, frames, intr) -> dict:
            ("track_id", "frame_id", "u_px", "v_px", "w_px", "h_px", "inlier")}
     row = np.searchsorted(ids, col["track_id"])
     known = (row < len(ids)) & (ids[np.minimum(row, len(ids) - 1)] == col["track_id"])
-    boxes = identity.read_boxes(truth, t.apple_id)
+    boxes = identity.read_visible_boxes(truth, t.apple_id)
     xyxy = np.column_stack([col["u_px"] - col["w_px"] / 2, col["v_px"] - col["h_px"] / 2,
                             col["u_px"] + col["w_px"] / 2, col["v_px"] + col["h_px"] / 2])
     apple = identity.observation_apples(boxes, col["frame_id"], xyxy, 0.1)
