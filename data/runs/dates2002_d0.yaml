@@ -53,9 +53,9 @@ yieldmap:
     # paper's 15 largest boxes favour boxes measured too large), each scaled by the detector's score response
     # and divided by its box-to-silhouette ratio at score 1. Chosen on the calibration twin (seed 1), identity-
     # paired radius MAE / bias (`python -m bench.sizing calib`): the run's own within-apple slope (0.84) with
-    # box_scale 1.1: 5.22 / +0.32 mm; that slope is diluted by the score's own noise, and the pair fitted on
-    # calib is steeper: slope 1.4 / 1.5 / 1.6 at box_scale 1.21 / 1.22 / 1.25 give 4.67 / 4.64 / 4.69 mm, bias
-    # +0.03 / +0.30 / -0.00 mm, visible mass -1.9 / +0.6 / -1.0 % (the paper's sizing: 7.08 / +0.47 mm, +1.65 %)
+    # box_scale 1.1: 5.32 / +0.04 mm; that slope is diluted by the score's own noise, and the pair fitted on
+    # calib is steeper: slope 1.4 / 1.5 / 1.6 at box_scale 1.21 / 1.22 / 1.25 give 4.74 / 4.70 / 4.74 mm, bias
+    # -0.20 / +0.07 / -0.22 mm, visible mass -1.9 / +0.6 / -1.1 % (the paper's sizing: 7.24 / +0.09 mm, +1.65 %)
     top_views: 50
     score_slope: 1.5
     box_scale: 1.22

@@ -16,11 +16,11 @@ views). ``c`` cannot be: every box of a run could be too large by the same facto
 ``b / (c exp(beta (score - 1)))``, the size the box would have at score 1, divided by ``c``.
 
 On the calibration twin (seed 1, colour detector; ``python -m bench.sizing calib``) the per-view log ratio of
-the box radius to the true radius runs from -0.24 at score 0.55-0.60 to +0.14 at 0.95-1.0 (the colour
+the box radius to the true radius runs from -0.26 at score 0.55-0.60 to +0.14 at 0.95-1.0 (the colour
 detector's box of a fully visible fruit is ~15 % wider than its silhouette), and the within-apple slope is
 0.84. That slope is diluted by the score's own frame-to-frame noise (regression dilution): an apple whose
 every view scores low is a persistently hidden one, and the pair fitted against calib's truth is steeper
-(slope 1.5 at scale 1.22, the twin runs' setting: identity-paired radius MAE 4.64 mm against 5.22 mm with
+(slope 1.5 at scale 1.22, the twin runs' setting: identity-paired radius MAE 4.70 mm against 5.32 mm with
 the run's own slope at scale 1.1).
 """
 

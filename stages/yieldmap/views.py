@@ -15,10 +15,10 @@ over the true radius, mean +- sd):
 
 - *measured views only*: a tracker's propagated box (no detection in that frame) is an earlier frame's box
   moved by the flow, not a measurement of this frame; it is most often an apple the detector lost behind a
-  leaf (-0.156 +- 0.264 against +0.020 +- 0.233 for detected boxes);
+  leaf (-0.192 +- 0.268 against +0.013 +- 0.240 for detected boxes);
 - *no touching boxes*: a box that touches or overlaps another tracked box of the same frame (within
-  ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+0.096 +- 0.226 against
-  -0.074 +- 0.237 for the others; 38 % of the views). An apple whose every view touches another keeps them
+  ``touch_gap_px``) is a cluster's merged box or one cut by its neighbour (+0.089 +- 0.232 against
+  -0.094 +- 0.249 for the others; 37 % of the views). An apple whose every view touches another keeps them
   (its size is still measured, not imputed).
 """
 
