@@ -7,9 +7,16 @@ estimate on the same points; and (``--run``) the stage on a run's artifacts scor
     python -m bench.branches --run calib --set capsules.min_linearity=0.7   # a config change (tuning on calib)
     python -m bench.branches --run calib --true-poses   # + on a map built with the twin's true poses
     python -m bench.branches --no-speed --ouster /tmp/branches_ouster.png   # the real Ouster row scan
+    python -m bench.branches --no-speed --run calib --twins 2000-2005 --labeller geometric mixer \
+        --set use_wood_labels=true           # geometric baseline vs the learned mixer, same maps (bench/branches_mixer.md)
 
 The paper reports 28.4 ms per 65,536-point frame on a Jetson Orin NX GPU (tokenisation 6.1 ms of it); this is
-the geometric baseline on the CPU, with no learned mixer.
+the geometric baseline on the CPU (the learned mixer: ``--labeller mixer``).
+
+``--twins A-B``: held-out twin orchards (pipeline.branch_twins: the tiny row with the demo's LiDAR, its map
+built with the true poses and labelled as a twin run's semantic map), each labeller on the same maps, scored
+against the twins' cylinders and pooled (recall over all observed cylinders, precision over all capsules,
+radius and clearance errors over all matched capsules and pairs, Chamfer the mean of the twins').
 """
 
 from __future__ import annotations
@@ -282,24 +289,107 @@ def run_branches_config(run: str | None) -> BranchesConfig:
     return load_run_config(RunPaths(Path.cwd(), run)).branches
 
 
+def bench_twins(seeds: list[int], cfg: BranchesConfig, cache: Path) -> dict:
+    """The stage on the twin maps of ``seeds`` scored against their cylinders, per twin and pooled."""
+    from pipeline.branch_twins import twin_map
+
+    per = []
+    for seed in seeds:
+        tm = twin_map(seed, cache)
+        origin = parse_origin(read_scene(tm.truth)["origin"], "scene.json")
+        out, wall, scores = _run_and_score(tm.points, tm.poses, tm.truth, origin, cfg)
+        per.append({"seed": seed, "wall_s": round(wall, 1), "report": _summary(out), "scores": scores})
+    return {"seeds": seeds, "pooled": pool([p["scores"] for p in per]), "per_twin": per}
+
+
+def pool(scores: list[dict]) -> dict:
+    """Scores of several twins pooled: recall over all their observed cylinders, precision over all capsules,
+    errors over all matched capsules (radius) and pairs (clearance), Chamfer the twins' mean."""
+    def wmean(key: str, weight) -> float | None:
+        rows = [(s[key], weight(s)) for s in scores if s.get(key) is not None and weight(s) > 0]
+        return round(sum(v * w for v, w in rows) / sum(w for _, w in rows), 2) if rows else None
+
+    out = {"twins": len(scores), "capsules": sum(s["capsules"] for s in scores),
+           "observed_cylinders": sum(s["observed_cylinders"] for s in scores), "recall_observed_pct": {}}
+    for k in (ev._label(i) for i in range(len(ev.BINS_MM))):
+        rows = [s["recall_by_diameter"].get(k) for s in scores]
+        n = sum(r["observed"] for r in rows if r and r["recall_observed_pct"] is not None)
+        found = sum(r["observed"] * r["recall_observed_pct"] / 100 for r in rows if r and r["recall_observed_pct"] is not None)
+        out["recall_observed_pct"][k] = round(100 * found / n, 1) if n else None
+    matched = lambda s: s["capsules"] * (s.get("precision_pct") or 0) / 100
+    out |= {"chamfer_mm": round(float(np.mean([s["chamfer_mm"] for s in scores if s.get("chamfer_mm") is not None])), 1),
+            "precision_pct": wmean("precision_pct", lambda s: s["capsules"]),
+            "radius_mae_mm": wmean("radius_mae_mm", matched), "radius_bias_mm": wmean("radius_bias_mm", matched),
+            "clearance_pairs": sum(s.get("clearance_pairs", 0) for s in scores),
+            "clearance_mae_mm": wmean("clearance_mae_mm", lambda s: s.get("clearance_pairs", 0)),
+            "clearance_bias_mm": wmean("clearance_bias_mm", lambda s: s.get("clearance_pairs", 0)),
+            "unsafe_overestimation_pct": wmean("unsafe_overestimation_pct", lambda s: s.get("clearance_pairs", 0))}
+    return out
+
+
+def markdown_table(out: dict) -> str:
+    """The scores of every ``run_*``/``twins_*`` entry of ``out`` as one Markdown table."""
+    head = ("| data | labeller | capsules | recall 6-10 / 11-20 / 21-40 / 41-94 mm [%] | Chamfer [mm] | precision [%] "
+            "| radius MAE [mm] | clearance pairs | clearance MAE [mm] | bias [mm] | unsafe [%] |")
+    rows = [head, "|" + "---|" * 11]
+    fmt = lambda v: "-" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
+    for key, val in out.items():
+        if not key.startswith(("run", "twins")):
+            continue
+        kind, _, lab = key.partition("_")
+        if kind == "run":
+            sc = val["scores"]
+            rec = [sc["recall_by_diameter"][k]["recall_observed_pct"] for k in sc["recall_by_diameter"]]
+            data = f"{val['run']} (refined poses)"
+        else:
+            sc = val["pooled"]
+            rec = list(sc["recall_observed_pct"].values())
+            data = f"twins {val['seeds'][0]}-{val['seeds'][-1]} (true poses)"
+        rows.append(f"| {data} | {lab or '-'} | {sc['capsules']} | {' / '.join(fmt(r) for r in rec)} | "
+                    f"{fmt(sc.get('chamfer_mm'))} | {fmt(sc.get('precision_pct'))} | {fmt(sc.get('radius_mae_mm'))} | "
+                    f"{sc.get('clearance_pairs', 0)} | {fmt(sc.get('clearance_mae_mm'))} | {fmt(sc.get('clearance_bias_mm'))} | "
+                    f"{fmt(sc.get('unsafe_overestimation_pct'))} |")
+    return "\n".join(rows) + "\n"
+
+
+def seed_range(text: str) -> list[int]:
+    """``A-B`` (inclusive) or ``A,B,C`` -> seeds."""
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in text.split(",")]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", help="also run the stage on this run's artifacts and score it against the twin")
     ap.add_argument("--set", action="append", default=[], help="config override key=value (dotted keys)")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
     ap.add_argument("--ouster", type=Path, help="run on the real Ouster row scan and draw its capsules to this PNG")
+    ap.add_argument("--twins", type=seed_range, help="held-out twin seeds A-B (not trained on; >= 2000)")
+    ap.add_argument("--cache", type=Path, default=Path("build/branch-twins"), help="where the twins are kept")
+    ap.add_argument("--labeller", nargs="+", default=None, choices=("geometric", "mixer"),
+                    help="run --run/--twins once per labeller (default: the config's)")
+    ap.add_argument("--table", type=Path, help="also write the scores as a Markdown table to this file")
     ap.add_argument("--true-poses", action="store_true",
                     help="with --run: also the stage on a map built with the twin's true poses (perception only)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cfg = with_overrides(run_branches_config(args.run), args.set)
     out = {} if args.no_speed else {"speed": bench_speed(cfg)}
-    if args.run:
-        out["run"] = bench_run(args.run, cfg)
-        if args.true_poses:
-            out["true_poses"] = bench_true_poses(args.run, cfg)
+    for lab in args.labeller or [cfg.labeller]:
+        c = cfg.model_copy(update={"labeller": lab})
+        key = "" if args.labeller is None else f"_{lab}"
+        if args.run:
+            out["run" + key] = bench_run(args.run, c)
+            if args.true_poses:
+                out["true_poses" + key] = bench_true_poses(args.run, c)
+        if args.twins:
+            out["twins" + key] = bench_twins(args.twins, c, args.cache)
     if args.ouster:
         out["ouster"] = bench_ouster(args.ouster)
+    if args.table:
+        args.table.write_text(markdown_table(out))
     print(json.dumps(out, indent=1))
 
 

@@ -96,9 +96,11 @@ def _points_of(tok_idx: np.ndarray, starts: np.ndarray, counts: np.ndarray, by_t
     return by_token[base + np.arange(n.sum())]
 
 
-def fit_capsules(tok: Tokens, points: np.ndarray, cfg: CapsuleConfig, tcfg: TokenConfig) -> Capsules:
-    """The capsules of the branch-like tokens; ``points (N, 3)`` the map points the tokens were built from."""
-    like = np.flatnonzero(branch_like(tok, cfg, tcfg))
+def fit_capsules(tok: Tokens, points: np.ndarray, cfg: CapsuleConfig, tcfg: TokenConfig,
+                 like_mask: np.ndarray | None = None) -> Capsules:
+    """The capsules of the branch-like tokens (``like_mask (T,)``; None: :func:`branch_like`); ``points (N, 3)``
+    the map points the tokens were built from."""
+    like = np.flatnonzero(branch_like(tok, cfg, tcfg) if like_mask is None else like_mask)
     if len(like) < 2:
         return Capsules.empty()
     chain = dbscan(tok.xyz[like], cfg.link_cells * tcfg.near_cell_m, 2)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from stages.config import StageConfig
@@ -35,8 +37,7 @@ class TokenConfig(StageConfig):
 class ScaleOrderConfig(StageConfig):
     """Coefficients of the scale order (paper 000 Eq. 5). The paper fixes them after validation and does not
     publish them; here each term spans about [0, 1] over its range (radius 0-``max_radius_m``, range
-    0-``workspace_m``) and the four weigh the same. Not a field of :class:`BranchesConfig`: the geometric
-    baseline does not use the scale order; it joins that config with the learned mixer that consumes it."""
+    0-``workspace_m``) and the four weigh the same. Only the learned mixer consumes it (its second stream)."""
 
     alpha_per_m: float = Field(10.0, ge=0)
     """α: weight of the provisional radius [1/m] (1 / 0.10 m, the thickest branch's radius)"""
@@ -112,6 +113,21 @@ class VehicleConfig(StageConfig):
     """spacing of the points along a centreline at which the distance to the volume is evaluated [m]"""
 
 
+class MixerConfig(StageConfig):
+    """The learned token mixer as the branch labeller (paper 000 §Geometry-Gated MambaMixer;
+    :mod:`stages.branches.mixer_model`)."""
+
+    weights: str = ""
+    """weights file; empty: the committed ``stages/branches/weights/branch_mixer.pt`` (MODEL_CARD.md there)"""
+    threshold: float = Field(0.5, gt=0, lt=1)
+    """a token is branch-like when the mixer's branch probability is at least this [-]"""
+    offset_votes: bool = True
+    """move each token's centre by the mixer's centreline offset vote before the capsules are fitted (paper:
+    centreline segments from offset votes); off: the centres stay where the points are"""
+    threads: int = Field(1, ge=1)
+    """torch threads of the mixer [-]; one keeps the result byte-identical from machine to machine"""
+
+
 class BranchesConfig(StageConfig):
     """Branch obstacles: geometry tokens, Morton order, capsules and clearance to the swept volume (paper 000)."""
 
@@ -130,6 +146,13 @@ class BranchesConfig(StageConfig):
     clutter_height_m: float = Field(0.4, gt=0)
     """a capsule reaching into the swept volume whose top is lower than this above the local ground is dropped
     as driven over (ground clutter) [m]; a higher one stays a hazard"""
+    labeller: Literal["geometric", "mixer"] = "geometric"
+    """which tokens are branch-like: ``geometric`` (the thresholds of ``capsules``, the paper's baseline) or
+    ``mixer`` (the learned token mixer of ``mixer``)"""
+    mixer: MixerConfig = MixerConfig()
+    """the learned labeller (used with ``labeller: mixer``)"""
+    scale_order: ScaleOrderConfig = ScaleOrderConfig()
+    """coefficients of the scale order the mixer's second stream follows (Eq. 5)"""
     morton_bits: int = Field(21, ge=4, le=21)
     """bits per axis of the Morton code b (Eq. 4) [-]; 21 fills a 63-bit integer"""
     use_wood_labels: bool = False

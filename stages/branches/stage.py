@@ -3,7 +3,8 @@
 The geometric baseline of paper 000: geometry tokens on the workspace-cropped map (adaptive cells, covariance
 eigen-features, Morton order with a deterministic tie-break), branch-like tokens chained and split into
 straight capsules with a median radius, and the signed clearance of each to the vehicle's swept volume along
-the refined drive. The paper's learned token mixer is not part of it.
+the refined drive. With ``labeller: mixer`` the paper's learned token mixer (:mod:`stages.branches.labeller`)
+decides which tokens are branch-like instead of the thresholds.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from schemas import branches as sb
 from schemas.semantic import MapClass
 from schemas.table import TableRef
 from stages.branches import clearance as cl
-from stages.branches.capsules import Capsules, branch_like, fit_capsules
+from stages.branches.capsules import Capsules, fit_capsules
 from stages.branches.config import BranchesConfig
+from stages.branches.labeller import label_tokens
 from stages.branches.morton import morton_order
 from stages.branches.ply import write_capsules_ply
 from stages.branches.tokens import Tokens, tokens
@@ -38,12 +40,12 @@ CLOSEST = 10
 """closest approaches listed in the report"""
 
 
-def select_points(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config: BranchesConfig
-                  ) -> tuple[np.ndarray, np.ndarray, bool, GroundHeight | None]:
-    """The map points the tokens are built from, their range [m] to the drive, whether the wood labels were
-    used, and the local ground height (None without ground points); the points are not ground and at least
-    ``min_height_m`` above it, not fruit, not leaf when the semantic map has wood labels and ``use_wood_labels``,
-    within ``workspace_m`` of the drive."""
+def select_mask(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config: BranchesConfig
+                ) -> tuple[np.ndarray, np.ndarray, bool, GroundHeight | None]:
+    """Mask ``(N,)`` of the map points the tokens are built from, the range [m] to the drive of those points,
+    whether the wood labels were used, and the local ground height (None without ground points); the points
+    are not ground and at least ``min_height_m`` above it, not fruit, not leaf when the semantic map has wood
+    labels and ``use_wood_labels``, within ``workspace_m`` of the drive."""
     wood = config.use_wood_labels and bool((cls == MapClass.WOOD).any())
     ground = cls == MapClass.GROUND
     keep = ~ground & (cls != MapClass.FRUIT)
@@ -55,7 +57,16 @@ def select_points(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config:
     p = xyz[keep]
     rng = cKDTree(centres).query(p, workers=-1)[0] if len(centres) else np.linalg.norm(p, axis=1)
     inside = rng <= config.workspace_m
-    return p[inside], rng[inside], wood, floor
+    keep[keep] = inside
+    return keep, rng[inside], wood, floor
+
+
+def select_points(xyz: np.ndarray, cls: np.ndarray, centres: np.ndarray, config: BranchesConfig
+                  ) -> tuple[np.ndarray, np.ndarray, bool, GroundHeight | None]:
+    """The map points of :func:`select_mask`, their range [m] to the drive, whether the wood labels were used
+    and the local ground height."""
+    keep, rng, wood, floor = select_mask(xyz, cls, centres, config)
+    return xyz[keep], rng, wood, floor
 
 
 def map_tokens(points: np.ndarray, range_m: np.ndarray, config: BranchesConfig) -> Tokens:
@@ -65,13 +76,13 @@ def map_tokens(points: np.ndarray, range_m: np.ndarray, config: BranchesConfig) 
 
 
 def capsules_with_clearance(tok: Tokens, points: np.ndarray, sw: cl.Sweep, floor: GroundHeight | None,
-                            config: BranchesConfig
+                            config: BranchesConfig, like: np.ndarray | None = None
                             ) -> tuple[Capsules, np.ndarray, np.ndarray, int]:
-    """The kept capsules, their clearance [m], closest-approach stamps [ns] and the number dropped as driven
-    through: a fragment shorter than ``min_length_m`` or with fewer than ``min_tokens`` tokens is kept only
-    within ``near_clearance_m``."""
+    """The kept capsules of the branch-like tokens ``like`` (None: the geometric thresholds), their clearance
+    [m], closest-approach stamps [ns] and the number dropped as driven through: a fragment shorter than
+    ``min_length_m`` or with fewer than ``min_tokens`` tokens is kept only within ``near_clearance_m``."""
     c = config.capsules
-    caps = fit_capsules(tok, points, c, config.tokens)
+    caps = fit_capsules(tok, points, c, config.tokens, like)
     d, stamp = cl.clearance(caps.start, caps.end, caps.radius, sw, config.vehicle)
     supported = (caps.n_tokens >= c.min_tokens) & (caps.length >= c.min_length_m)
     # a low capsule reaching into the swept volume is one the vehicle drove over: ground clutter the cloth
@@ -99,13 +110,15 @@ def branches(semantic_points: TableRef, poses_refined: pa.Table, *, config: Bran
     poses = Poses.from_table(poses_refined)
     order = np.argsort(poses.stamp_ns, kind="stable")
     centres, stamps = poses.centre[order], poses.stamp_ns[order]
-    points, rng, wood, floor = select_points(xyz, cls, centres, config)
+    keep, rng, wood, floor = select_mask(xyz, cls, centres, config)
+    points = xyz[keep]
     tok = map_tokens(points, rng, config)
+    tok, like_mask = label_tokens(tok, cls[keep], floor, centres, config)
     sw = cl.sweep(centres, stamps, config.vehicle)
-    caps, d, stamp, driven = capsules_with_clearance(tok, points, sw, floor, config)
+    caps, d, stamp, driven = capsules_with_clearance(tok, points, sw, floor, config, like_mask)
     hazard = d < config.vehicle.hazard_clearance_m
     table = capsule_table(caps, d, stamp, hazard)
-    like = int(branch_like(tok, config.capsules, config.tokens).sum())
+    like = int(like_mask.sum())
     report = _report(config, caps, d, stamp, hazard, {
         "map_points": int((cls != MapClass.GROUND).sum()), "used_points": len(points), "tokens": len(tok.xyz),
         "branch_like": like, "median_linearity": float(np.median(tok.linearity)) if len(tok.xyz) else 0.0,
