@@ -122,3 +122,10 @@ branches:
   # 16.9 / 29.5 / 39.9 / 86.1 %, Chamfer 145 -> 64 mm, precision 61 %, 91 clearance pairs (was 1)
   # (python -m bench.branches --run calib --no-speed --set use_wood_labels=true)
   use_wood_labels: true
+  # the learned token mixer (stages/branches/weights/MODEL_CARD.md, trained on twins 1000-1013) adds branch-like
+  # tokens and moves the ones it is sure of onto their branch's axis. Held-out twins 2000-2005 (true-pose maps),
+  # geometric -> mixer: recall 6-10 / 11-20 / 21-40 / 41-94 mm 40.6 / 53.6 / 73.6 / 96.8 -> 52.5 / 59.6 / 79.3 /
+  # 97.9 %, Chamfer 35.1 -> 26.5 mm, precision 98.2 -> 97.1 %, radius MAE 7.3 -> 4.3 mm, clearance MAE 28.9 ->
+  # 24.8 mm, unsafe 8.9 -> 6.1 %; calib: 16.9 / 29.5 / 39.9 / 86.1 -> 20.0 / 36.5 / 49.6 / 93.2 %, Chamfer 63.6 ->
+  # 58.0 mm, precision 61.2 -> 59.1 %, clearance MAE 49.0 -> 43.9 mm, unsafe 8.8 % both (bench/branches_mixer.md)
+  labeller: mixer

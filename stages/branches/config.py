@@ -121,9 +121,12 @@ class MixerConfig(StageConfig):
     """weights file; empty: the committed ``stages/branches/weights/branch_mixer.pt`` (MODEL_CARD.md there)"""
     threshold: float = Field(0.5, gt=0, lt=1)
     """a token is branch-like when the mixer's branch probability is at least this [-]"""
+    mode: Literal["replace", "filter", "union"] = "union"
+    """``replace``: a token is branch-like by the mixer alone; ``filter``: by the geometric thresholds and the
+    mixer both (the mixer only removes tokens)"""
     offset_votes: bool = True
-    """move each token's centre by the mixer's centreline offset vote before the capsules are fitted (paper:
-    centreline segments from offset votes); off: the centres stay where the points are"""
+    """move the centre of each token the mixer calls branch by its centreline offset vote before the capsules
+    are fitted (paper: centreline segments from offset votes); off: the centres stay where the points are"""
     threads: int = Field(1, ge=1)
     """torch threads of the mixer [-]; one keeps the result byte-identical from machine to machine"""
 

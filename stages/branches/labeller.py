@@ -91,14 +91,21 @@ def mixer_outputs(tok: Tokens, point_cls: np.ndarray | None, floor: GroundHeight
 def label_tokens(tok: Tokens, point_cls: np.ndarray | None, floor: GroundHeight | None, centres: np.ndarray,
                  config: BranchesConfig) -> tuple[Tokens, np.ndarray]:
     """The tokens the capsules are fitted to and the mask ``(T,)`` of the branch-like ones, by
-    ``config.labeller``: the geometric thresholds on ``tok``; or the mixer's probability, with the token
-    centres moved by its offset votes onto their branch's axis when ``mixer.offset_votes``."""
+    ``config.labeller``: the geometric thresholds on ``tok``; or the mixer's probability (alone, or with the
+    thresholds by ``mixer.mode``), the centres of the tokens it calls branch moved by their offset votes onto
+    their branch's axis when ``mixer.offset_votes``."""
     if config.labeller == "geometric" or not len(tok.xyz):
         return tok, branch_like(tok, config.capsules, config.tokens)
     prob, _, offset = mixer_outputs(tok, point_cls, floor, centres, config)
-    if config.mixer.offset_votes:
-        tok = dataclasses.replace(tok, xyz=tok.xyz + offset)
-    return tok, prob >= config.mixer.threshold
+    sure = prob >= config.mixer.threshold
+    like = sure.copy()
+    if config.mixer.mode == "filter":
+        like &= branch_like(tok, config.capsules, config.tokens)
+    elif config.mixer.mode == "union":
+        like |= branch_like(tok, config.capsules, config.tokens)
+    if config.mixer.offset_votes:  # the votes of the tokens the mixer calls branch
+        tok = dataclasses.replace(tok, xyz=tok.xyz + offset * sure[:, None])
+    return tok, like
 
 
 __all__ = ["label_tokens", "load_mixer", "mixer_outputs", "sha256", "weights_path"]
