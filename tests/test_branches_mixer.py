@@ -97,7 +97,7 @@ def test_the_committed_weights_are_the_ones_the_card_names():
     card = CARD.read_text()
     named = re.search(r"sha256 `([0-9a-f]{64})`", card)
     assert named, "MODEL_CARD.md names no sha256"
-    assert lb.sha256(lb.WEIGHTS_DIR / lb.WEIGHTS_FILE) == named.group(1)
+    assert lb.sha256(lb.WEIGHTS_DIR / lb.WEIGHTS_FILE) == named.group(1) == lb.WEIGHTS_SHA256
 
 
 def test_truncated_weights_give_a_one_line_error_naming_the_file(tmp_path):

@@ -107,7 +107,8 @@ def model_card(card: dict) -> str:
     return f"""# Branch mixer (paper 000's token mixer, small)
 
 File: `{card['file']}` ({card['size_bytes']} bytes), sha256 `{card['sha256']}`
-(tests/test_branches_mixer.py checks it). Made by `orchard train-branches` (pipeline/commands/train_branches.py);
+(tests/test_branches_mixer.py checks it against this card and `stages/branches/labeller.py` WEIGHTS_SHA256, which must
+be updated with new weights: the engine hashes the stage's sources, not its data files). Made by `orchard train-branches` (pipeline/commands/train_branches.py);
 `training.json` beside it holds every number below.
 
 ## Model

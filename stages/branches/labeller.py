@@ -30,6 +30,9 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """the committed weights, described by MODEL_CARD.md there"""
 WEIGHTS_FILE = "branch_mixer.pt"
 """the committed mixer's file name"""
+WEIGHTS_SHA256 = "84ba50af67dfea62730b83f7fd612c0d4ed35f1317870dda0676dbe2fef8a7af"
+"""sha256 of the committed weights (MODEL_CARD.md): checked when they load, and part of the stage's code, so
+that new weights make the branches stage stale (the engine hashes the stage's sources, not its data files)"""
 
 
 def weights_path(config: BranchesConfig) -> Path:
@@ -63,6 +66,10 @@ def load_mixer(path: Path):
     path = Path(path)
     if not path.is_file():
         raise ArtifactError(f"{path}: no branch mixer weights (branches.mixer.weights); train them with "
+                            "`orchard train-branches`")
+    if path.resolve() == (WEIGHTS_DIR / WEIGHTS_FILE).resolve() and sha256(path) != WEIGHTS_SHA256:
+        raise ArtifactError(f"{path}: sha256 {sha256(path)[:12]}... is not the committed weights' "
+                            f"{WEIGHTS_SHA256[:12]}... (MODEL_CARD.md); update labeller.WEIGHTS_SHA256 after "
                             "`orchard train-branches`")
     st = path.stat()
     return _load(str(path), (st.st_size, st.st_mtime_ns))
