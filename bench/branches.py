@@ -160,10 +160,12 @@ def bench_run(run: str, cfg: BranchesConfig) -> dict:
     return {"run": run, "wall_s": round(wall, 1), "report": _summary(out), "scores": scores}
 
 
-def true_pose_map(run: str, out: Path) -> tuple[TableRef, pa.Table]:
+def true_pose_map(run: str, out: Path, labels: bool = False) -> tuple[TableRef, pa.Table]:
     """The semantic stage's map build (:func:`stages.semantic.stage.load_map`: voxel grid, cloth-filter ground,
     outlier removal) from the run's scans and the twin's TRUE camera poses, in the truth's own ENU frame, as a
-    SEMANTIC_POINTS table at ``out`` (ground class 0, the rest unlabelled); and the true poses. Scoring the
+    SEMANTIC_POINTS table at ``out`` (ground class 0, the rest unlabelled; with ``labels`` the rest labelled as
+    the small twins of pipeline.branch_twins are: true classes confused like a colour segmenter's, then the
+    twin runs' reflectance bands); and the true poses. Scoring the
     capsules of this map against the cylinders measures the perception alone, without the refined poses' drift."""
     from schemas.sensors import LIDAR
     from stages.semantic.config import SemanticConfig
@@ -172,10 +174,12 @@ def true_pose_map(run: str, out: Path) -> tuple[TableRef, pa.Table]:
     art = Path("data/artifacts") / run
     t_cl = np.array(json.loads((art / "semantic" / "semantic_report.json").read_text())["fusion"]["T_camera_lidar"])
     truth_poses = read_truth(art / "simulate" / "work" / "truth", "camera_poses")
-    m, is_ground, *_ = load_map(TableRef(str(art / "ingest" / "lidar.parquet"), LIDAR), Poses.from_table(truth_poses),
-                                t_cl, SemanticConfig())
+    m, is_ground, _, _, _, inten = load_map(TableRef(str(art / "ingest" / "lidar.parquet"), LIDAR),
+                                            Poses.from_table(truth_poses), t_cl, SemanticConfig())
     n = len(m.xyz)
     cls = np.where(is_ground, 0, -1).astype(np.int8)
+    if labels:
+        cls = _twin_labels(m, is_ground, inten, art / "simulate" / "work" / "truth")
     zi, zf = np.zeros(n, np.int32), np.zeros(n, np.float32)
     cols = {"x_m": m.xyz[:, 0], "y_m": m.xyz[:, 1], "z_m": m.xyz[:, 2], "class_id": cls, "logodds_wood": zf,
             "logodds_leaf": zf, "logodds_fruit": zf, "n_observations": zi, "n_raw": m.n_raw.astype(np.int32),
@@ -185,17 +189,32 @@ def true_pose_map(run: str, out: Path) -> tuple[TableRef, pa.Table]:
     return TableRef(str(out), SEMANTIC_POINTS), truth_poses
 
 
-def bench_true_poses(run: str, cfg: BranchesConfig) -> dict:
+def _twin_labels(m, is_ground: np.ndarray, inten: np.ndarray, truth: Path) -> np.ndarray:
+    """Labels of a true-pose map as pipeline.branch_twins gives its twins (evaluation only: reads the truth)."""
+    from pipeline.branch_twins import REFLECTANCE, camera_labels
+    from stages.common.labels_eval import point_truth
+    from stages.common.occupancy import GroundHeight
+    from stages.semantic.config import ReflectanceConfig
+    from stages.semantic.reflectance import apply_bands
+
+    ids = pa.table({"scan_id": m.scan_id.astype(np.int32), "point_index": m.point_index.astype(np.int32)})
+    lab = camera_labels(point_truth(ids, truth)[0].astype(np.int8), is_ground, np.random.default_rng(1))
+    height = GroundHeight.from_ground(m.xyz[is_ground], 0.5, m.xyz[:, :2]).above(m.xyz)
+    return apply_bands(lab, inten, height, ReflectanceConfig(**REFLECTANCE))
+
+
+def bench_true_poses(run: str, cfg: BranchesConfig, labels: bool = False) -> dict:
     """The stage on the map built with the twin's true poses, scored in the truth's frame."""
     import tempfile
 
     art = Path("data/artifacts") / run
     truth = art / "simulate" / "work" / "truth"
     with tempfile.TemporaryDirectory() as tmp:
-        ref, poses_t = true_pose_map(run, Path(tmp) / "points.parquet")
+        ref, poses_t = true_pose_map(run, Path(tmp) / "points.parquet", labels)
         origin = parse_origin(read_scene(truth)["origin"], "scene.json")
         out, wall, scores = _run_and_score(ref, poses_t, truth, origin, cfg)
-    return {"run": run, "poses": "true", "wall_s": round(wall, 1), "report": _summary(out), "scores": scores}
+    return {"run": run, "poses": "true", "labels": "twin bands" if labels else "ground only", "wall_s": round(wall, 1),
+            "report": _summary(out), "scores": scores}
 
 
 OUSTER_PCD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "orchard_lidar_ouster" / "orchard.pcd"
@@ -334,13 +353,13 @@ def markdown_table(out: dict) -> str:
     rows = [head, "|" + "---|" * 11]
     fmt = lambda v: "-" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
     for key, val in out.items():
-        if not key.startswith(("run", "twins")):
+        if not key.startswith(("run", "twins", "true_poses")):
             continue
-        kind, _, lab = key.partition("_")
-        if kind == "run":
+        kind, _, lab = key.removeprefix("true_").partition("_")
+        if kind in ("run", "poses"):
             sc = val["scores"]
             rec = [sc["recall_by_diameter"][k]["recall_observed_pct"] for k in sc["recall_by_diameter"]]
-            data = f"{val['run']} (refined poses)"
+            data = f"{val['run']} ({'true' if kind == 'poses' else 'refined'} poses)"
         else:
             sc = val["pooled"]
             rec = list(sc["recall_observed_pct"].values())
@@ -370,6 +389,8 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path("build/branch-twins"), help="where the twins are kept")
     ap.add_argument("--labeller", nargs="+", default=None, choices=("geometric", "mixer"),
                     help="run --run/--twins once per labeller (default: the config's)")
+    ap.add_argument("--true-pose-labels", action="store_true",
+                    help="with --true-poses: label the map as the small twins are (truth + colour confusion + bands)")
     ap.add_argument("--table", type=Path, help="also write the scores as a Markdown table to this file")
     ap.add_argument("--true-poses", action="store_true",
                     help="with --run: also the stage on a map built with the twin's true poses (perception only)")
@@ -383,7 +404,7 @@ def main() -> None:
         if args.run:
             out["run" + key] = bench_run(args.run, c)
             if args.true_poses:
-                out["true_poses" + key] = bench_true_poses(args.run, c)
+                out["true_poses" + key] = bench_true_poses(args.run, c, args.true_pose_labels)
         if args.twins:
             out["twins" + key] = bench_twins(args.twins, c, args.cache)
     if args.ouster:
