@@ -146,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         rc = RefineConfig.model_validate(_merge(cfg.refine.model_dump(), over))
         t0 = time.perf_counter()
         out = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
-                     table("triangulate", "observations_init"), truth, config=rc, georef=geo)
+                     table("triangulate", "observations_init"), truth, config=rc, georef=geo,
+                     imu=table("ingest", "imu"))
         wall = time.perf_counter() - t0
         y = yield_map(out["landmarks_refined"], out["observations_refined"], out["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)

@@ -184,7 +184,7 @@ STAGES = [
         inputs=(Input("georef.frame_poses", "frame_poses"), Input("ingest.camera", "camera"),
                 Input("triangulate.landmarks_init", "landmarks_init"),
                 Input("triangulate.observations_init", "observations"), Input("georef.georef", "georef"),
-                Input("simulate.truth", "truth", optional=True)),
+                Input("simulate.truth", "truth", optional=True), Input("ingest.imu", "imu")),
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
                  Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", "schemas.reports.refine:RefineReport")),

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+import numpy as np
+from pydantic import Field, field_validator
 
 from stages.config import StageConfig
 
@@ -146,6 +147,66 @@ class GnssPriorsConfig(StageConfig):
     loss does not lose them"""
 
 
+class ImuConfig(StageConfig):
+    """The IMU in the refinement (:mod:`stages.refine.imu_align`, :mod:`stages.refine.imu_factors`): the gyro's
+    rotation between consecutive frames and the AHRS's roll/pitch as factors, after the camera-IMU rotation
+    is estimated from the data or given. Not in the paper. A run whose ``imu`` table is empty refines without
+    them, exactly as with ``enabled: false``.
+
+    Defaults are the twins' IMU (sim.params ImuParams: a MEMS AHRS's datasheet figures); a field IMU's
+    datasheet gives its own."""
+
+    enabled: bool = True
+    """use the IMU when the recording has samples"""
+    gyro: bool = True
+    """gyro factors between consecutive frames"""
+    attitude: bool = True
+    """roll/pitch factors from the AHRS orientation"""
+    camera_imu_rotation: tuple[tuple[float, float, float], tuple[float, float, float],
+                               tuple[float, float, float]] | None = None
+    """``R_ci``, the IMU's axes in the camera's optical axes (x right, y down, z forward), as three rows [1];
+    None: estimated from the first solve's poses and the gyro (:func:`stages.refine.imu_align.align_camera_imu`).
+    The bag's /tf_static usually has no IMU frame (the twins' has none)"""
+    align_window_s: float = Field(1.0, gt=0)
+    """the alignment compares the rotation over windows of this length [s]: longer windows average the
+    poses' jitter, shorter ones keep the rotation vectors of a turn additive (calibration twin, first-solve
+    poses: the turn axis within 0.4 deg at 1 s, the rotation about it 0.2 / 2.8 / 7.9 deg off at 1 / 2 / 4 s)"""
+    align_gravity: bool = True
+    """the AHRS's up direction joins the alignment (it fixes the tilt: on the calibration twin 0.38 -> 0.10
+    deg from the true rotation's turn axis)"""
+    min_excitation_deg_s: float = Field(2.0, ge=0)
+    """the alignment's windows must turn the camera by at least this RMS about their main axis (the
+    headland turns) [deg/s]; with less the stage logs a warning and refines without IMU factors"""
+    max_frame_interval_s: float = Field(0.5, gt=0)
+    """alignment windows with a mean frame interval above this are left out [s]"""
+    max_sample_gap_s: float = Field(0.05, gt=0)
+    """no gyro factor spans an IMU sample gap longer than this [s] (10 samples at 200 Hz)"""
+    gyro_noise_rad_s: float = Field(0.0025, gt=0)
+    """white noise of one gyro sample [rad/s] (per axis)"""
+    gyro_bias_sigma_rad_s: float = Field(0.0015, ge=0)
+    """uncertainty of the constant gyro bias left after the alignment's estimate [rad/s] (per axis): the
+    datasheet's bias spread, since the estimate from the first solve's poses was off by 5-9e-4 rad/s on the
+    calibration twin"""
+    attitude_sigma_deg: float = Field(0.3, gt=0)
+    """standard deviation of the AHRS's roll and pitch [deg]"""
+    attitude_correlation_s: float = Field(10.0, ge=0)
+    """correlation time of the AHRS's roll/pitch error [s]: each frame's factor sigma is widened by the square
+    root of the frames per correlation time (0: every frame independent)"""
+    attitude_huber_k: float = Field(1.345, gt=0)
+    """Huber threshold of the attitude factors [sigma] (95 % efficiency on Gaussian residuals); an AHRS's tilt
+    is disturbed by sustained acceleration (a turn's centripetal one)"""
+
+    @field_validator("camera_imu_rotation")
+    @classmethod
+    def _rotation(cls, R):
+        if R is not None:
+            M = np.asarray(R, float)
+            if not (np.allclose(M @ M.T, np.eye(3), atol=1e-6) and np.linalg.det(M) > 0):
+                raise ValueError(f"camera_imu_rotation {M.round(6).tolist()} is not a rotation matrix "
+                                 "(orthonormal rows, determinant +1)")
+        return R
+
+
 class RefineConfig(StageConfig):
     """Factor-graph refinement of frame poses and apple landmarks (GTSAM), diagnostics and evaluation."""
 
@@ -222,6 +283,8 @@ class RefineConfig(StageConfig):
     """frames listed in the report with the largest median reprojection error after refinement [frames]"""
     association: DuplicatesConfig = DuplicatesConfig()
     """merging landmarks that are one apple after the solve, then solving again"""
+    imu: ImuConfig = ImuConfig()
+    """the gyro and the AHRS's roll/pitch as factors (:class:`ImuConfig`)"""
     truth_match_radius_m: float = Field(0.25, gt=0)
     """evaluation: a landmark matches a true apple (one-to-one) only within this distance [m]"""
     truth_max_offset_m: float = Field(5.0, gt=0)

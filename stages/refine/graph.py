@@ -161,9 +161,10 @@ def closure_factors(p: Problem, closures: Closures) -> tuple[list, np.ndarray]:
     return f, np.maximum(seen[closures.pairs[:, 0]], seen[closures.pairs[:, 1]]) if len(f) else np.zeros(0, np.int64)
 
 
-def paper_graph(p: Problem, config: RefineConfig, closures: Closures | None = None) -> Graph:
-    """Projection, between, ENU prior, first-pose gauge and landmark prior factors (Table 2 sigmas), and the
-    landmark closures when given."""
+def paper_graph(p: Problem, config: RefineConfig, closures: Closures | None = None,
+                extra: dict[str, tuple[list, np.ndarray]] | None = None) -> Graph:
+    """Projection, between, ENU prior, first-pose gauge and landmark prior factors (Table 2 sigmas), the
+    landmark closures when given, and ``extra`` factor groups (the IMU's, :mod:`stages.refine.imu_factors`)."""
     groups = {
         "projection": projection_factors(p, config.reprojection_sigma_px,
                                          config.huber_k if config.robust_reprojection else None),
@@ -176,4 +177,5 @@ def paper_graph(p: Problem, config: RefineConfig, closures: Closures | None = No
     groups["landmark_prior"] = landmark_priors(p, config.landmark_prior_sigma_m, first_seen(p))
     if closures is not None and len(closures.pairs):
         groups["landmark_closure"] = closure_factors(p, closures)
+    groups.update({k: v for k, v in (extra or {}).items() if v[0]})
     return assemble(p, groups)

@@ -19,6 +19,8 @@ from stages.refine.duplicates import Duplicates, find_duplicates, merge_landmark
 from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
 from stages.refine.graph import Closures, Graph, paper_graph
+from stages.refine.imu import imu_factors
+from stages.refine.imu_factors import ImuFactors
 from stages.refine.pairing import combine, find_cross_side, find_fragments
 from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
@@ -29,14 +31,16 @@ log = logging.getLogger(__name__)
 
 
 def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
-           truth: Path | None, *, config: RefineConfig, georef: GeorefReport | None = None) -> dict:
+           truth: Path | None, *, config: RefineConfig, georef: GeorefReport | None = None,
+           imu: pa.Table | None = None) -> dict:
     """Refine poses and landmarks jointly (paper section 3.9).
 
     Inputs: ``frame_poses`` (schemas.georef.FRAME_POSES: fused camera-to-ENU poses, ENU translation priors;
     frames with a non-finite pose are left out), ``camera`` (schemas.sensors.CAMERA), ``landmarks_init`` and
     ``observations`` (schemas.landmarks; accepted landmarks and their observations), ``truth`` (the synthetic
     twin's truth folder, or None) and optionally ``georef`` (the georef report, whose ENU origin places the
-    truth in the run's frame).
+    truth in the run's frame), and ``imu`` (schemas.sensors.IMU, or None or empty: no IMU factors; the gyro
+    and AHRS roll/pitch factors of :mod:`stages.refine.imu` join every solve after the first).
 
     Outputs: ``poses_refined`` (every frame with a finite pose), ``landmarks_refined`` (every accepted
     landmark, with its 3x3 marginal covariance [m^2]) and ``refine_report`` (solver, convergence, timings,
@@ -58,11 +62,15 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     solve = SOLVERS.lookup(config.solver)
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
+    first = extract(result.values, problem.n_frames, problem.n_landmarks)
+    inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu)
+    if inertial is not None:
+        graph, result = _solve(problem, config, solve, inertial=inertial)
     closures = None
     cs = config.association.cross_side
     for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
         closures = _closures(problem, graph, result, cs)
-        graph, result = _solve(problem, config, solve, closures)
+        graph, result = _solve(problem, config, solve, closures, inertial)
     for _ in range(config.association.rounds):
         assoc, _ = _associate(problem, graph, result, config.association)
         rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
@@ -72,7 +80,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
             break
         closures = _remap(closures, assoc.survivor)
         problem = merge_landmarks(problem, assoc, config.association.max_views)
-        graph, result = _solve(problem, config, solve, closures)
+        graph, result = _solve(problem, config, solve, closures, inertial)
     report["problem"]["factors"] = graph.kinds
     report["association"] = {"rounds": rounds, "landmarks_in": report["problem"]["landmarks"],
                              "landmarks_out": problem.n_landmarks}
@@ -148,10 +156,11 @@ def _remap(closures: Closures | None, survivor: np.ndarray) -> Closures | None:
     return Closures(pairs[ok], closures.cov[ok], closures.loss_k)
 
 
-def _solve(problem: Problem, config: RefineConfig, solve: Solver,
-           closures: Closures | None = None) -> tuple[Graph, SolveResult]:
-    """The paper's graph of ``problem`` (with the landmark ``closures``) and the solver's result on it."""
-    graph = paper_graph(problem, config, closures)
+def _solve(problem: Problem, config: RefineConfig, solve: Solver, closures: Closures | None = None,
+           inertial: ImuFactors | None = None) -> tuple[Graph, SolveResult]:
+    """The paper's graph of ``problem`` (with the landmark ``closures`` and the IMU factors) and the solver's
+    result on it."""
+    graph = paper_graph(problem, config, closures, inertial.groups if inertial is not None else None)
     try:
         return graph, solve(graph, config)
     except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
