@@ -357,9 +357,9 @@ def mot_tracks(gt_txt: Path):
 
 
 def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
-             refine_overrides: dict | None = None) -> dict:
+             refine_overrides: dict | None = None, imu: bool = True) -> dict:
     """ingest -> georef (ENU origin and GNSS lever arm from the scene) -> truth tracks -> triangulate -> refine
-    with evaluation."""
+    with evaluation; ``imu``: the recording's IMU table goes to refine (its IMU factors, refine.imu)."""
     georef_overrides = georef_overrides or {}
     import pyarrow as pa
 
@@ -389,7 +389,8 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     tri = triangulate(tracks, geo["frame_poses"], tables["camera"], config=TriangulateConfig())
     t2 = time.perf_counter()
     ref = refine(geo["frame_poses"], tables["camera"], tri["landmarks_init"], tri["observations_init"], truth,
-                 config=RefineConfig(solver=solver, **(refine_overrides or {})), georef=geo["georef"])
+                 config=RefineConfig(solver=solver, **(refine_overrides or {})), georef=geo["georef"],
+                 imu=tables.get("imu") if imu else None)
     t3 = time.perf_counter()
     r = ref["refine_report"]
     # truth tracks carry their apple: MOT id = apple_id + 1, so landmark errors need no spatial matching

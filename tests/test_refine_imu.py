@@ -188,3 +188,46 @@ def test_an_imu_without_orientation_gives_gyro_factors_only():
     assert angle(a.R_ci, d.R_ci) < alignment_bound(d, a)[0] and np.isnan(a.gravity_residual_deg)
     out = imu_factors(table, d.R_wc, d.C, d.stamp_ns, ImuConfig(align_window_s=0.5))
     assert len(out.groups["imu_gyro"][0]) == len(d.stamp_ns) - 1 and not out.groups["imu_attitude"][0]
+
+
+def world_imu(R_wc: np.ndarray, stamp_ns: np.ndarray, R_ci: np.ndarray, rate_hz: float = 200.0) -> pa.Table:
+    """Noise-free IMU samples of a camera that turns at a constant rate between frames (R_wc at stamp_ns):
+    rates in IMU axes, orientation R_wc R_ci."""
+    s = np.arange(stamp_ns[0], stamp_ns[-1] + 2e9 / rate_hz, int(1e9 / rate_hz), dtype=np.int64)  # past the last
+    w_cam = Rotation.from_matrix(np.einsum("nji,njk->nik", R_wc[:-1], R_wc[1:])).as_rotvec() / (
+        np.diff(stamp_ns)[:, None] / 1e9)
+    k = np.clip(np.searchsorted(stamp_ns, s, side="right") - 1, 0, len(stamp_ns) - 2)
+    held = (s - stamp_ns[k]) / 1e9
+    R = Rotation.from_matrix(R_wc[k]) * Rotation.from_rotvec(w_cam[k] * held[:, None])
+    quat = (R * Rotation.from_matrix(R_ci)).as_quat()
+    gyro = w_cam[k] @ R_ci
+    cols = {"stamp_ns": pa.array(s, pa.int64())}
+    cols |= {c: quat[:, i] for i, c in enumerate(("qx", "qy", "qz", "qw"))}
+    cols |= {c: gyro[:, i] for i, c in enumerate(("wx_rad_s", "wy_rad_s", "wz_rad_s"))}
+    cols |= {c: np.zeros(len(s)) for c in ("ax_m_s2", "ay_m_s2", "az_m_s2")}
+    return pa.table(cols)
+
+
+def test_refine_with_an_imu_brings_its_factors_and_lowers_the_rotation_error():
+    """The perturbed row world (fused rotation error 1 deg drift + 0.35 deg jitter) with an exact IMU whose
+    mounting is given, on the twins' refine settings: one gyro factor per frame interval and one attitude
+    factor per frame join the graph, and the refined rotations come closer to the truth than without them
+    (the gyro takes out the jitter the landmarks leave, the attitude the tilt). The world is 2.6 s long: too
+    short to align the IMU from the data as well as the calibration twin's two minutes do."""
+    w = perturbed_world(n_frames=80, n_apples=40)
+    stamp = w.frame_poses.column("stamp_ns").to_numpy()
+    R_ci = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    args = (w.frame_poses, w.camera, w.landmarks_init, w.observations, None)
+    twin = {"landmark_prior_sigma_m": 1.0, "between_translation_sigma_m": 0.03}
+    out = refine(*args, config=RefineConfig(**twin, imu=ImuConfig(camera_imu_rotation=R_ci.tolist())),
+                 imu=world_imu(w.R, stamp, R_ci))
+    base = refine(*args, config=RefineConfig(**twin))
+    assert out["refine_report"]["problem"]["factors"]["imu_gyro"] == len(stamp) - 1
+    assert out["refine_report"]["problem"]["factors"]["imu_attitude"] == len(stamp)
+    assert "imu_gyro" not in base["refine_report"]["problem"]["factors"]
+
+    def rms(t):
+        q = np.stack([t.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")], 1)
+        return float(np.sqrt(np.mean(angle(Rotation.from_quat(q).as_matrix(), w.R) ** 2)))
+
+    assert rms(out["poses_refined"]) < rms(base["poses_refined"])

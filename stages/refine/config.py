@@ -181,17 +181,32 @@ class ImuConfig(StageConfig):
     """alignment windows with a mean frame interval above this are left out [s]"""
     max_sample_gap_s: float = Field(0.05, gt=0)
     """no gyro factor spans an IMU sample gap longer than this [s] (10 samples at 200 Hz)"""
+    estimate_bias: bool = True
+    """subtract the gyro bias the alignment estimates (the mean rate difference to the first solve's poses);
+    False: integrate the raw rates and let ``gyro_bias_sigma_rad_s`` cover the whole bias"""
     gyro_noise_rad_s: float = Field(0.0025, gt=0)
     """white noise of one gyro sample [rad/s] (per axis)"""
-    gyro_bias_sigma_rad_s: float = Field(0.0015, ge=0)
-    """uncertainty of the constant gyro bias left after the alignment's estimate [rad/s] (per axis): the
-    datasheet's bias spread, since the estimate from the first solve's poses was off by 5-9e-4 rad/s on the
-    calibration twin"""
+    gyro_bias_sigma_rad_s: float = Field(0.003, ge=0)
+    """uncertainty of the constant gyro bias left after the alignment's estimate [rad/s] (per axis). Twice
+    the datasheet's bias spread (0.0015): the estimate from the first solve's poses was off by 5-10e-4 rad/s
+    on the calibration twin, and the sigma must also cover the integrated rotation's small model errors.
+    Calibration twin, rotation APE at 0.0015 / 0.003 / 0.006 rad/s: 0.40 / 0.38 / 0.40 deg
+    (``python -m bench.refine_rotation calib``)"""
     attitude_sigma_deg: float = Field(0.3, gt=0)
     """standard deviation of the AHRS's roll and pitch [deg]"""
-    attitude_correlation_s: float = Field(10.0, ge=0)
+    attitude_correlation_s: float = Field(0.0, ge=0)
     """correlation time of the AHRS's roll/pitch error [s]: each frame's factor sigma is widened by the square
-    root of the frames per correlation time (0: every frame independent)"""
+    root of the frames per correlation time, so that the frames within one correlation time carry one
+    measurement's information (0: every frame independent). The twins' AHRS error varies over 10-120 s, yet
+    on the calibration twin 0 did best: rotation APE 0.38 / 0.46 / 0.52 deg at 0 / 1 / 10 s; the gyro chain
+    already averages the attitude over its stiffness, and the widened factors left roll to the landmarks"""
+    gauge_rotation_sigma_deg: float = Field(3.0, gt=0)
+    """with IMU factors, the rotation sigma of the first pose's gauge prior (instead of
+    ``first_pose_rotation_sigma_deg``) [deg]: the gyro chain ties every frame's rotation to the first one's,
+    so a gauge held at the fused first pose carries its error (a few degrees) to the whole run; the GNSS
+    priors, landmarks and attitude factors fix the rotation without it. About the fused rotation's error"""
+    gauge_translation_sigma_m: float = Field(0.5, gt=0)
+    """... and its translation sigma (instead of ``first_pose_translation_sigma_m``) [m]: the ENU priors'"""
     attitude_huber_k: float = Field(1.345, gt=0)
     """Huber threshold of the attitude factors [sigma] (95 % efficiency on Gaussian residuals); an AHRS's tilt
     is disturbed by sustained acceleration (a turn's centripetal one)"""

@@ -55,6 +55,8 @@ def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns:
             return None
         R_ci, bias = a.R_ci, a.bias
         log.info("refine: camera-IMU rotation estimated: %s; %s", np.round(R_ci, 4).tolist(), a.summary())
+    if not config.estimate_bias:
+        bias = np.zeros(3)
     groups: dict[str, tuple[list, np.ndarray]] = {}
     sigma = np.zeros(0)
     if config.gyro:

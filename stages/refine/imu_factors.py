@@ -15,9 +15,9 @@ rotation linearly; held at both ends by observed frames, the solve spreads that 
 factors, which is what the bias term in each factor's sigma allows for.
 
 Attitude factor: ``AttitudeFactorPose3`` holding the camera's ENU up direction at the AHRS's (``R_ci`` times
-the IMU's up), with the AHRS's roll/pitch sigma widened by ``sqrt(correlation / frame interval)``: its error
-varies slowly (seconds to minutes), so the frames within one correlation time share one error and together
-carry one measurement's information, not one per frame. Yaw is left out: the AHRS's 1.5 deg heading is no
+the IMU's up), with the AHRS's roll/pitch sigma, optionally widened by ``sqrt(correlation / frame
+interval)`` for an error that varies slowly (the frames within one correlation time then carry one
+measurement's information; ``refine.imu.attitude_correlation_s`` says why the default is 0). Yaw is left out: the AHRS's 1.5 deg heading is no
 better than the landmarks' and GNSS's, and a field AHRS's heading comes from a magnetometer.
 """
 

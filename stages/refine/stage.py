@@ -160,6 +160,9 @@ def _solve(problem: Problem, config: RefineConfig, solve: Solver, closures: Clos
            inertial: ImuFactors | None = None) -> tuple[Graph, SolveResult]:
     """The paper's graph of ``problem`` (with the landmark ``closures`` and the IMU factors) and the solver's
     result on it."""
+    if inertial is not None:
+        config = config.model_copy(update={"first_pose_rotation_sigma_deg": config.imu.gauge_rotation_sigma_deg,
+                                           "first_pose_translation_sigma_m": config.imu.gauge_translation_sigma_m})
     graph = paper_graph(problem, config, closures, inertial.groups if inertial is not None else None)
     try:
         return graph, solve(graph, config)

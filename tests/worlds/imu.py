@@ -43,7 +43,7 @@ def body_rate(t: np.ndarray, arc: tuple[float, float]) -> np.ndarray:
     """Vehicle-frame rate ``(N, 3)`` [rad/s]: pi over the arc (raised-cosine edges of 1 s) about z, and a
     bounce of 0.05 / 0.04 / 0.02 rad/s about x / y / z."""
     a, b = arc
-    ramp = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))  # noqa: E731
+    ramp = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))
     shape = ramp(t - a + 0.5) * ramp(b + 0.5 - t)
     yaw = np.pi / (b - a) * shape
     return np.stack([0.05 * np.sin(2 * np.pi * 0.7 * t), 0.04 * np.sin(2 * np.pi * 1.1 * t + 1.0),
@@ -56,7 +56,7 @@ def drive(duration_s: float = 50.0, arc: tuple[float, float] = (20.0, 30.0), fra
     """:class:`Drive` over ``duration_s`` with the arc between ``arc`` [s]."""
     rng = np.random.default_rng(seed)
     R_ci = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix() if R_ci is None else R_ci
-    t = np.arange(int(round(duration_s / STEP_S)) + 1) * STEP_S
+    t = np.arange(round(duration_s / STEP_S) + 1) * STEP_S
     w = body_rate(t, arc)
     R_b = np.empty((len(t), 3, 3))
     R_b[0] = np.eye(3)
@@ -70,7 +70,7 @@ def drive(duration_s: float = 50.0, arc: tuple[float, float] = (20.0, 30.0), fra
     R_bi = R_BODY_CAMERA @ R_ci
     gyro = w[sample] @ R_bi + np.asarray(bias) + rng.normal(0.0, noise_rad_s, (len(sample), 3))
     quat = Rotation.from_matrix(R_b[sample] @ R_bi).as_quat()
-    ns = lambda k: np.round(k * STEP_S * 1e9).astype(np.int64)  # noqa: E731
+    ns = lambda k: np.round(k * STEP_S * 1e9).astype(np.int64)
     tf = t[frame]
     return Drive(ns(frame), R_wc, C_all[frame], (tf > arc[0]) & (tf < arc[1]), ImuStream(ns(sample), quat, gyro),
                  R_ci, np.asarray(bias, float), noise_rad_s, 1.0 / imu_hz)
