@@ -49,6 +49,7 @@ class RunInputs:
     georef: object
     truth: Path
     config: object
+    imu: pa.Table
 
 
 def load(run: str) -> RunInputs:
@@ -60,7 +61,7 @@ def load(run: str) -> RunInputs:
     geo = GeorefReport.model_validate(json.loads((art / "georef" / "georef.json").read_text()))
     return RunInputs(pq.read_table(art / "track" / "tracks.parquet"), pq.read_table(art / "georef" / "frame_poses.parquet"),
                      pq.read_table(art / "ingest" / "camera.parquet"), geo, art / "simulate" / "work" / "truth",
-                     load_run_config(RunPaths(ROOT, run)))
+                     load_run_config(RunPaths(ROOT, run)), pq.read_table(art / "ingest" / "imu.parquet"))
 
 
 def variant_configs(cfg, name: str):
@@ -90,7 +91,7 @@ def run_variant(inp: RunInputs, name: str) -> dict:
     tri = triangulate(inp.tracks, inp.frame_poses, inp.camera, config=tri_cfg)
     t1 = time.perf_counter()
     ref = refine(inp.frame_poses, inp.camera, tri["landmarks_init"], tri["observations_init"], inp.truth,
-                 config=ref_cfg, georef=inp.georef)
+                 config=ref_cfg, georef=inp.georef, imu=inp.imu)
     t2 = time.perf_counter()
     ym = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"], inp.camera,
                    inp.georef, truth=inp.truth, config=inp.config.yieldmap)

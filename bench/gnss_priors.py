@@ -62,7 +62,8 @@ def run_artifacts(name: str) -> int:
     for label, over in (("paper priors", PAPER), ("status + covariance, Cauchy", {})):
         rc = RefineConfig.model_validate({**cfg.refine.model_dump(), **over})
         ref = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
-                     table("triangulate", "observations_init"), truth, config=rc, georef=geo)
+                     table("triangulate", "observations_init"), truth, config=rc, georef=geo,
+                     imu=table("ingest", "imu"))
         y = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
         ev, ident = ref["refine_report"]["evaluation"]["poses"], y["yield_summary"].evaluation.identity
