@@ -15,7 +15,9 @@ stage (DLT/RANSAC/gates) like a real run, then:
   per frame on it (a new frame's pose sees only landmarks not yet triangulated) and is skipped there.
 * with ``--variants``, LM with the other orderings and linear solvers on the reduced problem.
 * with ``--paper-graph``, the full paper graph (Huber projection, between, ENU prior, gauge and
-  landmark priors) is also solved by each GTSAM solver, and the landmark marginals are timed.
+  landmark priors) is also solved by each GTSAM solver, and the landmark marginals are timed; with
+  ``--imu`` also that graph with the refine stage's IMU factors (a gyro factor per frame interval, an
+  attitude factor per frame, the widened gauge), from noise-free samples of the true rotations.
 * with ``--demo DIR``, instead, the twin's run in DIR goes through ingest, georef, the truth tracks
   (truth/mot/gt/gt.txt), triangulate and refine, and the before/after evaluation is printed.
 
@@ -219,6 +221,22 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def synthetic_imu(R_wc: np.ndarray, stamp_ns: np.ndarray, rate_hz: float = 200.0):
+    """Noise-free IMU samples (IMU axes = camera axes) of a camera turning at a constant rate between frames:
+    the inputs of the refine stage's IMU factors for ``--imu``."""
+    from scipy.spatial.transform import Rotation
+
+    from stages.refine.imu_align import ImuStream
+
+    period = int(1e9 / rate_hz)
+    s = np.arange(stamp_ns[0], stamp_ns[-1] + 2 * period, period, dtype=np.int64)
+    w = Rotation.from_matrix(np.einsum("nji,njk->nik", R_wc[:-1], R_wc[1:])).as_rotvec() / (
+        np.diff(stamp_ns)[:, None] / 1e9)
+    k = np.clip(np.searchsorted(stamp_ns, s, side="right") - 1, 0, len(stamp_ns) - 2)
+    R = Rotation.from_matrix(R_wc[k]) * Rotation.from_rotvec(w[k] * ((s - stamp_ns[k]) / 1e9)[:, None])
+    return ImuStream(s, R.as_quat(), w[k])
+
+
 def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) -> dict:
     from stages.refine.config import RefineConfig
     from stages.refine.graph import assemble, paper_graph, projection_factors, translation_priors
@@ -232,6 +250,17 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
         p = reduce(p)
         g = assemble(p, {"projection": projection_factors(p, 1.0, None),
                          "position_prior": translation_priors(p, REDUCED_PRIOR_SIGMA)})
+    elif graph_kind == "paper-imu":  # the stage's graph after its first solve, with the IMU factors
+        from stages.refine.graph import pose_key
+        from stages.refine.imu_factors import attitude_factors, gyro_factors
+
+        imu = synthetic_imu(np.load(problem)["true_R"][p.frame_id], p.stamp_ns)
+        f, arrival, _ = gyro_factors(p.R, p.t, p.stamp_ns, imu, np.eye(3), np.zeros(3), cfg.imu, pose_key)
+        extra = {"imu_gyro": (f, arrival), "imu_attitude": attitude_factors(p.stamp_ns, imu, np.eye(3), cfg.imu,
+                                                                            pose_key)}
+        g = paper_graph(p, cfg.model_copy(update={"first_pose_rotation_sigma_deg": cfg.imu.gauge_rotation_sigma_deg,
+                                                  "first_pose_translation_sigma_m": cfg.imu.gauge_translation_sigma_m}),
+                        None, extra)
     else:
         g = paper_graph(p, cfg)
     build_s = time.perf_counter() - t0
@@ -479,6 +508,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="lm, isam2-batch, isam2-incremental, ceres (direct sparse forced), ceres-defaults, "
                          "ceres-wide-trust")
     ap.add_argument("--paper-graph", action="store_true", help="also solve the full paper graph (GTSAM solvers)")
+    ap.add_argument("--imu", action="store_true", help="with --paper-graph: also the paper graph with the refine "
+                    "stage's IMU factors (gyro and attitude, from noise-free samples of the true rotations)")
     ap.add_argument("--variants", action="store_true", help="LM orderings and linear solvers on the reduced problem")
     ap.add_argument("--default", default="lm", help="the refine stage's default solver, compared with Ceres "
                     "(with --demo: the solver run)")
@@ -549,12 +580,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.paper_graph:
         full = []
         for s in [x for x in a.solvers if x not in CERES_VARIANTS]:
-            full.append(_run_child(["--child", "paper", str(problem), s], a.timeout))
-            print(json.dumps(full[-1]), flush=True)
+            for kind in ("paper", "paper-imu") if a.imu else ("paper",):
+                full.append(_run_child(["--child", kind, str(problem), s], a.timeout))
+                print(json.dumps(full[-1]), flush=True)
         print("\npaper graph (Huber projection, between, ENU priors, gauge, landmark priors):")
         print(_table([r for r in full if "error" not in r],
-                     ["solver", "wall_s", "cpu_s", "iterations", "converged", "gtsam_initial", "gtsam_final",
-                      "pose_rmse_before_m", "pose_rmse_after_m", "marginals_s", "peak_rss_mb", "build_s"]))
+                     ["solver", "graph", "factors", "wall_s", "cpu_s", "iterations", "converged", "gtsam_initial",
+                      "gtsam_final", "pose_rmse_before_m", "pose_rmse_after_m", "marginals_s", "peak_rss_mb", "build_s"]))
     for n in notes:
         print(f"note: {n}")
     for r in rows:

@@ -169,11 +169,12 @@ class ImuConfig(StageConfig):
     The bag's /tf_static usually has no IMU frame (the twins' has none)"""
     align_window_s: float = Field(1.0, gt=0)
     """the alignment compares the rotation over windows of this length [s]: longer windows average the
-    poses' jitter, shorter ones keep the rotation vectors of a turn additive (calibration twin, first-solve
-    poses: the turn axis within 0.4 deg at 1 s, the rotation about it 0.2 / 2.8 / 7.9 deg off at 1 / 2 / 4 s)"""
+    poses' jitter, shorter ones keep the rotation vectors of a turn additive (calibration twin, no-IMU
+    refined poses, rates alone: the turn axis within 0.4 deg at 1 s, the rotation about it 0.2 / 2.8 / 7.9
+    deg off at 1 / 2 / 4 s)"""
     align_gravity: bool = True
-    """the AHRS's up direction joins the alignment (it fixes the tilt: on the calibration twin 0.38 -> 0.10
-    deg from the true rotation's turn axis)"""
+    """after the rates, the AHRS's mean up direction sets the tilt (calibration twin, no-IMU refined poses: the
+    turn axis 0.38 -> 0.16 deg from the true rotation's, the rotation about it 0.18 -> 0.19 deg)"""
     min_excitation_deg_s: float = Field(2.0, ge=0)
     """the alignment's windows must turn the camera by at least this RMS about their main axis (the
     headland turns) [deg/s]; with less the stage logs a warning and refines without IMU factors"""

@@ -6,10 +6,12 @@ integrates over a window is ``dR_cam = R_ci dR_imu R_ci^T`` for the camera, and 
 ``R_ci`` times the gyro's. Per window of ``w`` frames the mean rates (rotation vector / duration) [rad/s]
 obey ``r_gyro = R_ci^T r_cam + b`` (``b`` the gyro's constant bias), so both sets are centred, ``R_ci`` is
 the Kabsch rotation between them and ``b`` the mean difference. A ground vehicle turns about the vertical,
-which fixes the IMU's vertical in camera axes; its other axes see little rotation (bounce, vibration), so
-the AHRS's gravity direction (the IMU's up, from its orientation output) against the camera poses' up adds
-the tilt, each vector set weighted by the inverse of its residual variance under the rate-only fit (rates
-alone when the IMU reports no orientation).
+which fixes the IMU's vertical in camera axes; its other axes see little rotation (bounce, vibration),
+which fixes the rotation about the vertical, weakly. The tilt is then set from gravity: the least rotation
+that takes the AHRS's mean up direction (the IMU's up, from its orientation output) onto the camera poses'
+mean up, which leaves the rates' estimate about the vertical alone (a joint weighted Wahba fit let the
+gravity vectors' residuals turn it by 4-5 deg on the calibration twin). Rates alone when the IMU reports no
+orientation.
 
 The poses are the refined ones of a first solve without IMU factors: the fused poses' rotation error grows
 in the turns, which are the excitation, and tilts the turn axis by ~0.5 deg on the calibration twin.
@@ -117,6 +119,14 @@ def _kabsch(M: np.ndarray) -> np.ndarray:
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
+def _tilt(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The least rotation taking direction ``a`` to direction ``b`` (about their common normal)."""
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    n = np.linalg.norm(axis)
+    return Rotation.from_rotvec(axis / n * np.arctan2(n, a @ b)).as_matrix() if n > 0 else np.eye(3)
+
+
 def window_rates(R_wc: np.ndarray, stamp_ns: np.ndarray, imu: ImuStream, window: int, max_gap_s: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean rates over each window of ``window`` frame rows, camera ``(K, 3)`` and raw gyro ``(K, 3)``
@@ -149,9 +159,7 @@ def align_camera_imu(R_wc: np.ndarray, stamp_ns: np.ndarray, imu: ImuStream, win
     up_imu, known = imu.up(stamp_ns)
     up_imu, up_cam = up_imu[known], R_wc[known, 2, :]  # ENU up in IMU and camera axes
     if gravity and known.any():
-        var_rate = np.mean((A - B @ R.T) ** 2)
-        var_up = np.mean((up_cam - up_imu @ R.T) ** 2)
-        R = _kabsch(A.T @ B / var_rate + up_cam.T @ up_imu / var_up)
+        R = _tilt(up_imu.mean(0) @ R.T, up_cam.mean(0)) @ R
     bias = gyro.mean(0) - R.T @ cam.mean(0)
     res = gyro - cam @ R - bias
     up_err = np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", up_cam, up_imu @ R.T), -1.0, 1.0)))
