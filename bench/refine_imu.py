@@ -21,6 +21,8 @@ from pathlib import Path
 
 TWIN_REFINE = {"landmark_prior_sigma_m": 1.0, "between_translation_sigma_m": 0.03}
 """the refine settings of the twins' run files (data/runs/demo.yaml, calib.yaml)"""
+BEFORE = {"association": {"max_median_px": 3.0}}
+"""the refinement before the IMU factors: their association threshold"""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,6 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--degraded-factor", type=float, default=2.0,
                     help="degraded-GNSS episodes per minute of a generated twin, times the demo preset's")
     ap.add_argument("--refine", default="{}", help="refine overrides of both variants (JSON)")
+    ap.add_argument("--before", default=json.dumps(BEFORE), help="refine overrides of the variant without IMU "
+                    "(JSON; default: main's association threshold before the IMU factors)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname).1s %(name)s: %(message)s")
     from bench.gnss_priors import make_twin
@@ -41,8 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     scene = json.loads((a.dir / "truth" / "scene.json").read_text())
     over = {**TWIN_REFINE, **json.loads(a.refine)}
     rows = []
-    for label, imu in (("refined without IMU", False), ("refined with IMU", True)):
-        res = run_demo(a.dir, "lm", refine_overrides=over, imu=imu)
+    before = {**over, **json.loads(a.before)}
+    for label, imu, ov in (("refined without IMU", False, before), ("refined with IMU", True, over)):
+        res = run_demo(a.dir, "lm", refine_overrides=ov, imu=imu)
         ev = res["evaluation"]["poses"]
         if not rows:
             rows.append({"poses": "fused", "APE t rmse [m]": ev["fused"]["translation_m"]["rmse"],

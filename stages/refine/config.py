@@ -103,10 +103,12 @@ class DuplicatesConfig(StageConfig):
     """refined landmarks closer than this are tested as one apple [m]: on the demo twin 90 % of second
     landmarks of an apple lay within 0.26 m of the first after one solve when seen in the same pass
     (0.45 m across passes)"""
-    max_median_px: float = Field(3.0, gt=0)
+    max_median_px: float = Field(2.5, gt=0)
     """the union of the two landmarks' observations must reproject, through the refined poses, with a
-    median error of at most this [px] (a landmark's own median after refinement is ~2 px on the twin; two
-    apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px)"""
+    median error of at most this [px] (a landmark's own median after refinement is ~1.5-2 px on the twin;
+    two apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px). 2.5, not 3, since the IMU
+    factors: with the better poses 3 px merged more pairs, some of two apples (calibration twin: recall
+    76.7 -> 76.3 %, duplicates 14.8 -> 12.8 %; at 2.5 px 76.7 % and 13.9 %)"""
     max_increase_px: float = Field(1.0, ge=0)
     """... and at most this much above the worse of the two landmarks' own medians [px]"""
     max_views: int = Field(48, ge=2)
