@@ -21,8 +21,8 @@ from pathlib import Path
 
 TWIN_REFINE = {"landmark_prior_sigma_m": 1.0, "between_translation_sigma_m": 0.03}
 """the refine settings of the twins' run files (data/runs/demo.yaml, calib.yaml)"""
-BEFORE = {"association": {"max_median_px": 3.0}}
-"""the refinement before the IMU factors: their association threshold"""
+BEFORE: dict = {}
+"""refine overrides of the refinement before the IMU factors (none: without an IMU the stage is main's)"""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="degraded-GNSS episodes per minute of a generated twin, times the demo preset's")
     ap.add_argument("--refine", default="{}", help="refine overrides of both variants (JSON)")
     ap.add_argument("--before", default=json.dumps(BEFORE), help="refine overrides of the variant without IMU "
-                    "(JSON; default: main's association threshold before the IMU factors)")
+                    "(JSON)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname).1s %(name)s: %(message)s")
     from bench.gnss_priors import make_twin

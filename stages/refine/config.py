@@ -103,12 +103,11 @@ class DuplicatesConfig(StageConfig):
     """refined landmarks closer than this are tested as one apple [m]: on the demo twin 90 % of second
     landmarks of an apple lay within 0.26 m of the first after one solve when seen in the same pass
     (0.45 m across passes)"""
-    max_median_px: float = Field(2.5, gt=0)
+    max_median_px: float = Field(3.0, gt=0)
     """the union of the two landmarks' observations must reproject, through the refined poses, with a
-    median error of at most this [px] (a landmark's own median after refinement is ~1.5-2 px on the twin;
-    two apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px). 2.5, not 3, since the IMU
-    factors: with the better poses 3 px merged more pairs, some of two apples (calibration twin: recall
-    76.7 -> 76.3 %, duplicates 14.8 -> 12.8 %; at 2.5 px 76.7 % and 13.9 %)"""
+    median error of at most this [px] (a landmark's own median after refinement is ~2 px on the twin; two
+    apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px); with IMU factors
+    ``refine.imu.association_max_median_px``"""
     max_increase_px: float = Field(1.0, ge=0)
     """... and at most this much above the worse of the two landmarks' own medians [px]"""
     max_views: int = Field(48, ge=2)
@@ -210,6 +209,11 @@ class ImuConfig(StageConfig):
     priors, landmarks and attitude factors fix the rotation without it. About the fused rotation's error"""
     gauge_translation_sigma_m: float = Field(0.5, gt=0)
     """... and its translation sigma (instead of ``first_pose_translation_sigma_m``) [m]: the ENU priors'"""
+    association_max_median_px: float = Field(2.5, gt=0)
+    """with IMU factors, ``association.max_median_px`` (instead of its 3 px) [px]: on the better poses a
+    landmark's own median is ~1.5 px, and 3 px merged more pairs, some of two apples (calibration twin, the
+    yield stage's identity before its visible-part labelling: recall 76.7 % without IMU, with IMU 76.3 % at
+    3 px and 76.7 % at 2.5 px; duplicates 14.8 -> 12.8 / 13.9 %)"""
     attitude_huber_k: float = Field(1.345, gt=0)
     """Huber threshold of the attitude factors [sigma] (95 % efficiency on Gaussian residuals); an AHRS's tilt
     is disturbed by sustained acceleration (a turn's centripetal one)"""

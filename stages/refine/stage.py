@@ -65,6 +65,9 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     first = extract(result.values, problem.n_frames, problem.n_landmarks)
     inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu)
     if inertial is not None:
+        # the better poses take a tighter merge threshold (RefineConfig.imu.association_max_median_px)
+        config = config.model_copy(update={"association": config.association.model_copy(
+            update={"max_median_px": config.imu.association_max_median_px})})
         graph, result = _solve(problem, config, solve, inertial=inertial)
     closures = None
     cs = config.association.cross_side
