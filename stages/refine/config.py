@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+import numpy as np
+from pydantic import Field, field_validator
 
 from stages.config import StageConfig
 
@@ -105,7 +106,8 @@ class DuplicatesConfig(StageConfig):
     max_median_px: float = Field(3.0, gt=0)
     """the union of the two landmarks' observations must reproject, through the refined poses, with a
     median error of at most this [px] (a landmark's own median after refinement is ~2 px on the twin; two
-    apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px)"""
+    apples a fruit diameter apart at 2 m differ by 10 px at fx 256 px); with IMU factors
+    ``refine.imu.association_max_median_px``"""
     max_increase_px: float = Field(1.0, ge=0)
     """... and at most this much above the worse of the two landmarks' own medians [px]"""
     max_views: int = Field(48, ge=2)
@@ -144,6 +146,87 @@ class GnssPriorsConfig(StageConfig):
     """threshold of the loss in sigmas [sigma]: Cauchy's 2.3849 (and Huber's 1.345) give 95 % efficiency on
     Gaussian residuals; the fused poses start within a few sigma of honest priors, so the non-convex Cauchy
     loss does not lose them"""
+
+
+class ImuConfig(StageConfig):
+    """The IMU in the refinement (:mod:`stages.refine.imu_align`, :mod:`stages.refine.imu_factors`): the gyro's
+    rotation between consecutive frames and the AHRS's roll/pitch as factors, after the camera-IMU rotation
+    is estimated from the data or given. Not in the paper. A run whose ``imu`` table is empty refines without
+    them, exactly as with ``enabled: false``.
+
+    Defaults are the twins' IMU (sim.params ImuParams: a MEMS AHRS's datasheet figures); a field IMU's
+    datasheet gives its own."""
+
+    enabled: bool = True
+    """use the IMU when the recording has samples"""
+    gyro: bool = True
+    """gyro factors between consecutive frames"""
+    attitude: bool = True
+    """roll/pitch factors from the AHRS orientation"""
+    camera_imu_rotation: tuple[tuple[float, float, float], tuple[float, float, float],
+                               tuple[float, float, float]] | None = None
+    """``R_ci``, the IMU's axes in the camera's optical axes (x right, y down, z forward), as three rows [1];
+    None: estimated from the first solve's poses and the gyro (:func:`stages.refine.imu_align.align_camera_imu`).
+    The bag's /tf_static usually has no IMU frame (the twins' has none)"""
+    align_window_s: float = Field(1.0, gt=0)
+    """the alignment compares the rotation over windows of this length [s]: longer windows average the
+    poses' jitter, shorter ones keep the rotation vectors of a turn additive (calibration twin, no-IMU
+    refined poses, rates alone: the turn axis within 0.4 deg at 1 s, the rotation about it 0.2 / 2.8 / 7.9
+    deg off at 1 / 2 / 4 s)"""
+    align_gravity: bool = True
+    """after the rates, the AHRS's mean up direction sets the tilt (calibration twin, no-IMU refined poses: the
+    turn axis 0.38 -> 0.16 deg from the true rotation's, the rotation about it 0.18 -> 0.19 deg)"""
+    min_excitation_deg_s: float = Field(2.0, ge=0)
+    """the alignment's windows must turn the camera by at least this RMS about their main axis (the
+    headland turns) [deg/s]; with less the stage logs a warning and refines without IMU factors"""
+    max_frame_interval_s: float = Field(0.5, gt=0)
+    """alignment windows with a mean frame interval above this are left out [s]"""
+    max_sample_gap_s: float = Field(0.05, gt=0)
+    """no gyro factor spans an IMU sample gap longer than this [s] (10 samples at 200 Hz)"""
+    estimate_bias: bool = True
+    """subtract the gyro bias the alignment estimates (the mean rate difference to the first solve's poses);
+    False: integrate the raw rates and let ``gyro_bias_sigma_rad_s`` cover the whole bias"""
+    gyro_noise_rad_s: float = Field(0.0025, gt=0)
+    """white noise of one gyro sample [rad/s] (per axis)"""
+    gyro_bias_sigma_rad_s: float = Field(0.003, ge=0)
+    """uncertainty of the constant gyro bias left after the alignment's estimate [rad/s] (per axis). Twice
+    the datasheet's bias spread (0.0015): the estimate from the first solve's poses was off by 5-10e-4 rad/s
+    on the calibration twin, and the sigma must also cover the integrated rotation's small model errors.
+    Calibration twin, rotation APE at 0.0015 / 0.003 / 0.006 rad/s: 0.40 / 0.38 / 0.40 deg
+    (``python -m bench.refine_rotation calib``)"""
+    attitude_sigma_deg: float = Field(0.3, gt=0)
+    """standard deviation of the AHRS's roll and pitch [deg]"""
+    attitude_correlation_s: float = Field(0.0, ge=0)
+    """correlation time of the AHRS's roll/pitch error [s]: each frame's factor sigma is widened by the square
+    root of the frames per correlation time, so that the frames within one correlation time carry one
+    measurement's information (0: every frame independent). The twins' AHRS error varies over 10-120 s, yet
+    on the calibration twin 0 did best: rotation APE 0.38 / 0.46 / 0.52 deg at 0 / 1 / 10 s; the gyro chain
+    already averages the attitude over its stiffness, and the widened factors left roll to the landmarks"""
+    gauge_rotation_sigma_deg: float = Field(3.0, gt=0)
+    """with IMU factors, the rotation sigma of the first pose's gauge prior (instead of
+    ``first_pose_rotation_sigma_deg``) [deg]: the gyro chain ties every frame's rotation to the first one's,
+    so a gauge held at the fused first pose carries its error (a few degrees) to the whole run; the GNSS
+    priors, landmarks and attitude factors fix the rotation without it. About the fused rotation's error"""
+    gauge_translation_sigma_m: float = Field(0.5, gt=0)
+    """... and its translation sigma (instead of ``first_pose_translation_sigma_m``) [m]: the ENU priors'"""
+    association_max_median_px: float = Field(2.5, gt=0)
+    """with IMU factors, ``association.max_median_px`` (instead of its 3 px) [px]: on the better poses a
+    landmark's own median is ~1.5 px, and 3 px merged more pairs, some of two apples (calibration twin, the
+    yield stage's identity before its visible-part labelling: recall 76.7 % without IMU, with IMU 76.3 % at
+    3 px and 76.7 % at 2.5 px; duplicates 14.8 -> 12.8 / 13.9 %)"""
+    attitude_huber_k: float = Field(1.345, gt=0)
+    """Huber threshold of the attitude factors [sigma] (95 % efficiency on Gaussian residuals); an AHRS's tilt
+    is disturbed by sustained acceleration (a turn's centripetal one)"""
+
+    @field_validator("camera_imu_rotation")
+    @classmethod
+    def _rotation(cls, R):
+        if R is not None:
+            M = np.asarray(R, float)
+            if not (np.allclose(M @ M.T, np.eye(3), atol=1e-6) and np.linalg.det(M) > 0):
+                raise ValueError(f"camera_imu_rotation {M.round(6).tolist()} is not a rotation matrix "
+                                 "(orthonormal rows, determinant +1)")
+        return R
 
 
 class RefineConfig(StageConfig):
@@ -222,6 +305,8 @@ class RefineConfig(StageConfig):
     """frames listed in the report with the largest median reprojection error after refinement [frames]"""
     association: DuplicatesConfig = DuplicatesConfig()
     """merging landmarks that are one apple after the solve, then solving again"""
+    imu: ImuConfig = ImuConfig()
+    """the gyro and the AHRS's roll/pitch as factors (:class:`ImuConfig`)"""
     truth_match_radius_m: float = Field(0.25, gt=0)
     """evaluation: a landmark matches a true apple (one-to-one) only within this distance [m]"""
     truth_max_offset_m: float = Field(5.0, gt=0)
