@@ -9,6 +9,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = """
+import sys
+if "torch" in sys.argv[1:]:
+    import torch  # noqa: F401  (its libgomp is loaded globally: the extension's GOMP calls then bind to it)
 import hashlib, numpy as np
 from stages.common.ground import CsfConfig, csf_ground
 rng = np.random.default_rng(3)
@@ -23,9 +26,9 @@ print(hashlib.sha1(csf_ground(p, CsfConfig()).tobytes()).hexdigest())
 """
 
 
-def _mask_hash(threads: int) -> str:
+def _mask_hash(threads: int, torch_first: bool = False) -> str:
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600, cwd=ROOT,
+    r = subprocess.run([sys.executable, "-c", SCRIPT, *(["torch"] if torch_first else [])], env=env, capture_output=True, text=True, timeout=600, cwd=ROOT,
                        check=False)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
@@ -33,3 +36,8 @@ def _mask_hash(threads: int) -> str:
 
 def test_csf_ground_does_not_depend_on_the_openmp_thread_count():
     assert _mask_hash(1) == _mask_hash(2)
+
+
+def test_csf_ground_is_pinned_when_torch_was_imported_first():
+    # torch's libgomp, loaded globally, takes the extension's OpenMP calls: the pin must reach it too
+    assert _mask_hash(2, torch_first=True) == _mask_hash(1)

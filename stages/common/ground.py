@@ -55,31 +55,21 @@ def _quiet_stdout():
 
 
 @contextmanager
-def _one_openmp_thread(module_file: str):
+def _one_openmp_thread():
     """Run the CSF extension's OpenMP loops on one thread, in this thread only.
 
     Its cloth settles differently on 1 and 2 threads (the demo's map: other ground masks), so the ground and
-    every stage after it would depend on the machine's core count and on Dask's one-thread workers.
-    ``omp_set_num_threads`` on the package's own libgomp sets the calling thread's OpenMP setting; the previous
-    value is restored after. When no libgomp of the package's is found, nothing is changed (logged).
+    every stage after it would depend on the machine's core count and on Dask's one-thread workers. Every
+    OpenMP runtime in the process is pinned (threadpoolctl calls ``omp_set_num_threads``, which sets the
+    calling thread's setting), not only the libgomp the CSF wheel vendors: once torch is imported (the
+    detector's training, the branch mixer), its libgomp is loaded globally and the extension's GOMP calls bind
+    to it, so pinning the wheel's own copy alone left the cloth on two threads (another ground on the tiny run).
+    The previous settings are restored after.
     """
-    import ctypes
-    import glob
+    from threadpoolctl import threadpool_limits
 
-    # the wheel's CSF.py sits in site-packages beside the libgomp that auditwheel vendored for its extension
-    libs = sorted(glob.glob(os.path.join(os.path.dirname(module_file), "cloth_simulation_filter.libs", "libgomp*.so*")))
-    try:
-        gomp = ctypes.CDLL(libs[0] if libs else "libgomp.so.1")
-        before = int(gomp.omp_get_max_threads())
-    except (OSError, AttributeError):
-        log.warning("CSF: no libgomp found to pin to one thread; the ground may depend on the core count")
+    with threadpool_limits(limits=1, user_api="openmp"):
         yield
-        return
-    gomp.omp_set_num_threads(1)
-    try:
-        yield
-    finally:
-        gomp.omp_set_num_threads(before)
 
 
 def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
@@ -101,7 +91,7 @@ def csf_ground(xyz: np.ndarray, config: CsfConfig) -> np.ndarray:
     # the package centres nothing itself: subtracting the mean keeps float32 internals precise
     csf.setPointCloud(xyz - xyz.mean(0))
     ground, off = CSF.VecInt(), CSF.VecInt()
-    with _quiet_stdout(), _one_openmp_thread(CSF.__file__):
+    with _quiet_stdout(), _one_openmp_thread():
         csf.do_filtering(ground, off, False)
     mask[np.asarray(ground, np.int64)] = True
     return mask
