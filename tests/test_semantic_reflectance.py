@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from pydantic import ValidationError
 
 from schemas.semantic import MapClass
 from stages.semantic.config import ReflectanceConfig
@@ -43,3 +45,20 @@ def test_the_representative_return_reads_its_own_scan_and_index():
     inten = np.array([10, 11, 12, 30, 31], np.float32)
     got = representative_intensity(scan_id, inten, np.array([3, 7, 7]), np.array([1, 0, 2]))
     assert got.tolist() == [31, 10, 12]
+
+
+def test_a_fixed_preference_does_not_flip_with_the_label_counts():
+    # fruit outnumbers wood among the labels, so the map's order would send a leaf point at 90 (wood or fruit
+    # allowed) to fruit; with prefer (wood, leaf, fruit) it is wood, and a wood point at 110 (leaf or fruit) is leaf
+    lab = np.array([F, F, F, F, W, L, L, L, L, L, L, W], np.int8)
+    inten = np.array([110, 110, 110, 110, 50, 150, 150, 150, 150, 150, 90, 110], np.float32)
+    by_count = apply_bands(lab, inten, np.ones(len(lab)), BANDS)
+    fixed = apply_bands(lab, inten, np.ones(len(lab)), BANDS.model_copy(update={"prefer": ("wood", "leaf", "fruit")}))
+    assert by_count[10] == F and fixed[10] == W
+    assert by_count[11] == fixed[11] == L
+    assert fixed[:10].tolist() == lab[:10].tolist()  # inside their bands: unchanged
+
+
+def test_a_class_named_twice_in_prefer_is_refused():
+    with pytest.raises(ValidationError, match="twice"):
+        ReflectanceConfig(prefer=("wood", "wood"))

@@ -113,6 +113,10 @@ semantic:
     wood: [0, 96]
     leaf: [96, 65536]
     fruit: [77, 128]
+    # where two bands overlap (bark and fruit 77-96, leaf and fruit 96-128) an out-of-band point takes wood or leaf
+    # before fruit, whatever the map's label counts: with the IMU-refined poses the camera labels more fruit than
+    # wood and the map's own order sent the bark band's upper half to fruit (calib wood IoU 85 -> 55 %)
+    prefer: [wood, leaf, fruit]
     ground: [0, 72]
     ground_max_height_m: 0.3
   clusters:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from stages.common.ground import CsfConfig
 from stages.config import StageConfig
@@ -198,6 +198,17 @@ class ReflectanceConfig(StageConfig):
     ``ground_max_height_m`` in this band is ground (what the cloth filter left above it); empty: none"""
     ground_max_height_m: float = Field(0.0, ge=0)
     """height above the local ground under which the ground band applies [m]"""
+    prefer: tuple[Literal["wood", "leaf", "fruit"], ...] | None = None
+    """the order in which a point outside its own band takes the classes its intensity allows (where two bands
+    overlap); unset: the map's most common class first. A fixed order keeps the choice from flipping when the
+    camera labels more fruit than wood (with better poses the projection finds more fruit: on calib the map's
+    order turned fruit before wood and sent the upper half of the bark band to fruit, wood IoU 85 -> 55 %)"""
+
+    @model_validator(mode="after")
+    def _distinct(self) -> ReflectanceConfig:
+        if self.prefer is not None and len(set(self.prefer)) != len(self.prefer):
+            raise ValueError(f"reflectance.prefer names a class twice: {list(self.prefer)}")
+        return self
 
 
 class ClusterConfig(StageConfig):

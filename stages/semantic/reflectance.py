@@ -3,7 +3,8 @@
 Leaves reflect the near infrared strongly, bark weakly, fruit in between (at 905 nm; so does the twin's LiDAR,
 ``sim/lidar.py``). Each class has a band ``[low, high)`` of the intensities its returns take; a non-ground map
 point whose representative return's intensity lies outside the band of its label is relabelled to the class
-allowed at that intensity that is most common in the map (a point inside no band keeps its label). Soil
+allowed at that intensity that comes first in ``prefer`` (unset: the most common in the map; a point inside no
+band keeps its label). Soil
 reflects like bark, so a wood point is ground only when it also lies low (what the cloth filter, stiff by
 design, left above itself on furrows and slopes). The bands
 are the sensor's (its intensity scale and the crop's reflectances): not in paper 004, off by default, set per
@@ -34,10 +35,20 @@ def representative_intensity(scan_id: np.ndarray, intensity: np.ndarray, map_sca
     return np.asarray(intensity, np.float32)[starts[pos] + np.asarray(map_point_index, np.int64)]
 
 
+def preference(labels: np.ndarray, config: ReflectanceConfig) -> np.ndarray:
+    """Indices into :data:`CLASSES`, most preferred first: ``config.prefer``, else by count among ``labels``
+    (ties: the order of :data:`CLASSES`)."""
+    if config.prefer is not None:
+        named = [next(j for j, c in enumerate(CLASSES) if c.name.lower() == p) for p in config.prefer]
+        return np.array(named + [j for j in range(len(CLASSES)) if j not in named], np.int64)
+    counts = np.array([(labels == c).sum() for c in CLASSES])
+    return np.argsort(-counts, kind="stable")
+
+
 def apply_bands(labels: np.ndarray, intensity: np.ndarray, height: np.ndarray, config: ReflectanceConfig
                 ) -> np.ndarray:
     """Labels ``(N,)`` with every wood, leaf or fruit point whose ``intensity (N,)`` is outside its class's band
-    relabelled to the most common class (among ``labels``) whose band holds it; then the wood points lower than
+    relabelled to the first class of :func:`preference` whose band holds it; then the wood points lower than
     ``ground_max_height_m`` above the ground (``height (N,)`` [m]) in the soil band become ground."""
     out = np.asarray(labels, np.int8).copy()
     if not len(out):
@@ -45,8 +56,7 @@ def apply_bands(labels: np.ndarray, intensity: np.ndarray, height: np.ndarray, c
     bands = {MapClass.WOOD: config.wood, MapClass.LEAF: config.leaf, MapClass.FRUIT: config.fruit}
     inten = np.asarray(intensity, np.float64)
     allowed = np.stack([(inten >= bands[c][0]) & (inten < bands[c][1]) for c in CLASSES], 1)
-    counts = np.array([(out == c).sum() for c in CLASSES])
-    by_prior = np.argsort(-counts, kind="stable")
+    by_prior = preference(out, config)
     cls_col = np.full(len(out), -1)
     for j, c in enumerate(CLASSES):
         cls_col[out == c] = j
