@@ -60,7 +60,7 @@ def _generate(seed: int, out: Path):
     return res.truth, lid
 
 
-def _world_returns(lid: pa.Table, truth: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+def world_returns(lid: pa.Table, truth: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Every return in the truth's ENU frame (true scan poses), its scan, index in the scan and intensity."""
     from schemas.ground_truth import read_truth
     from schemas.types import quat_to_matrix
@@ -98,7 +98,7 @@ def build_map(seed: int, folder: Path) -> TwinMap:
 
     folder = Path(folder)
     truth, lid = _generate(seed, folder / "twin")
-    world, sid, pidx, inten, scans = _world_returns(lid, truth)
+    world, sid, pidx, inten, scans = world_returns(lid, truth)
     sem = SemanticConfig()
     m = lm.build_map(lm.ScanCloud(world, sid, pidx, scans, 0), sem.map.voxel_m, sem.map.sor_neighbours,
                      sem.map.sor_std_ratio)

@@ -44,8 +44,8 @@ class Twin:
 
 def make(out: Path, seed: int = 1000, channels: int = 16, azimuth_samples: int = 512) -> Twin:
     """Generate the twin into ``out`` (the tiny row, the demo's 16-beam LiDAR by default) and read its returns."""
+    from pipeline.branch_twins import world_returns
     from schemas.ground_truth import read_truth
-    from schemas.types import quat_to_matrix
     from sim import generate, preset
     from sim.params import LidarParams
     from stages.ingest import IngestConfig, ingest
@@ -54,17 +54,11 @@ def make(out: Path, seed: int = 1000, channels: int = 16, azimuth_samples: int =
     p = p.model_copy(update={"lidar": LidarParams(channels=channels, azimuth_samples=azimuth_samples)})
     res = generate(p, Path(out), seed=seed, workers=1)
     lid = pa.concat_tables([c for name, c in ingest(sources=[res.bag], config=IngestConfig()) if name == "lidar"])
-    scans = read_truth(res.truth, "lidar_scans").to_pydict()
-    sid = lid.column("scan_id").to_numpy().astype(np.int64)
+    world, sid, point_index, _, n_scans = world_returns(lid, res.truth)
     xyz = np.stack([lid.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1).astype(np.float64)
-    R = quat_to_matrix(np.stack([scans[k] for k in ("qx", "qy", "qz", "qw")], 1))
-    t = np.stack([scans[k] for k in ("x_m", "y_m", "z_m")], 1)
-    world = np.einsum("nij,nj->ni", R[sid], xyz) + t[sid]
-    starts = np.r_[0, np.flatnonzero(np.diff(sid)) + 1]
-    point_index = np.arange(len(sid)) - np.repeat(starts, np.diff(np.r_[starts, len(sid)]))
     sectors = azimuth_samples // SECTOR_SAMPLES
     sector = np.floor((np.arctan2(xyz[:, 1], xyz[:, 0]) + np.pi) / (2 * np.pi) * sectors).astype(np.int64) % sectors
-    return Twin(world, sid, point_index, sector, sectors, int(sid.max()) + 1, res.truth,
+    return Twin(world, sid, point_index, sector, sectors, n_scans, res.truth,
                 read_truth(res.truth, "camera_poses"))
 
 
