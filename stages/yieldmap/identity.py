@@ -43,21 +43,24 @@ class Boxes:
     xyxy: np.ndarray
 
 
+def _boxes(apple_ids: np.ndarray, frame_id: np.ndarray, apple_id: np.ndarray, xyxy: np.ndarray) -> Boxes:
+    """Truth boxes of known apples (``apple_id`` found in ``apple_ids``, indexed like it), sorted by frame."""
+    order = np.argsort(apple_ids)
+    pos = np.clip(np.searchsorted(apple_ids[order], apple_id), 0, max(len(apple_ids) - 1, 0))
+    known = apple_ids[order][pos] == apple_id if len(apple_ids) else np.zeros(len(apple_id), bool)
+    s = np.argsort(frame_id[known], kind="stable")
+    return Boxes(frame_id[known][s], order[pos[known]][s], xyxy[known][s])
+
+
 def read_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
     """The considered rows of the truth folder's MOT file, apples indexed like ``apple_ids``."""
     from schemas.ground_truth import truth_path
     from stages.common.mot import read_mot_truth
 
     a = read_mot_truth(truth_path(truth, "mot_gt"))
-    order = np.argsort(apple_ids)
-    aid = a[:, 1].astype(np.int64) - 1  # MOT id = apple_id + 1
-    pos = np.clip(np.searchsorted(apple_ids[order], aid), 0, max(len(apple_ids) - 1, 0))
-    known = apple_ids[order][pos] == aid if len(apple_ids) else np.zeros(len(aid), bool)
-    a, idx = a[known], order[pos[known]]
-    fid = a[:, 0].astype(np.int64) - 1  # MOT frame = frame_id + 1
-    s = np.argsort(fid, kind="stable")
     xyxy = np.column_stack([a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5]])
-    return Boxes(fid[s], idx[s], xyxy[s])
+    # MOT frame = frame_id + 1, MOT id = apple_id + 1
+    return _boxes(apple_ids, a[:, 0].astype(np.int64) - 1, a[:, 1].astype(np.int64) - 1, xyxy)
 
 
 def read_visible_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
@@ -69,16 +72,10 @@ def read_visible_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
 
     b = read_truth(truth, "boxes")
     col = lambda c: b.column(c).to_numpy(zero_copy_only=False)
-    x1 = col("x1_px").astype(np.float64)
-    seen = np.isfinite(x1)
-    aid = col("apple_id").astype(np.int64)[seen]
-    order = np.argsort(apple_ids)
-    pos = np.clip(np.searchsorted(apple_ids[order], aid), 0, max(len(apple_ids) - 1, 0))
-    known = apple_ids[order][pos] == aid if len(apple_ids) else np.zeros(len(aid), bool)
-    fid = col("frame_id").astype(np.int64)[seen][known]
-    xyxy = np.column_stack([col(c).astype(np.float64)[seen][known] for c in ("x1_px", "y1_px", "x2_px", "y2_px")])
-    s = np.argsort(fid, kind="stable")
-    return Boxes(fid[s], order[pos[known]][s], xyxy[s])
+    xyxy = np.column_stack([col(c).astype(np.float64) for c in ("x1_px", "y1_px", "x2_px", "y2_px")])
+    seen = np.isfinite(xyxy[:, 0])  # null corners: no pixel of the apple is visible in that frame
+    return _boxes(apple_ids, col("frame_id").astype(np.int64)[seen], col("apple_id").astype(np.int64)[seen],
+                  xyxy[seen])
 
 
 def observation_apples(boxes: Boxes, frame_id: np.ndarray, xyxy: np.ndarray, min_iou: float) -> np.ndarray:
