@@ -153,7 +153,7 @@ def score(caps: pa.Table, points: pa.Table, truth: Path, run_origin: Origin, swe
         "recall_all_pct": _pct(found[bins == k]), "recall_observed_pct": _pct(found[(bins == k) & seen]),
         "point_recall_pct": _pct(on[bins[wood_cyl] == k])} for k in range(len(BINS_MM))}
     out["chamfer_mm"] = _chamfer(cp, tp[seen[tseg]])
-    out |= _radius_and_clearance(s, e, r, d, cyl, seen, sweep, vehicle)
+    out |= _radius_and_clearance(s, e, r, d, cp, cseg, cyl, seen, sweep, vehicle)
     return out
 
 
@@ -186,9 +186,10 @@ def covered_clearance(cap_samples: np.ndarray, cap_seg: np.ndarray, n_caps: int,
     return out
 
 
-def _radius_and_clearance(s, e, r, d, cyl: Cylinders, seen: np.ndarray, sweep: cl.Sweep,
-                          vehicle: VehicleConfig) -> dict:
-    """Radius MAE of matched capsules and the clearance errors of matched pairs near the volume."""
+def _radius_and_clearance(s, e, r, d, cp: np.ndarray, cseg: np.ndarray, cyl: Cylinders, seen: np.ndarray,
+                          sweep: cl.Sweep, vehicle: VehicleConfig) -> dict:
+    """Radius MAE of matched capsules and the clearance errors of matched pairs near the volume; ``cp``, ``cseg``:
+    the capsules' centreline samples and their capsule (:func:`_samples`)."""
     mid = (s + e) / 2
     tp, tseg, tt = _samples(cyl.start, cyl.end)
     dist, k = cKDTree(tp).query(mid, workers=-1)
@@ -197,7 +198,6 @@ def _radius_and_clearance(s, e, r, d, cyl: Cylinders, seen: np.ndarray, sweep: c
     match = dist <= r_true + TOL_M
     err_r = np.abs(r - r_true)[match]
     d_cyl, _ = cl.clearance(cyl.start, cyl.end, (cyl.r0 + cyl.r1) / 2, sweep, vehicle)
-    cp, cseg, _ = _samples(s, e)
     d_part = covered_clearance(cp, cseg, len(d), cyl, sweep, vehicle)
     pair = np.isfinite(d_part) & ((d <= NEAR_M) | (d_part <= NEAR_M))
     ec = (d - d_part)[pair]
