@@ -21,6 +21,12 @@ of each stage: constant when a stage's cost grows linearly with the run's length
     python -m bench.e2e --preset paper-lite --max-duration-s 60
     python -m bench.e2e --preset paper-lite --fraction 1      (the full block: ~11,000 frames)
     python -m bench.e2e --compare reports/bench/e2e/demo.json reports/bench/e2e/paper-lite-50pct.json
+    python -m bench.e2e --preset paper-lite --fraction 1 --stages simulate      (the twin now ...)
+    python -m bench.e2e --preset paper-lite --fraction 1 --reuse simulate       (... the pipeline later)
+
+Every measured stage's cost is also kept in the bench folder (``bench-costs/STAGE-WORKERS.json``):
+``--reuse STAGE`` takes that earlier measurement instead of running the stage again (its outputs are still
+in the folder), and the table marks it as reused, with the time it was measured.
 
 Tables go to ``--out`` (default ``reports/bench/e2e/<label>.md`` and ``.json``). The machine may be shared:
 the load average at the start and the end is in the table; CPU times are less noisy than wall times.
@@ -78,6 +84,10 @@ class StageCost:
     items: int = 0
     unit: str = ""
     rows: dict[str, int] = field(default_factory=dict)
+    measured_at: str = ""
+    """UTC time the stage finished [ISO 8601]"""
+    reused: bool = False
+    """the cost of an earlier measurement in the bench folder (``--reuse``), not of this bench's run"""
 
     @property
     def items_per_s(self) -> float:
@@ -139,8 +149,28 @@ def run_stage(root: Path, run: str, stage: str, workers: int, log) -> StageCost:
         raise SystemExit(f"bench.e2e: stage {stage} failed (exit {proc.returncode}); see {log.name}")
     man = json.loads((root / "data" / "artifacts" / run / stage / "manifest.json").read_text())
     rows = {k: v["rows"] for k, v in man["outputs"].items() if "rows" in v}
-    return StageCost(stage=stage, workers=workers, wall_s=float(man["wall_s"]), process_wall_s=wall,
-                     cpu_s=usage.ru_utime + usage.ru_stime, peak_rss_mb=usage.ru_maxrss / 1024.0, rows=rows)
+    cost = StageCost(stage=stage, workers=workers, wall_s=float(man["wall_s"]), process_wall_s=wall,
+                     cpu_s=usage.ru_utime + usage.ru_stime, peak_rss_mb=usage.ru_maxrss / 1024.0, rows=rows,
+                     measured_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+    kept = cost_path(root, stage, workers)
+    kept.parent.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(asdict(cost), indent=2) + "\n")
+    return cost
+
+
+def cost_path(root: Path, stage: str, workers: int) -> Path:
+    """Where the bench folder keeps a stage's measured cost."""
+    return root / "bench-costs" / f"{stage}-{workers}.json"
+
+
+def reused_cost(root: Path, run: str, stage: str, workers: int) -> StageCost:
+    """A stage's cost measured by an earlier bench in this folder, whose outputs are still there."""
+    kept = cost_path(root, stage, workers)
+    if not kept.is_file() or not (root / "data" / "artifacts" / run / stage / "manifest.json").is_file():
+        raise SystemExit(f"bench.e2e: --reuse {stage}: no earlier measurement of it in {root} ({kept} or its "
+                         "outputs missing); run the bench once without --reuse")
+    doc = json.loads(kept.read_text())
+    return StageCost(**{**doc, "reused": True})
 
 
 def count_items(root: Path, run: str, costs: list[StageCost]) -> None:
@@ -182,7 +212,8 @@ def markdown(doc: dict) -> str:
            "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for c in rows:
         rate = c["items"] / c["wall_s"] if c["wall_s"] > 0 else 0.0
-        out.append(f"| {c['stage']} | {c['wall_s']:.2f} | {c['cpu_s']:.2f} | {c['cpu_s'] / max(c['wall_s'], 1e-9):.2f} "
+        name = c["stage"] + (f" (reused: measured {c['measured_at']})" if c.get("reused") else "")
+        out.append(f"| {name} | {c['wall_s']:.2f} | {c['cpu_s']:.2f} | {c['cpu_s'] / max(c['wall_s'], 1e-9):.2f} "
                    f"| {c['peak_rss_mb']:.0f} | {c['items']} {c['unit']} | {rate:.1f} |")
     sim = [c for c in rows if c["stage"] == "simulate"]
     rest = [c for c in rows if c["stage"] != "simulate"]
@@ -221,8 +252,8 @@ def compare(paths: list[Path]) -> str:
             if c["stage"] not in stages:
                 stages.append(c["stage"])
     head = "| stage | " + " | ".join(f"{d['label']} ({d['frames']} frames)" for d in docs) + " |"
-    out = ["cost against run length: each stage's wall time [s] and CPU ms per frame (first worker count of each "
-           "bench; CPU includes each stage process's ~1 s start, which weighs on short runs)",
+    out = [("cost against run length: each stage's wall time [s] and CPU ms per frame (first worker count of each "
+           "bench; CPU includes each stage process's ~1 s start, which weighs on short runs)"),
            "", head, "| --- | " + " | ".join("---:" for _ in docs) + " |"]
     for s in stages:
         cells = []
@@ -252,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", help="name of the bench's tables (default from run, preset and length)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench" / "e2e", help="folder of the tables")
     ap.add_argument("--compare", type=Path, nargs="+", metavar="JSON", help="print the length table of benches")
+    ap.add_argument("--stages", nargs="+", metavar="STAGE", help="run only these stages (default: every stage)")
+    ap.add_argument("--reuse", nargs="+", default=[], metavar="STAGE",
+                    help="take these stages' costs from an earlier bench in the same folder instead of rerunning them")
     args = ap.parse_args(argv)
     if args.compare:
         sys.stdout.write(compare(args.compare))
@@ -272,6 +306,10 @@ def main(argv: list[str] | None = None) -> int:
             os.symlink(ROOT / "data" / "raw" / args.run, root / "data" / "raw" / run)
     args.out.mkdir(parents=True, exist_ok=True)
     order, partitioned = stage_order(root, run)
+    unknown = sorted(set(args.stages or []).union(args.reuse) - set(order))
+    if unknown:
+        raise SystemExit(f"bench.e2e: --stages/--reuse: {', '.join(unknown)} not a stage of run {run} "
+                         f"({', '.join(order)})")
     doc = {"label": label, "run": run, "root": str(root), "config": cfg, "workers": args.workers,
            "partitioned": [s for s in order if s in partitioned], "machine_start": machine(), "stages": []}
     costs: list[StageCost] = []
@@ -279,8 +317,10 @@ def main(argv: list[str] | None = None) -> int:
         # a partitioned stage runs with every worker count before the next stage runs (its outputs are the same
         # bytes each time), so the run ends with every stage up to date
         for s in order:
+            if args.stages and s not in args.stages:
+                continue
             for k in args.workers if s in partitioned else args.workers[:1]:
-                c = run_stage(root, run, s, k, log)
+                c = reused_cost(root, run, s, k) if s in args.reuse else run_stage(root, run, s, k, log)
                 costs.append(c)
                 print(f"{s:<12} {k} worker(s) {c.wall_s:8.2f} s wall {c.cpu_s:8.2f} s CPU {c.peak_rss_mb:7.0f} MiB",
                       flush=True)
