@@ -18,6 +18,8 @@ from schemas.semantic import UNLABELLED
 
 N_CLASSES = 4
 """MapClass values 0-3"""
+QUERY_BLOCK = 262_144
+"""boundary points per block of the KNN smoothing's neighbour search [-]"""
 
 
 def column_counts(xy: np.ndarray, labels: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,16 +60,20 @@ def knn_smooth(xyz: np.ndarray, labels: np.ndarray, k: int, majority: float, wor
     todo = np.flatnonzero(~interior(xyz, labels, k))
     if not len(todo):
         return labels.copy()
-    _, nn = cKDTree(xyz).query(xyz[todo], k=k + 1, workers=workers)
-    own = labels[todo]
-    nl = labels[nn[:, 1:]]  # the first is the point itself
-    counts = np.stack([(nl == c).sum(1) for c in range(N_CLASSES)], 1)
-    boundary = (nl != own[:, None]).any(1)
-    best = counts.argmax(1)
-    share = counts.max(1) / k
-    change = boundary & (share > majority)
+    tree = cKDTree(xyz)
     out = labels.copy()
-    out[todo[change]] = best[change].astype(np.int8)
+    for a in range(0, len(todo), QUERY_BLOCK):  # each query is independent: blocks bound the (n, k) arrays
+        block = todo[a:a + QUERY_BLOCK]
+        _, nn = tree.query(xyz[block], k=k + 1, workers=workers)
+        own = labels[block]
+        nl = labels[nn[:, 1:]]  # the first is the point itself
+        del nn
+        counts = np.stack([(nl == c).sum(1) for c in range(N_CLASSES)], 1)
+        boundary = (nl != own[:, None]).any(1)
+        best = counts.argmax(1)
+        share = counts.max(1) / k
+        change = boundary & (share > majority)
+        out[block[change]] = best[change].astype(np.int8)
     return out
 
 

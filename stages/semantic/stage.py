@@ -23,18 +23,12 @@ from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common import ground as gr
 from stages.common.images import decode_frame
-from stages.common.lidarmap import (
-    LidarMap,
-    concat,
-    remove_outliers,
-    scans_to_enu,
-    thin,
-    voxel_grid,
-)
+from stages.common.lidarmap import LidarMap, concat, thin
 from stages.common.occupancy import GroundHeight, occupancy_grid
 from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
 from stages.semantic import canopy as cn
+from stages.semantic import mapbuild as mb
 from stages.semantic.clusters import fruit_clusters
 from stages.semantic.completion import complete
 from stages.semantic.config import SemanticConfig
@@ -53,7 +47,7 @@ from stages.semantic.fusion import (
 )
 from stages.semantic.masks import make_segmenter
 from stages.semantic.ply import write_ply
-from stages.semantic.reflectance import apply_bands, representative_intensity
+from stages.semantic.reflectance import apply_bands
 
 log = logging.getLogger(__name__)
 
@@ -126,25 +120,25 @@ def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticCo
               ) -> tuple[LidarMap, np.ndarray, dict, int, int, np.ndarray]:
     """The map, its ground mask, the ground note, scans kept and dropped, and each map point's representative
     return intensity: voxel grid, CSF on it, the ground thinned to ``ground_voxel_m``, the statistical outlier
-    filter on the rest (where the fusion needs clean points)."""
-    t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m", "intensity"])
-    xyz = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    filter on the rest (where the fusion needs clean points). The scans are streamed and each temporary freed
+    as soon as the next step has what it needs (:mod:`stages.semantic.mapbuild`)."""
     m = config.map
-    scan_id = t.column("scan_id").to_numpy()
-    cloud = scans_to_enu(scan_id, t.column("stamp_ns").to_numpy(), xyz, poses, T_cl, m.max_pose_gap_ns,
-                         m.max_range_m)
-    intensity = t.column("intensity").to_numpy()
-    del t, xyz
-    grid = voxel_grid(cloud, m.voxel_m)
+    cloud, returns = mb.enu_cloud(lidar, poses, T_cl, m.max_pose_gap_ns, m.max_range_m)
+    scans_kept, scans_dropped = cloud.scans_kept, cloud.scans_dropped
+    grid = mb.voxel_grid(cloud, m.voxel_m)
+    del cloud
     is_ground, note = _ground(grid.xyz, config)
     ground = thin(grid.take(is_ground), m.ground_voxel_m)
-    rest = remove_outliers(grid.take(~is_ground), m.sor_neighbours, m.sor_std_ratio)
+    rest = grid.take(~is_ground)
+    raw_points, n_voxels = grid.raw_points, len(grid.xyz)
+    del grid
+    rest = mb.remove_outliers(rest, m.sor_neighbours, m.sor_std_ratio)
     lm = concat(ground, rest)
     log.info("lidar map: %d raw points -> %d voxels of %.3f m (%d ground, thinned to %d), %d outliers removed",
-             grid.raw_points, len(grid.xyz), m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
-    inten = representative_intensity(scan_id, intensity, lm.scan_id, lm.point_index)
-    return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, cloud.scans_kept, \
-        cloud.scans_dropped, inten
+             raw_points, n_voxels, m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
+    inten = returns.at(lm.scan_id, lm.point_index)
+    return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, scans_kept, \
+        scans_dropped, inten
 
 
 def _ground(xyz: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict]:
@@ -165,21 +159,21 @@ def _finite(v: float) -> float:
 def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
               intensity: np.ndarray, config: SemanticConfig
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
+    """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3) int64`` in quanta of
+    ``fusion.logodds_quantum``, observations ``(M,)``
     and the ablation's labels by step name. ``height (M,)`` [m] above the ground and ``trunk_m (M,)`` [m] XY
     distance to the nearest trunk (for the completion), ``intensity (M,)`` of the representative returns (for
     the reflectance bands)."""
-    q = config.fusion.logodds_quantum
-    fused = {}
-    for name in parts[0] if parts else variants(config):
-        L, n_obs = reduce([p[name] for p in parts], len(xyz))
-        fused[name] = (L, n_obs)
-    L, n_obs = fused["final"]
-    labels = argmax_labels(L)
+    final, n_obs = reduce([p["final"] for p in parts], len(xyz))
+    labels = argmax_labels(final)
     ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
+    done: dict[tuple[int, ...], np.ndarray] = {tuple(id(p["final"]) for p in parts): labels}
     for s in ("projection", "depth_check", "box_3d"):
-        if s in fused:
-            ablation[s] = argmax_labels(fused[s][0])
+        if parts and s in parts[0]:  # one dense sum at a time; a variant that is the final fusion is not summed again
+            same = tuple(id(p[s]) for p in parts)
+            if same not in done:
+                done[same] = argmax_labels(reduce([p[s] for p in parts], len(xyz))[0])
+            ablation[s] = done[same]
     g = config.grid
     if g.enabled:
         labels = grid_refine(xyz, labels, g.resolutions_m, g.gamma, g.relabel == "unlabelled")
@@ -191,7 +185,7 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
     if config.reflectance.enabled:
         labels = apply_bands(labels, intensity, height, config.reflectance)
-    return labels, L.astype(np.float64) * q, n_obs, ablation
+    return labels, final, n_obs, ablation
 
 
 def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, frames: TableRef, camera: pa.Table,
@@ -245,11 +239,12 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                          config.occupancy.max_height_m, config.occupancy.min_points)
 
     clock.lap("clusters, canopy, occupancy")
+    q = config.fusion.logodds_quantum
     full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)
     points = ss.SEMANTIC_POINTS.table({
         "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
-        "logodds_wood": full(L[:, 0], 0, np.float32), "logodds_leaf": full(L[:, 1], 0, np.float32),
-        "logodds_fruit": full(L[:, 2], 0, np.float32), "n_observations": full(n_obs, 0, np.int32),
+        **{f"logodds_{c}": full(L[:, k].astype(np.float64) * q, 0, np.float32)
+           for k, c in enumerate(("wood", "leaf", "fruit"))}, "n_observations": full(n_obs, 0, np.int32),
         "n_raw": lm.n_raw.astype(np.int32), "scan_id": lm.scan_id.astype(np.int32),
         "point_index": lm.point_index.astype(np.int32),
         **{f"class_{s}": full(ablation[s], int(MapClass.GROUND), np.int8) for s in ABLATION_STEPS[:-1]},
