@@ -225,12 +225,17 @@ def quantised_logodds(confidence: np.ndarray, cfg: FusionConfig) -> np.ndarray:
 
 
 def box_members(v: FrameView, box: np.ndarray, K: Intrinsics, cfg: FusionConfig, constrain: bool,
-                by_u: np.ndarray, u_sorted: np.ndarray) -> np.ndarray:
+                by_column: np.ndarray, column_sorted: np.ndarray) -> np.ndarray:
     """Rows of ``v`` inside the 2D box ``(x1, y1, x2, y2)`` [px] and, with ``constrain``, inside its 3D box
-    (Eq. 7-10). ``by_u`` sorts the rows by u and ``u_sorted`` holds the sorted u, so a box reads its strip."""
+    (Eq. 7-10). ``by_column`` sorts the rows by their pixel column ``floor(u)`` and ``column_sorted`` holds the
+    sorted columns (:func:`pixel_columns`), so a box reads the strip of its columns and tests u exactly (in
+    float64, as a search of the sorted u would). The rows come in column order; what is made of them (a
+    median, boolean marks, exact integer sums) does not depend on their order."""
     x1, y1, x2, y2 = (float(b) for b in box)
-    strip = by_u[np.searchsorted(u_sorted, x1, "left"):np.searchsorted(u_sorted, x2, "right")]
-    rows = strip[(v.uv[strip, 1] >= y1) & (v.uv[strip, 1] <= y2)]
+    lo, hi = (min(max(int(np.floor(x)), -1), K.width) for x in (x1, x2))  # searched in the columns' own dtype
+    strip = by_column[np.searchsorted(column_sorted, lo, "left"):np.searchsorted(column_sorted, hi, "right")]
+    u = v.uv[strip, 0].astype(np.float64)
+    rows = strip[(u >= x1) & (u <= x2) & (v.uv[strip, 1] >= y1) & (v.uv[strip, 1] <= y2)]
     if not constrain or not len(rows):
         return rows
     w, h = x2 - x1, y2 - y1
@@ -249,10 +254,20 @@ def box_members(v: FrameView, box: np.ndarray, K: Intrinsics, cfg: FusionConfig,
     return rows[inside]
 
 
+def pixel_columns(v: FrameView, K: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """``(order, sorted)``: the rows of ``v`` by pixel column ``floor(u)`` (a stable radix sort of 16-bit
+    columns) and their sorted columns."""
+    ui = np.clip(v.uv[:, 0].astype(np.int64), 0, K.width - 1).astype(np.int16 if K.width < 2 ** 15 else np.int64)
+    order = np.argsort(ui, kind="stable")
+    return order, ui[order]
+
+
 def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.ndarray, K: Intrinsics,
-                   cfg: FusionConfig, steps: Steps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   cfg: FusionConfig, steps: Steps, columns: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The log-odds one frame adds: ``(rows (m,), column (m,) 0 wood / 1 leaf / 2 fruit, increment (m,) int64)``
-    over the rows of ``v``."""
+    over the rows of ``v``; ``columns`` its :func:`pixel_columns` when known (the fusion variants of one view
+    share them)."""
     ui = np.clip(v.uv[:, 0].astype(np.int64), 0, K.width - 1)
     vi = np.clip(v.uv[:, 1].astype(np.int64), 0, K.height - 1)
     cls = masks.cls[vi, ui]
@@ -260,12 +275,11 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
     rows, cols, inc = [], [], []
     in_box = np.zeros(len(cls), bool)
     if len(boxes):
-        by_u = np.argsort(v.uv[:, 0], kind="stable")
-        u_sorted = v.uv[by_u, 0]
+        by_column, column_sorted = pixel_columns(v, K) if columns is None else columns
         fruit_px = cls == MapClass.FRUIT
         box_inc = quantised_logodds(scores, cfg)
         for j in range(len(boxes)):
-            r = box_members(v, boxes[j], K, cfg, steps.box_constraint, by_u, u_sorted)
+            r = box_members(v, boxes[j], K, cfg, steps.box_constraint, by_column, column_sorted)
             if cfg.box_mask == "fruit_pixels":
                 r = r[fruit_px[r]]
             in_box[r] = True
@@ -299,18 +313,28 @@ class Partial:
         return cls(np.zeros(0, np.int64), np.zeros((0, N_FUSED), np.int64), np.zeros(0, np.int64), 0)
 
 
-def accumulate(seen: list[np.ndarray], hits: list[tuple[np.ndarray, np.ndarray, np.ndarray]], frames: int) -> Partial:
-    """The sums of per-frame evidence: ``seen`` map indices per frame, ``hits`` ``(idx, column, increment)``."""
+def accumulate(seen: list[np.ndarray], hits: list[tuple[np.ndarray, np.ndarray, np.ndarray]], frames: int,
+               n_points: int | None = None) -> Partial:
+    """The sums of per-frame evidence: ``seen`` map indices per frame (each point at most once a frame),
+    ``hits`` ``(idx, column, increment)``; ``n_points`` the map's size (default: the largest index seen + 1).
+
+    Counted over the map (a bincount, no sort of the indices seen); the increments are summed by a float64
+    bincount, exact for integers (every partial sum is far below 2^53: an increment is at most
+    ``log(max_confidence / (1 - max_confidence)) / logodds_quantum``, about 2e5, per observation)."""
     all_seen = np.concatenate(seen) if seen else np.zeros(0, np.int64)
-    idx, obs_inv = np.unique(all_seen, return_inverse=True)
-    n_obs = np.bincount(obs_inv, minlength=len(idx)).astype(np.int64)
+    if n_points is None:
+        n_points = int(all_seen.max()) + 1 if len(all_seen) else 0
+    count = np.bincount(all_seen, minlength=n_points)
+    del all_seen
+    idx = np.flatnonzero(count)
+    n_obs = count[idx]
     L = np.zeros((len(idx), N_FUSED), np.int64)
     if hits:
+        count[idx] = np.arange(len(idx))  # the map's counts become each touched point's row in the partial
         hi = np.concatenate([h[0] for h in hits])
-        hc = np.concatenate([h[1] for h in hits])
-        hv = np.concatenate([h[2] for h in hits])
-        pos = np.searchsorted(idx, hi)
-        np.add.at(L, (pos, hc), hv)
+        flat = count[hi] * N_FUSED + np.concatenate([h[1] for h in hits])
+        hv = np.concatenate([h[2] for h in hits]).astype(np.float64)
+        L = np.rint(np.bincount(flat, weights=hv, minlength=len(idx) * N_FUSED)).astype(np.int64).reshape(-1, N_FUSED)
     return Partial(idx, L, n_obs, frames)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -42,6 +43,7 @@ from stages.semantic.fusion import (
     argmax_labels,
     depth_filter,
     frame_evidence,
+    pixel_columns,
     reduce,
     view,
 )
@@ -78,6 +80,7 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
     seg = make_segmenter(config.segmenter)
     named = variants(config)
     steps = {st: name for name, st in reversed(list(named.items()))}  # one fusion per distinct set of gates
+    depths = {st.depth_check for st in steps}
     seen: dict[Steps, list] = {k: [] for k in steps}
     hits: dict[Steps, list] = {k: [] for k in steps}
     fids = part.column("frame_id").to_numpy()
@@ -96,12 +99,13 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
         boxes, scores = det.get(int(poses.frame_id[r]), (np.zeros((0, 4)), np.zeros(0)))
         seen_all = view(index, K, poses.R_wc[r], poses.centre[r], config.fusion, False)
         views = {False: seen_all, True: depth_filter(seen_all, K, config.fusion)}
+        columns = {d: pixel_columns(v, K) for d, v in views.items() if len(boxes) and d in depths}
         for st in steps:
             v = views[st.depth_check]
-            i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st)
+            i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st, columns.get(st.depth_check))
             seen[st].append(v.idx)
             hits[st].append((v.idx[i], c, inc))
-    sums = {st: accumulate(seen[st], hits[st], n) for st in steps}
+    sums = {st: accumulate(seen[st], hits[st], n, len(index.xyz)) for st in steps}
     return {name: sums[st] for name, st in named.items()}
 
 
@@ -156,24 +160,41 @@ def _finite(v: float) -> float:
     return float(v) if np.isfinite(v) else -1.0
 
 
-def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
-              intensity: np.ndarray, config: SemanticConfig
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3) int64`` in quanta of
-    ``fusion.logodds_quantum``, observations ``(M,)``
-    and the ablation's labels by step name. ``height (M,)`` [m] above the ground and ``trunk_m (M,)`` [m] XY
-    distance to the nearest trunk (for the completion), ``intensity (M,)`` of the representative returns (for
-    the reflectance bands)."""
-    final, n_obs = reduce([p["final"] for p in parts], len(xyz))
-    labels = argmax_labels(final)
-    ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
-    done: dict[tuple[int, ...], np.ndarray] = {tuple(id(p["final"]) for p in parts): labels}
+@dataclass(frozen=True)
+class Fused:
+    """The partitions' sums reduced: ``logodds (M, 3) int64`` in quanta of ``fusion.logodds_quantum`` and
+    ``n_obs (M,)`` of the final fusion, the labels ``(M,) int8`` of each ablation variant that ran, ``frames``
+    fused."""
+
+    logodds: np.ndarray
+    n_obs: np.ndarray
+    variants: dict[str, np.ndarray]
+    frames: int
+
+
+def reduce_partitions(parts: list[dict[str, Partial]], n_points: int) -> Fused:
+    """The dense sums of the final fusion and the argmax of every other variant, one dense sum at a time (a
+    variant whose partials are the final fusion's is not summed again), so that the caller can free ``parts``."""
+    final, n_obs = reduce([p["final"] for p in parts], n_points)
+    done: dict[tuple[int, ...], np.ndarray] = {tuple(id(p["final"]) for p in parts): argmax_labels(final)}
+    variants = {}
     for s in ("projection", "depth_check", "box_3d"):
-        if parts and s in parts[0]:  # one dense sum at a time; a variant that is the final fusion is not summed again
+        if parts and s in parts[0]:
             same = tuple(id(p[s]) for p in parts)
             if same not in done:
-                done[same] = argmax_labels(reduce([p[s] for p in parts], len(xyz))[0])
-            ablation[s] = done[same]
+                done[same] = argmax_labels(reduce([p[s] for p in parts], n_points)[0])
+            variants[s] = done[same]
+    return Fused(final, n_obs, variants, sum(p["final"].frames for p in parts))
+
+
+def label_map(fused: Fused, xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
+              intensity: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Refine the fused labels: final labels ``(M,)`` and the ablation's labels by step name. ``height (M,)``
+    [m] above the ground and ``trunk_m (M,)`` [m] XY distance to the nearest trunk (for the completion),
+    ``intensity (M,)`` of the representative returns (for the reflectance bands)."""
+    labels = argmax_labels(fused.logodds)
+    ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
+    ablation.update(fused.variants)
     g = config.grid
     if g.enabled:
         labels = grid_refine(xyz, labels, g.resolutions_m, g.gamma, g.relabel == "unlabelled")
@@ -185,7 +206,7 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
     if config.reflectance.enabled:
         labels = apply_bands(labels, intensity, height, config.reflectance)
-    return labels, final, n_obs, ablation
+    return labels, ablation
 
 
 def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, frames: TableRef, camera: pa.Table,
@@ -218,11 +239,13 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     tasks = chunk_ranges(frames.num_row_groups, config.fusion.row_groups_per_task)
     fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
     parts = pmap(fn, tasks) if tasks else []
+    fused = reduce_partitions(parts, len(xyz))
+    del parts, fn, index  # the partials and the column index are not needed again
     clock.lap("fusion")
     height = heights_above_ground(lm.xyz[is_ground], xyz)
     along = cn.row_direction(poses.centre)
     trees = cn.find_trees(xyz, height, along)
-    labels, L, n_obs, ablation = label_map(parts, xyz, height, cn.trunk_distance(xyz[:, :2], trees),
+    labels, ablation = label_map(fused, xyz, height, cn.trunk_distance(xyz[:, :2], trees),
                                            intensity[above], config)
     clock.lap("refinement")
 
@@ -240,6 +263,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
 
     clock.lap("clusters, canopy, occupancy")
     q = config.fusion.logodds_quantum
+    L, n_obs, frames_fused = fused.logodds, fused.n_obs, fused.frames
     full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)
     points = ss.SEMANTIC_POINTS.table({
         "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
@@ -272,7 +296,6 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
         "n_points": occ.n_points, "max_height_m": occ.max_height_m}, where="semantic occupancy")
 
     ply = write_ply(Path(workdir) / "semantic_map.ply", lm.xyz, cls)
-    frames_fused = sum(p["final"].frames for p in parts)
     names = {int(k): k.name.lower() for k in MapClass}
     counts = {names.get(int(k), "unlabelled"): int((cls == k).sum()) for k in (0, 1, 2, 3, -1)}
     report = {
