@@ -300,8 +300,9 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
 
 @dataclass(frozen=True)
 class Partial:
-    """Summed evidence of some frames: ``idx (k,)`` map points touched, ``logodds (k, 3) int64`` in quanta,
-    ``n_obs (k,) int64`` frames that saw each point, ``frames`` fused."""
+    """Summed evidence of some frames: ``idx (k,)`` map points touched, ``logodds (k, 3)`` in quanta,
+    ``n_obs (k,)`` frames that saw each point, ``frames`` fused. The sums are exact integers kept in the
+    smallest of int32 and int64 that holds them (a partition's sums fit int32; :func:`reduce` adds in int64)."""
 
     idx: np.ndarray
     logodds: np.ndarray
@@ -327,15 +328,16 @@ def accumulate(seen: list[np.ndarray], hits: list[tuple[np.ndarray, np.ndarray, 
     count = np.bincount(all_seen, minlength=n_points)
     del all_seen
     idx = np.flatnonzero(count)
-    n_obs = count[idx]
-    L = np.zeros((len(idx), N_FUSED), np.int64)
+    n_obs = count[idx].astype(np.int32)  # frames of one partition
+    L = np.zeros((len(idx), N_FUSED), np.int32)
     if hits:
         count[idx] = np.arange(len(idx))  # the map's counts become each touched point's row in the partial
         hi = np.concatenate([h[0] for h in hits])
         flat = count[hi] * N_FUSED + np.concatenate([h[1] for h in hits])
         hv = np.concatenate([h[2] for h in hits]).astype(np.float64)
-        L = np.rint(np.bincount(flat, weights=hv, minlength=len(idx) * N_FUSED)).astype(np.int64).reshape(-1, N_FUSED)
-    return Partial(idx, L, n_obs, frames)
+        sums = np.rint(np.bincount(flat, weights=hv, minlength=len(idx) * N_FUSED)).reshape(-1, N_FUSED)
+        L = sums.astype(np.int32 if not len(sums) or np.abs(sums).max() < 2 ** 31 else np.int64)
+    return Partial(idx.astype(np.int32 if n_points < 2 ** 31 else np.int64), L, n_obs, frames)
 
 
 def reduce(parts: list[Partial], n_points: int) -> tuple[np.ndarray, np.ndarray]:

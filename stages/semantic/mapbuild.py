@@ -91,7 +91,8 @@ def _row_group_batches(lidar: TableRef) -> list[list[int]]:
 
 
 def voxel_grid(cloud: ScanCloud, voxel_m: float) -> LidarMap:
-    """:func:`stages.common.lidarmap.voxel_grid`, built one axis at a time."""
+    """:func:`stages.common.lidarmap.voxel_grid`, built one axis at a time; ``scan_id`` and ``point_index`` stay
+    int32 (the table's type)."""
     if not len(cloud.xyz):
         z = np.zeros(0, np.int64)
         return LidarMap(np.zeros((0, 3)), z, z, z, 0, 0)
@@ -109,8 +110,7 @@ def voxel_grid(cloud: ScanCloud, voxel_m: float) -> LidarMap:
     for axis in range(3):  # the per-voxel sums of np.add.reduceat, one axis at a time (each column its own sum)
         mean[:, axis] = np.add.reduceat(cloud.xyz[order, axis], first) / n
     rep = order[first]
-    return LidarMap(mean, n.astype(np.int64), cloud.scan_id[rep].astype(np.int64),
-                    cloud.point_index[rep].astype(np.int64), len(cloud.xyz), 0)
+    return LidarMap(mean, n.astype(np.int64), cloud.scan_id[rep], cloud.point_index[rep], len(cloud.xyz), 0)
 
 
 def remove_outliers(m: LidarMap, neighbours: int, std_ratio: float) -> LidarMap:

@@ -233,7 +233,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     lm, is_ground, ground_note, scans, scans_dropped, intensity = load_map(lidar, poses, T_cl, config)
     clock.lap("map and ground")
     above = ~is_ground
-    xyz = lm.xyz[above]
+    xyz = lm.xyz[int(is_ground.sum()):]  # load_map puts the ground first: the rest is the tail, a view not a copy
 
     index = ColumnIndex.build(xyz, COLUMN_CELL_M)
     tasks = chunk_ranges(frames.num_row_groups, config.fusion.row_groups_per_task)
