@@ -23,11 +23,24 @@ QUERY_BLOCK = 262_144
 
 
 def column_counts(xy: np.ndarray, labels: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
-    """Column of every point ``(N,)`` and the label counts per column ``(C, N_CLASSES)`` at resolution ``r`` [m]."""
-    ij = np.floor((xy - xy.min(0)) / r).astype(np.int64)
-    _, col = np.unique(ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1], return_inverse=True)
-    counts = np.zeros((int(col.max()) + 1, N_CLASSES), np.int64)
+    """Column of every point ``(N,)`` and the label counts per column ``(C, N_CLASSES)`` at resolution ``r`` [m].
+
+    The columns are the cells of the map's XY bounding grid (empty ones count nothing) when that grid has no
+    more cells than points, else the occupied cells numbered by :func:`numpy.unique`: the grouping, and so
+    every result, is the same; the dense grid needs no sort."""
+    lo = xy.min(0)
+    i, j = (np.floor((xy[:, a] - lo[a]) / r).astype(np.int64) for a in (0, 1))
+    ny = int(j.max()) + 1
+    key = i * ny + j
+    del i, j
+    cells = int(key.max()) + 1
     lab = labels >= 0
+    if cells <= max(len(key), 1 << 16):
+        counts = np.bincount(key[lab] * N_CLASSES + labels[lab].astype(np.int64),
+                             minlength=cells * N_CLASSES).reshape(cells, N_CLASSES)
+        return key, counts
+    _, col = np.unique(key, return_inverse=True)
+    counts = np.zeros((int(col.max()) + 1, N_CLASSES), np.int64)
     np.add.at(counts, (col[lab], labels[lab].astype(np.int64)), 1)
     return col, counts
 

@@ -162,8 +162,8 @@ def _finite(v: float) -> float:
 
 @dataclass(frozen=True)
 class Fused:
-    """The partitions' sums reduced: ``logodds (M, 3) int64`` in quanta of ``fusion.logodds_quantum`` and
-    ``n_obs (M,)`` of the final fusion, the labels ``(M,) int8`` of each ablation variant that ran, ``frames``
+    """The partitions' sums reduced: ``logodds (M, 3)`` in quanta of ``fusion.logodds_quantum`` and
+    ``n_obs (M,)`` of the final fusion (int32 where they fit, else int64), the labels ``(M,) int8`` of each ablation variant that ran, ``frames``
     fused."""
 
     logodds: np.ndarray
@@ -175,7 +175,7 @@ class Fused:
 def reduce_partitions(parts: list[dict[str, Partial]], n_points: int) -> Fused:
     """The dense sums of the final fusion and the argmax of every other variant, one dense sum at a time (a
     variant whose partials are the final fusion's is not summed again), so that the caller can free ``parts``."""
-    final, n_obs = reduce([p["final"] for p in parts], n_points)
+    final, n_obs = (_compact(a) for a in reduce([p["final"] for p in parts], n_points))
     done: dict[tuple[int, ...], np.ndarray] = {tuple(id(p["final"]) for p in parts): argmax_labels(final)}
     variants = {}
     for s in ("projection", "depth_check", "box_3d"):
@@ -187,10 +187,16 @@ def reduce_partitions(parts: list[dict[str, Partial]], n_points: int) -> Fused:
     return Fused(final, n_obs, variants, sum(p["final"].frames for p in parts))
 
 
-def label_map(fused: Fused, xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
+def _compact(a: np.ndarray) -> np.ndarray:
+    """Integers ``a`` as int32 when they fit (the same values; half the memory while the map is refined)."""
+    return a.astype(np.int32) if not a.size or np.abs(a).max() < 2 ** 31 else a
+
+
+def label_map(fused: Fused, xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray | None,
               intensity: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Refine the fused labels: final labels ``(M,)`` and the ablation's labels by step name. ``height (M,)``
-    [m] above the ground and ``trunk_m (M,)`` [m] XY distance to the nearest trunk (for the completion),
+    [m] above the ground and ``trunk_m (M,)`` [m] XY distance to the nearest trunk (for the completion's
+    leader zone; None when it is off),
     ``intensity (M,)`` of the representative returns (for the reflectance bands)."""
     labels = argmax_labels(fused.logodds)
     ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
@@ -245,7 +251,8 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     height = heights_above_ground(lm.xyz[is_ground], xyz)
     along = cn.row_direction(poses.centre)
     trees = cn.find_trees(xyz, height, along)
-    labels, ablation = label_map(fused, xyz, height, cn.trunk_distance(xyz[:, :2], trees),
+    leader = config.completion.enabled and config.completion.leader_radius_m is not None
+    labels, ablation = label_map(fused, xyz, height, cn.trunk_distance(xyz[:, :2], trees) if leader else None,
                                            intensity[above], config)
     clock.lap("refinement")
 
@@ -262,6 +269,7 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                          config.occupancy.max_height_m, config.occupancy.min_points)
 
     clock.lap("clusters, canopy, occupancy")
+    del height, intensity, fruit  # not needed for the tables: free them before the largest is built
     q = config.fusion.logodds_quantum
     L, n_obs, frames_fused = fused.logodds, fused.n_obs, fused.frames
     full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)
