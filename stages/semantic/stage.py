@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -23,18 +24,12 @@ from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common import ground as gr
 from stages.common.images import decode_frame
-from stages.common.lidarmap import (
-    LidarMap,
-    concat,
-    remove_outliers,
-    scans_to_enu,
-    thin,
-    voxel_grid,
-)
+from stages.common.lidarmap import LidarMap, concat, thin
 from stages.common.occupancy import GroundHeight, occupancy_grid
 from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
 from stages.semantic import canopy as cn
+from stages.semantic import mapbuild as mb
 from stages.semantic.clusters import fruit_clusters
 from stages.semantic.completion import complete
 from stages.semantic.config import SemanticConfig
@@ -48,12 +43,13 @@ from stages.semantic.fusion import (
     argmax_labels,
     depth_filter,
     frame_evidence,
+    pixel_columns,
     reduce,
     view,
 )
 from stages.semantic.masks import make_segmenter
 from stages.semantic.ply import write_ply
-from stages.semantic.reflectance import apply_bands, representative_intensity
+from stages.semantic.reflectance import apply_bands
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +80,7 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
     seg = make_segmenter(config.segmenter)
     named = variants(config)
     steps = {st: name for name, st in reversed(list(named.items()))}  # one fusion per distinct set of gates
+    depths = {st.depth_check for st in steps}
     seen: dict[Steps, list] = {k: [] for k in steps}
     hits: dict[Steps, list] = {k: [] for k in steps}
     fids = part.column("frame_id").to_numpy()
@@ -102,12 +99,13 @@ def fuse_partition(frames: TableRef, det: dict[int, tuple[np.ndarray, np.ndarray
         boxes, scores = det.get(int(poses.frame_id[r]), (np.zeros((0, 4)), np.zeros(0)))
         seen_all = view(index, K, poses.R_wc[r], poses.centre[r], config.fusion, False)
         views = {False: seen_all, True: depth_filter(seen_all, K, config.fusion)}
+        columns = {d: pixel_columns(v, K) for d, v in views.items() if len(boxes) and d in depths}
         for st in steps:
             v = views[st.depth_check]
-            i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st)
+            i, c, inc = frame_evidence(v, masks, boxes, scores, K, config.fusion, st, columns.get(st.depth_check))
             seen[st].append(v.idx)
             hits[st].append((v.idx[i], c, inc))
-    sums = {st: accumulate(seen[st], hits[st], n) for st in steps}
+    sums = {st: accumulate(seen[st], hits[st], n, len(index.xyz)) for st in steps}
     return {name: sums[st] for name, st in named.items()}
 
 
@@ -126,25 +124,25 @@ def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticCo
               ) -> tuple[LidarMap, np.ndarray, dict, int, int, np.ndarray]:
     """The map, its ground mask, the ground note, scans kept and dropped, and each map point's representative
     return intensity: voxel grid, CSF on it, the ground thinned to ``ground_voxel_m``, the statistical outlier
-    filter on the rest (where the fusion needs clean points)."""
-    t = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m", "intensity"])
-    xyz = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
+    filter on the rest (where the fusion needs clean points). The scans are streamed and each temporary freed
+    as soon as the next step has what it needs (:mod:`stages.semantic.mapbuild`)."""
     m = config.map
-    scan_id = t.column("scan_id").to_numpy()
-    cloud = scans_to_enu(scan_id, t.column("stamp_ns").to_numpy(), xyz, poses, T_cl, m.max_pose_gap_ns,
-                         m.max_range_m)
-    intensity = t.column("intensity").to_numpy()
-    del t, xyz
-    grid = voxel_grid(cloud, m.voxel_m)
+    cloud, returns = mb.enu_cloud(lidar, poses, T_cl, m.max_pose_gap_ns, m.max_range_m)
+    scans_kept, scans_dropped = cloud.scans_kept, cloud.scans_dropped
+    grid = mb.voxel_grid(cloud, m.voxel_m)
+    del cloud
     is_ground, note = _ground(grid.xyz, config)
     ground = thin(grid.take(is_ground), m.ground_voxel_m)
-    rest = remove_outliers(grid.take(~is_ground), m.sor_neighbours, m.sor_std_ratio)
+    rest = grid.take(~is_ground)
+    raw_points, n_voxels = grid.raw_points, len(grid.xyz)
+    del grid
+    rest = mb.remove_outliers(rest, m.sor_neighbours, m.sor_std_ratio)
     lm = concat(ground, rest)
     log.info("lidar map: %d raw points -> %d voxels of %.3f m (%d ground, thinned to %d), %d outliers removed",
-             grid.raw_points, len(grid.xyz), m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
-    inten = representative_intensity(scan_id, intensity, lm.scan_id, lm.point_index)
-    return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, cloud.scans_kept, \
-        cloud.scans_dropped, inten
+             raw_points, n_voxels, m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
+    inten = returns.at(lm.scan_id, lm.point_index)
+    return lm, np.r_[np.ones(len(ground.xyz), bool), np.zeros(len(rest.xyz), bool)], note, scans_kept, \
+        scans_dropped, inten
 
 
 def _ground(xyz: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict]:
@@ -162,24 +160,47 @@ def _finite(v: float) -> float:
     return float(v) if np.isfinite(v) else -1.0
 
 
-def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray,
-              intensity: np.ndarray, config: SemanticConfig
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """Reduce the partitions and refine: final labels ``(M,)``, log-odds ``(M, 3)`` float, observations ``(M,)``
-    and the ablation's labels by step name. ``height (M,)`` [m] above the ground and ``trunk_m (M,)`` [m] XY
-    distance to the nearest trunk (for the completion), ``intensity (M,)`` of the representative returns (for
-    the reflectance bands)."""
-    q = config.fusion.logodds_quantum
-    fused = {}
-    for name in parts[0] if parts else variants(config):
-        L, n_obs = reduce([p[name] for p in parts], len(xyz))
-        fused[name] = (L, n_obs)
-    L, n_obs = fused["final"]
-    labels = argmax_labels(L)
-    ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
+@dataclass(frozen=True)
+class Fused:
+    """The partitions' sums reduced: ``logodds (M, 3)`` in quanta of ``fusion.logodds_quantum`` and
+    ``n_obs (M,)`` of the final fusion (int32 where they fit, else int64), the labels ``(M,) int8`` of each ablation variant that ran, ``frames``
+    fused."""
+
+    logodds: np.ndarray
+    n_obs: np.ndarray
+    variants: dict[str, np.ndarray]
+    frames: int
+
+
+def reduce_partitions(parts: list[dict[str, Partial]], n_points: int) -> Fused:
+    """The dense sums of the final fusion and the argmax of every other variant, one dense sum at a time (a
+    variant whose partials are the final fusion's is not summed again), so that the caller can free ``parts``."""
+    final, n_obs = (_compact(a) for a in reduce([p["final"] for p in parts], n_points))
+    done: dict[tuple[int, ...], np.ndarray] = {tuple(id(p["final"]) for p in parts): argmax_labels(final)}
+    variants = {}
     for s in ("projection", "depth_check", "box_3d"):
-        if s in fused:
-            ablation[s] = argmax_labels(fused[s][0])
+        if parts and s in parts[0]:
+            same = tuple(id(p[s]) for p in parts)
+            if same not in done:
+                done[same] = argmax_labels(reduce([p[s] for p in parts], n_points)[0])
+            variants[s] = done[same]
+    return Fused(final, n_obs, variants, sum(p["final"].frames for p in parts))
+
+
+def _compact(a: np.ndarray) -> np.ndarray:
+    """Integers ``a`` as int32 when they fit (the same values; half the memory while the map is refined)."""
+    return a.astype(np.int32) if not a.size or np.abs(a).max() < 2 ** 31 else a
+
+
+def label_map(fused: Fused, xyz: np.ndarray, height: np.ndarray, trunk_m: np.ndarray | None,
+              intensity: np.ndarray, config: SemanticConfig) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Refine the fused labels: final labels ``(M,)`` and the ablation's labels by step name. ``height (M,)``
+    [m] above the ground and ``trunk_m (M,)`` [m] XY distance to the nearest trunk (for the completion's
+    leader zone; None when it is off),
+    ``intensity (M,)`` of the representative returns (for the reflectance bands)."""
+    labels = argmax_labels(fused.logodds)
+    ablation = {s: np.full(len(xyz), UNLABELLED, np.int8) for s in ABLATION_STEPS[:-1]}
+    ablation.update(fused.variants)
     g = config.grid
     if g.enabled:
         labels = grid_refine(xyz, labels, g.resolutions_m, g.gamma, g.relabel == "unlabelled")
@@ -191,7 +212,7 @@ def label_map(parts: list[dict[str, Partial]], xyz: np.ndarray, height: np.ndarr
         labels = knn_smooth(xyz, labels, config.smooth.k, config.smooth.majority, config.smooth.threads)
     if config.reflectance.enabled:
         labels = apply_bands(labels, intensity, height, config.reflectance)
-    return labels, L.astype(np.float64) * q, n_obs, ablation
+    return labels, ablation
 
 
 def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, frames: TableRef, camera: pa.Table,
@@ -218,17 +239,20 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
     lm, is_ground, ground_note, scans, scans_dropped, intensity = load_map(lidar, poses, T_cl, config)
     clock.lap("map and ground")
     above = ~is_ground
-    xyz = lm.xyz[above]
+    xyz = lm.xyz[int(is_ground.sum()):]  # load_map puts the ground first: the rest is the tail, a view not a copy
 
     index = ColumnIndex.build(xyz, COLUMN_CELL_M)
     tasks = chunk_ranges(frames.num_row_groups, config.fusion.row_groups_per_task)
     fn = partial(fuse_partition, frames, _detections_by_frame(detections), poses, K, index, config)
     parts = pmap(fn, tasks) if tasks else []
+    fused = reduce_partitions(parts, len(xyz))
+    del parts, fn, index  # the partials and the column index are not needed again
     clock.lap("fusion")
     height = heights_above_ground(lm.xyz[is_ground], xyz)
     along = cn.row_direction(poses.centre)
     trees = cn.find_trees(xyz, height, along)
-    labels, L, n_obs, ablation = label_map(parts, xyz, height, cn.trunk_distance(xyz[:, :2], trees),
+    leader = config.completion.enabled and config.completion.leader_radius_m is not None
+    labels, ablation = label_map(fused, xyz, height, cn.trunk_distance(xyz[:, :2], trees) if leader else None,
                                            intensity[above], config)
     clock.lap("refinement")
 
@@ -245,11 +269,14 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
                          config.occupancy.max_height_m, config.occupancy.min_points)
 
     clock.lap("clusters, canopy, occupancy")
+    del height, intensity, fruit  # not needed for the tables: free them before the largest is built
+    q = config.fusion.logodds_quantum
+    L, n_obs, frames_fused = fused.logodds, fused.n_obs, fused.frames
     full = lambda a, fill, dtype: _scatter(a, above, fill, dtype)
     points = ss.SEMANTIC_POINTS.table({
         "x_m": lm.xyz[:, 0], "y_m": lm.xyz[:, 1], "z_m": lm.xyz[:, 2], "class_id": cls,
-        "logodds_wood": full(L[:, 0], 0, np.float32), "logodds_leaf": full(L[:, 1], 0, np.float32),
-        "logodds_fruit": full(L[:, 2], 0, np.float32), "n_observations": full(n_obs, 0, np.int32),
+        **{f"logodds_{c}": full(L[:, k].astype(np.float64) * q, 0, np.float32)
+           for k, c in enumerate(("wood", "leaf", "fruit"))}, "n_observations": full(n_obs, 0, np.int32),
         "n_raw": lm.n_raw.astype(np.int32), "scan_id": lm.scan_id.astype(np.int32),
         "point_index": lm.point_index.astype(np.int32),
         **{f"class_{s}": full(ablation[s], int(MapClass.GROUND), np.int8) for s in ABLATION_STEPS[:-1]},
@@ -277,7 +304,6 @@ def semantic(lidar: TableRef, poses_refined: pa.Table, detections: pa.Table, fra
         "n_points": occ.n_points, "max_height_m": occ.max_height_m}, where="semantic occupancy")
 
     ply = write_ply(Path(workdir) / "semantic_map.ply", lm.xyz, cls)
-    frames_fused = sum(p["final"].frames for p in parts)
     names = {int(k): k.name.lower() for k in MapClass}
     counts = {names.get(int(k), "unlabelled"): int((cls == k).sum()) for k in (0, 1, 2, 3, -1)}
     report = {
