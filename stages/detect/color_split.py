@@ -34,7 +34,7 @@ class Candidates:
     features: np.ndarray
 
     @classmethod
-    def empty(cls) -> "Candidates":
+    def empty(cls) -> Candidates:
         return cls(np.zeros((0, 4)), np.zeros((0, len(FEATURES))))
 
 
@@ -109,8 +109,9 @@ def _window_stats(blobs, rel, xs, ys, blob, disc, outer):
     yy = ys[:, None, None] + off[None, :, None]
     xx = xs[:, None, None] + off[None, None, :]
     inside = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
-    yc, xc = np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)
-    same = (blobs[yc, xc] == blob[:, None, None]) & inside
+    # one flat index gathers both images (a quarter of the cost of indexing with two arrays)
+    flat = np.clip(yy, 0, h - 1) * w + np.clip(xx, 0, w - 1)
+    same = (blobs.ravel().take(flat) == blob[:, None, None]) & inside
     rr = (off[:, None] ** 2 + off[None, :] ** 2)[None].astype(np.float64)
     in_disc = rr <= (disc ** 2)[:, None, None]
     ring = inside & ~in_disc & (rr <= (outer ** 2)[:, None, None])
@@ -123,7 +124,7 @@ def _window_stats(blobs, rel, xs, ys, blob, disc, outer):
     y1 = off[len(off) - 1 - np.argmax(rows[:, ::-1], 1)] + 1
     boxes = np.stack([xs + x0, ys + y0, xs + x1, ys + y1], 1).astype(np.float64)
     bw, bh = x1 - x0, y1 - y0
-    redness = np.where(sel, rel[yc, xc], 0.0).sum((1, 2)) / np.maximum(area, 1)
+    redness = np.where(sel, rel.ravel().take(flat), 0.0).sum((1, 2)) / np.maximum(area, 1)
     fill = area / (np.pi * disc ** 2)
     occupancy = (same & ring).sum((1, 2)) / np.maximum(ring.sum((1, 2)), 1)
     aspect = np.minimum(bw, bh) / np.maximum(np.maximum(bw, bh), 1)

@@ -33,9 +33,9 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.types import Intrinsics
-from stages.track.config import MotionPriorConfig
 from stages.common.poses import Poses
 from stages.common.projection import pixel_rays, world_rays
+from stages.track.config import MotionPriorConfig
 from stages.track.rays import RayTriangulator
 
 
@@ -65,23 +65,47 @@ def frame_consensus(offset: np.ndarray, depth: np.ndarray, min_tracks: int,
     x = q - q0
     if np.median(np.abs(x)) < 0.05 * q0:
         return shift, zero
-    X = np.stack([np.ones_like(x), x], axis=1)
-    coef = np.zeros((2, 2))
     res = r - shift
     for _ in range(iterations):
         # Tukey biweights at 4.685 robust sigmas (MAD, at least half a pixel) of the last residuals, the
         # first from the median shift: a flow dragged onto a leaf gets no weight
-        sigma = np.maximum(1.4826 * np.median(np.abs(res - np.median(res, axis=0)), axis=0), 0.5)
+        sigma = np.maximum(1.4826 * _column_median(np.abs(res - _column_median(res))), 0.5)
         a = res / (4.685 * sigma)
         w = np.where(np.abs(a) < 1.0, (1.0 - a ** 2) ** 2, 0.0)
-        for k in range(2):
-            sw = np.sqrt(w[:, k])
-            if (w[:, k] > 0).sum() < 2 * min_tracks:
-                return shift, zero
-            coef[:, k] = np.linalg.lstsq(X * sw[:, None], r[:, k] * sw, rcond=None)[0]
-        res = r - X @ coef
+        if ((w > 0).sum(axis=0) < 2 * min_tracks).any():
+            return shift, zero
+        coef = _weighted_line(x, r, w)
+        res = r - coef[0] - x[:, None] * coef[1]
     # a + b (1/z - q0) = (a - b q0) + b / z
     return coef[0] - coef[1] * q0, coef[1]
+
+
+def _column_median(v: np.ndarray) -> np.ndarray:
+    """``np.median(v, axis=0)`` of a finite ``(m, 2)`` array, from one sort (the same value: the middle element,
+    or half the sum of the two middle ones; a tenth of ``np.median``'s cost on the few rows of a frame)."""
+    s = np.sort(v, axis=0)
+    m = len(s)
+    return 0.5 * (s[(m - 1) // 2] + s[m // 2])
+
+
+def _weighted_line(x: np.ndarray, r: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted least-squares ``r[:, k] ~ a_k + b_k x`` for both image axes at once: ``[[a_u, a_v], [b_u, b_v]]``.
+
+    The 2x2 normal equations per axis, solved in closed form (what a per-axis ``lstsq`` of the weighted design
+    ``[1, x]`` solves, without its SVD per call). ``x`` is centred on its median and, by the caller's check,
+    spread over at least 5 % of it, and every axis keeps at least ``2 * min_tracks`` weighted rows, so the
+    determinant ``S0 S2 - S1^2`` (the weighted variance of ``x`` times ``S0^2``) is positive unless every
+    weighted row has the same ``x``; then the minimum-norm solution of ``lstsq`` is taken.
+    """
+    wr = w * r
+    s0, s1, s2 = w.sum(axis=0), x @ w, (x * x) @ w
+    t0, t1 = wr.sum(axis=0), x @ wr
+    det = s0 * s2 - s1 * s1
+    if (det <= 1e-12 * s0 * s2).any():
+        X = np.stack([np.ones_like(x), x], axis=1)
+        return np.stack([np.linalg.lstsq(X * np.sqrt(w[:, k])[:, None], r[:, k] * np.sqrt(w[:, k]), rcond=None)[0]
+                         for k in range(2)], axis=1)
+    return np.stack([(s2 * t0 - s1 * t1) / det, (s0 * t1 - s1 * t0) / det])
 
 
 class MotionPrior:
