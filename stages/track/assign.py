@@ -17,8 +17,6 @@ def assign(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np.ndarray, n
     if n == 0 or m == 0:
         return np.zeros((0, 2), np.int64), np.arange(n), np.arange(m)
     allowed = np.isfinite(cost) & (cost <= max_cost)
-    if _conflict_free(allowed):
-        return _all_pairs(allowed)
     # forbidden pairs get a cost no allowed assignment can reach, then are dropped after solving
     big = (np.abs(cost[allowed]).max() if allowed.any() else 0.0) * (min(n, m) + 1) + max_cost + 1.0
     rows, cols = linear_sum_assignment(np.where(allowed, cost, big))
@@ -40,24 +38,8 @@ def cascade_assign(cost: np.ndarray, max_cost: float, level: np.ndarray) -> tupl
     cost = np.asarray(cost, np.float64)
     n, m = cost.shape
     level = np.asarray(level).reshape(n)
-    allowed = np.isfinite(cost) & (cost <= max_cost)
-    # a row and a column that admit only each other are matched whatever the order: the cascade runs on the rest
-    lone = allowed & (allowed.sum(axis=1) == 1)[:, None] & (allowed.sum(axis=0) == 1)[None, :]
-    found = [np.argwhere(lone)]
-    rows = np.flatnonzero(allowed.any(axis=1) & ~lone.any(axis=1))
-    if len(rows):
-        cols = np.flatnonzero(allowed[rows].any(axis=0))
-        sub = _cascade(cost[np.ix_(rows, cols)], max_cost, level[rows])
-        found.append(np.stack([rows[sub[:, 0]], cols[sub[:, 1]]], axis=1))
-    pairs = np.concatenate(found).astype(np.int64)
-    pairs = pairs[np.argsort(pairs[:, 0], kind="stable")]
-    return pairs, _others(n, pairs[:, 0]), _others(m, pairs[:, 1])
-
-
-def _cascade(cost: np.ndarray, max_cost: float, level: np.ndarray) -> np.ndarray:
-    """The pairs ``(k, 2)`` of :func:`cascade_assign`, level by level, in the order found."""
-    free = np.ones(cost.shape[1], bool)
-    found = [np.zeros((0, 2), np.int64)]
+    free = np.ones(m, bool)
+    found = []
     # a level none of whose rows may take any column matches nothing: skip it
     for lv in np.unique(level[(np.isfinite(cost) & (cost <= max_cost)).any(axis=1)]):
         rows, cols = np.flatnonzero(level == lv), np.flatnonzero(free)
@@ -67,22 +49,9 @@ def _cascade(cost: np.ndarray, max_cost: float, level: np.ndarray) -> np.ndarray
         if len(pairs):
             found.append(np.stack([rows[pairs[:, 0]], cols[pairs[:, 1]]], axis=1))
             free[cols[pairs[:, 1]]] = False
-    return np.concatenate(found)
-
-
-def _conflict_free(allowed: np.ndarray) -> bool:
-    """Whether every row and every column of the admissible pairs ``allowed (n, m)`` has at most one.
-
-    Then the minimum-cost matching is every admissible pair: a forbidden pair costs more than all admissible
-    ones together (see :func:`assign`), so an optimum holds as many admissible pairs as it can, here all.
-    """
-    return bool((allowed.sum(axis=0) <= 1).all() and (allowed.sum(axis=1) <= 1).all())
-
-
-def _all_pairs(allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every admissible pair of a conflict-free ``allowed (n, m)`` as :func:`assign` returns a matching."""
-    pairs = np.argwhere(allowed).astype(np.int64).reshape(-1, 2)
-    return pairs, _others(allowed.shape[0], pairs[:, 0]), _others(allowed.shape[1], pairs[:, 1])
+    pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)
+    pairs = pairs[np.argsort(pairs[:, 0], kind="stable")].astype(np.int64)
+    return pairs, _others(n, pairs[:, 0]), np.flatnonzero(free)
 
 
 def _others(n: int, taken: np.ndarray) -> np.ndarray:

@@ -111,8 +111,11 @@ class PointsConfig(StageConfig):
     512x384): a 1280x720 frame is halved, frames up to this width are used as they are"""
     lk_window_px: int = Field(15, ge=5)
     """Lucas-Kanade window side on the scaled image [px]"""
-    lk_levels: int = Field(3, ge=0)
-    """pyramid levels above the base image"""
+    lk_levels: int = Field(2, ge=0)
+    """pyramid levels above the base image: the prior's step seeds the flow, so a point starts within a few
+    pixels of its match and two levels (a capture range of about lk_window_px * 2^2 px) suffice; a third
+    level, coarser than the apples themselves, cost a quarter of the flow's time (issue 18) and moved the
+    calib run's tracks by under 0.5 % of their rows"""
     lk_iterations: int = Field(20, ge=1)
     """Lucas-Kanade iterations per level"""
     border_px: float = Field(2.0, ge=0)
