@@ -7,14 +7,24 @@ import numpy as np
 import pytest
 
 from schemas.types import Intrinsics
-from stages.track.assign import assign, cascade_assign, pairwise_distance, segment_distance
-from stages.track.base import FrameInput
-from stages.track.config import MotionPriorConfig, PointsConfig, TrackConfig, pixel_scale
-from stages.track.duplicates import DuplicateWatch, fold_merged, resolve
 from stages.common.poses import Poses
-from stages.track.rays import RayTriangulator
+from stages.track.assign import (
+    assign,
+    cascade_assign,
+    pairwise_distance,
+    segment_distance,
+)
+from stages.track.base import FrameInput
+from stages.track.config import (
+    MotionPriorConfig,
+    PointsConfig,
+    TrackConfig,
+    pixel_scale,
+)
+from stages.track.duplicates import DuplicateWatch, fold_merged, resolve
 from stages.track.points import PointTracker
-from stages.track.prior import frame_consensus
+from stages.track.prior import _column_median, _weighted_line, frame_consensus
+from stages.track.rays import RayTriangulator
 from stages.track.rows import TrackRows
 
 # the camera drives east along x at 1.5 m height looking north (optical z = +y), 4 cm a frame
@@ -118,6 +128,29 @@ def test_frame_consensus_separates_rotation_from_translation():
     # too few tracks for two terms per axis
     s, t = frame_consensus(off[:5], z[:5], min_tracks=3)
     assert np.allclose(t, 0) and np.allclose(s, np.median(off[:5], axis=0))
+
+
+def test_consensus_fit_steps_are_the_median_and_the_weighted_least_squares_line():
+    rng = np.random.default_rng(5)
+    for m in (1, 2, 7, 8):  # odd and even row counts: the middle element, or the mean of the two middle ones
+        v = rng.normal(0, 3, (m, 2))
+        assert np.array_equal(_column_median(v), np.median(v, axis=0))
+    x = rng.uniform(-0.3, 0.3, 12)
+    r = np.stack([1.0 + 4.0 * x, -2.0 + 0.5 * x], axis=1) + rng.normal(0, 0.2, (12, 2))
+    w = rng.uniform(0, 1, (12, 2))
+    w[[3, 7], 0] = 0.0
+    ref = np.stack([np.linalg.lstsq(np.stack([np.ones(12), x], 1) * np.sqrt(w[:, k, None]), r[:, k] * np.sqrt(w[:, k]),
+                                    rcond=None)[0] for k in range(2)], axis=1)
+    # the same 2x2 system solved two ways: rounding of a well-conditioned system (|x| <= 0.3, 12 rows), ~1e-15
+    assert np.allclose(_weighted_line(x, r, w), ref, rtol=0, atol=1e-9)
+    # every weighted row at one x: the line's slope is undetermined, lstsq's minimum-norm answer is taken
+    w_one = np.zeros((12, 2))
+    w_one[[0, 5], :] = 1.0
+    x_one = x.copy()
+    x_one[5] = x_one[0]
+    line = _weighted_line(x_one, r, w_one)
+    assert np.all(np.isfinite(line))
+    assert np.allclose(line[0] + line[1] * x_one[0], r[[0, 5]].mean(axis=0))
 
 
 # ---------------------------------------------------------------------------------------------- folding
