@@ -232,13 +232,15 @@ class ImuConfig(StageConfig):
 class RefineConfig(StageConfig):
     """Factor-graph refinement of frame poses and apple landmarks (GTSAM), diagnostics and evaluation."""
 
-    solver: Literal["lm", "isam2-batch", "isam2-incremental"] = "lm"
+    solver: Literal["lm", "isam2-batch", "isam2-incremental", "isam2-fixed-lag"] = "lm"
     """'lm': Levenberg-Marquardt on the whole graph; 'isam2-batch': one iSAM2 update with every factor, then
     extra updates until converged; 'isam2-incremental': one iSAM2 update per frame (the paper's online mode),
-    then polished like isam2-batch. All three reach the same optimum; lm is the default because it is as
-    fast as isam2-batch and the only one within 2 GB at paper scale (bench/refine.py --paper-graph: lm
-    15 s / 0.8 GB, isam2-batch 14 s / 6.9 GB, isam2-incremental 118 s / 10.8 GB; iSAM2 keeps a dense
-    separator factor per clique)"""
+    then polished like isam2-batch; 'isam2-fixed-lag': iSAM2 updates every isam2_lag_update_frames frames,
+    marginalising what no factor has needed for isam2_lag_frames frames (:mod:`stages.refine.solvers.
+    isam2_fixed_lag`). The first three reach the same optimum, the fixed-lag one a cost slightly above it
+    (the lag's docstring); lm is the default because it is as fast as isam2-batch and, with isam2-fixed-lag,
+    within 2 GB at paper scale (bench/refine.py --paper-graph: lm 15 s / 0.8 GB, isam2-batch 14 s / 6.9 GB,
+    isam2-incremental 118 s / 10.8 GB; a full iSAM2 keeps a dense separator factor per clique)"""
     reprojection_sigma_px: float = Field(10.0, gt=0)
     """standard deviation of a projection factor (Table 2: 10 px) [px]"""
     robust_reprojection: bool = True
@@ -301,6 +303,21 @@ class RefineConfig(StageConfig):
     isam2_online_relinearize_skip: int = Field(10, ge=1)
     """isam2-incremental's per-frame pass checks for relinearisation every this many frames (GTSAM's
     default) [updates]"""
+    isam2_lag_frames: int = Field(600, ge=1)
+    """isam2-fixed-lag: a variable is marginalised (its estimate final) once this many frames have passed
+    since the last factor that needs it arrived (20 s at 30 fps). The cost lost is what later
+    measurements would still have taught it: on the quarter-scale paper graph (bench/refine.py --scale
+    0.25 --paper-graph) 300 frames ended 0.12 % above LM's optimum, 450 frames 0.01 %, 600 frames 3e-6 [frames]"""
+    isam2_lag_update_frames: int = Field(60, ge=1)
+    """isam2-fixed-lag: the factors of this many frames go into one update (1: the paper's per-frame
+    online mode). Each update re-eliminates most of the window, so fewer updates are cheaper: on the
+    quarter-scale paper graph 10 / 30 / 60 / 120 frames took 30 / 11 / 9 / 7 s of CPU (LM 4 s) at the
+    same cost [frames]"""
+    isam2_lag_relinearize_threshold: float = Field(0.001, gt=0)
+    """isam2-fixed-lag: relinearisation threshold of the window [rad or m]; 0.01 ended 1e-4 above LM's cost
+    on the quarter-scale paper graph, 0.001 and 0.0001 within 3e-6"""
+    isam2_lag_relinearize_skip: int = Field(1, ge=1)
+    """isam2-fixed-lag: the window checks for relinearisation every this many updates [updates]"""
     worst_frames: int = Field(10, ge=0)
     """frames listed in the report with the largest median reprojection error after refinement [frames]"""
     association: DuplicatesConfig = DuplicatesConfig()
