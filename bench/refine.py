@@ -15,7 +15,8 @@ stage (DLT/RANSAC/gates) like a real run, then:
   per frame on it (a new frame's pose sees only landmarks not yet triangulated) and is skipped there.
 * with ``--variants``, LM with the other orderings and linear solvers on the reduced problem.
 * with ``--paper-graph``, the full paper graph (Huber projection, between, ENU prior, gauge and
-  landmark priors) is also solved by each GTSAM solver, and the landmark marginals are timed; with
+  landmark priors) is also solved by each GTSAM solver (the per-frame ones, isam2-incremental and
+  isam2-fixed-lag, only there), with its final cost against LM's, and the landmark marginals are timed; with
   ``--imu`` also that graph with the refine stage's IMU factors (a gyro factor per frame interval, an
   attitude factor per frame, the widened gauge), from noise-free samples of the true rotations.
 * with ``--demo DIR``, instead, the twin's run in DIR goes through ingest, georef, the truth tracks
@@ -24,7 +25,7 @@ stage (DLT/RANSAC/gates) like a real run, then:
 Every solver runs in a fresh process (peak RSS is that process's); wall and CPU time cover the solve only
 (graph construction is reported apart). The machine may be shared: rerun for stable numbers.
 
-    python bench/refine.py [--scale 1.0] [--solvers lm isam2-batch isam2-incremental ceres ...]
+    python bench/refine.py [--scale 1.0] [--solvers lm isam2-batch isam2-incremental isam2-fixed-lag ceres ...]
                            [--variants] [--paper-graph] [--dir /tmp/orchard-bench-refine]
     python bench/refine.py --demo /tmp/sim-demo [--georef '{"align": "none"}'] [--refine '{...}']
         (after `orchard sim demo --out /tmp/sim-demo`)
@@ -289,6 +290,9 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
     return out
 
 
+PER_FRAME = ("isam2-incremental", "isam2-fixed-lag")
+"""solvers that add the graph frame by frame, which the reduced problem cannot feed"""
+
 CERES_VARIANTS = {"ceres": "forced", "ceres-defaults": "defaults", "ceres-wide-trust": "wide"}
 """bench solver name -> child mode: direct sparse Schur forced (the fair settings), pycolmap's defaults
 (iterative Schur above 1,000 images), forced plus an initial trust region of 1e16 (LM starting close to
@@ -505,8 +509,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scale", type=float, default=1.0, help="fraction of the paper's 11,307 frames")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--solvers", nargs="+", default=["lm", "isam2-batch", "isam2-incremental", "ceres"],
-                    help="lm, isam2-batch, isam2-incremental, ceres (direct sparse forced), ceres-defaults, "
-                         "ceres-wide-trust")
+                    help="lm, isam2-batch, isam2-incremental, isam2-fixed-lag, ceres (direct sparse forced), "
+                         "ceres-defaults, ceres-wide-trust")
     ap.add_argument("--paper-graph", action="store_true", help="also solve the full paper graph (GTSAM solvers)")
     ap.add_argument("--imu", action="store_true", help="with --paper-graph: also the paper graph with the refine "
                     "stage's IMU factors (gyro and attitude, from noise-free samples of the true rotations)")
@@ -545,8 +549,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"problem: {json.dumps(info)}")
     rows, notes = [], []
     for s in a.solvers:
-        if s == "isam2-incremental":
-            notes.append("isam2-incremental is not run on the reduced problem: without between factors and landmark "
+        if s in PER_FRAME:
+            notes.append(f"{s} is not run on the reduced problem: without between factors and landmark "
                          "priors a frame's update is under-determined (its pose sees only landmarks not yet "
                          "triangulated); it is timed on the paper graph (--paper-graph)")
             continue
@@ -583,10 +587,19 @@ def main(argv: list[str] | None = None) -> int:
             for kind in ("paper", "paper-imu") if a.imu else ("paper",):
                 full.append(_run_child(["--child", kind, str(problem), s], a.timeout))
                 print(json.dumps(full[-1]), flush=True)
-        print("\npaper graph (Huber projection, between, ENU priors, gauge, landmark priors):")
-        print(_table([r for r in full if "error" not in r],
-                     ["solver", "graph", "factors", "wall_s", "cpu_s", "iterations", "converged", "gtsam_initial",
-                      "gtsam_final", "pose_rmse_before_m", "pose_rmse_after_m", "marginals_s", "peak_rss_mb", "build_s"]))
+        done = [r for r in full if "error" not in r]
+        for r in done:
+            ref = next((x for x in done if x["solver"] == "lm" and x["graph"] == r["graph"]), None)
+            if ref is not None:
+                r["cost_vs_lm_%"] = 100.0 * (r["gtsam_final"] - ref["gtsam_final"]) / ref["gtsam_final"]
+        print("\npaper graph (Huber projection, between, ENU priors, gauge, landmark priors), every final state "
+              "scored by GTSAM's error of this graph; Ceres is not in it: pycolmap's bundle adjuster has no "
+              "between factors, landmark priors or full-covariance pose priors, so it runs the reduced problem "
+              "only (the table above):")
+        print(_table(done, ["solver", "graph", "factors", "wall_s", "cpu_s", "iterations", "converged",
+                            "gtsam_initial", "gtsam_final", "cost_vs_lm_%", "pose_rmse_before_m",
+                            "pose_rmse_after_m", "marginals_s", "peak_rss_mb", "build_s"]))
+        print("(peak_rss_mb is the child's: the graph, the solve and the landmark marginals after it)")
     for n in notes:
         print(f"note: {n}")
     for r in rows:
