@@ -489,7 +489,10 @@ def print_demo(res: dict) -> None:
 
 
 def _run_child(args: list[str], timeout: float) -> dict:
-    r = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True, timeout=timeout)
+    try:
+        r = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"error": [f"did not finish within --timeout {timeout:g} s"], "args": args}
     if r.returncode != 0:
         return {"error": (r.stderr or r.stdout).strip().splitlines()[-1:] or ["failed"], "args": args}
     return json.loads(r.stdout.strip().splitlines()[-1])

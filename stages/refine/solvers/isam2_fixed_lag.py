@@ -11,7 +11,11 @@ What it trades: a marginalised variable keeps the estimate it had when it left t
 factors it shared with the window stay linearised at that point (a dense marginal factor). Everything
 it could still learn from measurements more than a lag later is lost; with a lag much longer than the
 span over which the graph correlates poses (a landmark's track, and the between chain against the ENU
-priors) that is little, and the benchmark states the final cost against LM's.
+priors) that should be little. Measured (bench/refine.py --paper-graph, final cost against LM's): 3e-6
+above it at quarter scale, but 1.46 % at paper scale with the default 600-frame lag and still 1.25 % with
+1500 frames, so at paper scale most of the gap is not the lag's; the marginal factors' frozen
+linearisation (Jacobians and robust-loss weights at the estimate a variable leaves with) is the suspect,
+not yet shown.
 """
 
 from __future__ import annotations
