@@ -308,7 +308,7 @@ class RefineConfig(StageConfig):
     since the last factor that needs it arrived (20 s at 30 fps). On the quarter-scale paper graph
     (bench/refine.py --scale 0.25 --paper-graph) 300 / 450 / 600 frames ended 0.12 % / 0.01 % / 3e-6 above
     LM's optimum; at paper scale 600 frames ended 1.46 % above it (0.82 GB peak) and 1500 frames still 1.25 %
-    (1.39 GB), so there the gap is not the lag's alone (issue 18) [frames]"""
+    (1.39 GB), so there the gap is not the lag's alone (issue 18; the module's docstring) [frames]"""
     isam2_lag_update_frames: int = Field(60, ge=1)
     """isam2-fixed-lag: the factors of this many frames go into one update (1: the paper's per-frame
     online mode). Each update re-eliminates most of the window, so fewer updates are cheaper: on the

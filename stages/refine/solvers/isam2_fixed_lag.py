@@ -13,9 +13,9 @@ it could still learn from measurements more than a lag later is lost; with a lag
 span over which the graph correlates poses (a landmark's track, and the between chain against the ENU
 priors) that should be little. Measured (bench/refine.py --paper-graph, final cost against LM's): 3e-6
 above it at quarter scale, but 1.46 % at paper scale with the default 600-frame lag and still 1.25 % with
-1500 frames, so at paper scale most of the gap is not the lag's; the marginal factors' frozen
-linearisation (Jacobians and robust-loss weights at the estimate a variable leaves with) is the suspect,
-not yet shown.
+1500 frames, so at paper scale most of the gap is not the lag's. Nor is it the linearisation points
+of the marginal factors: a second pass started from the first pass's estimate ended at the same cost
+(36460.76 against 36460.86). Its cause is not yet known.
 """
 
 from __future__ import annotations
