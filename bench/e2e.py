@@ -20,7 +20,7 @@ of each stage: constant when a stage's cost grows linearly with the run's length
     python -m bench.e2e --run demo --workers 1 2
     python -m bench.e2e --preset paper-lite --max-duration-s 60
     python -m bench.e2e --preset paper-lite --fraction 1      (the full block: ~11,000 frames)
-    python -m bench.e2e --compare reports/bench/e2e/demo.json reports/bench/e2e/paper-lite-50pct.json
+    python -m bench.e2e --compare bench/e2e_tables/demo.json bench/e2e_tables/paper-lite-100pct.json
     python -m bench.e2e --preset paper-lite --fraction 1 --stages simulate      (the twin now ...)
     python -m bench.e2e --preset paper-lite --fraction 1 --reuse simulate       (... the pipeline later)
 
