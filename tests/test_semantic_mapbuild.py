@@ -1,9 +1,11 @@
-"""The semantic stage's bounded-memory map build gives the common one-shot steps' map bit for bit.
+"""The bounded-memory map build (the semantic stage's streamed read, the common voxel grid and outlier filter)
+gives the one-shot steps' map bit for bit.
 
 A small synthetic recording: scans of a ground plane, two tree blobs, returns beyond the range limit and a
 few stray points, taken from a sensor moving along x; one scan's stamp lies past the poses (it is dropped).
 The LiDAR table is written with one row group per scan and read a few rows at a time, so the streamed read
-crosses many batches.
+crosses many batches. The one-shot voxel grid and outlier filter are written out here as the oracles: the whole
+cloud at once, in the same arithmetic order (a per-voxel sum of each axis, the k distances' mean).
 """
 
 from __future__ import annotations
@@ -33,6 +35,28 @@ def _scan(rng: np.random.Generator, n: int) -> np.ndarray:
     return np.vstack([ground, blobs, far, stray]).astype(np.float32)
 
 
+def one_shot_voxel_grid(cloud: lm.ScanCloud, voxel_m: float) -> lm.LidarMap:
+    """Every voxel's mean at once, from an ``(N, 3)`` cell index and the sorted cloud."""
+    cell = np.floor((cloud.xyz - cloud.xyz.min(0)) / voxel_m).astype(np.int64)
+    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    first = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    n = np.diff(np.r_[first, len(order)])
+    rep = order[first]
+    return lm.LidarMap(np.add.reduceat(cloud.xyz[order], first, axis=0) / n[:, None], n, cloud.scan_id[rep],
+                       cloud.point_index[rep], len(cloud.xyz), 0)
+
+
+def one_shot_outliers(m: lm.LidarMap, k: int, std_ratio: float) -> lm.LidarMap:
+    """Statistical outlier removal from every point's k distances at once (a balanced tree)."""
+    from scipy.spatial import cKDTree
+
+    mean = cKDTree(m.xyz).query(m.xyz, k=k)[0].mean(1)
+    mask = mean < mean.mean() + std_ratio * mean.std(ddof=1)
+    out = m.take(mask)
+    return lm.LidarMap(out.xyz, out.n_raw, out.scan_id, out.point_index, m.raw_points, int((~mask).sum()))
+
+
 @pytest.fixture()
 def recording(tmp_path):
     rng = np.random.default_rng(7)
@@ -57,7 +81,7 @@ def test_the_streamed_map_is_the_one_shot_map_bit_for_bit(recording, monkeypatch
     lidar, poses = recording
     T = np.eye(4)
     monkeypatch.setattr(mb, "ROWS_PER_READ", 1000)  # 2-3 scans a read
-    monkeypatch.setattr(mb, "QUERY_BLOCK", 257)  # many blocks of the neighbour search, the last one short
+    monkeypatch.setattr(lm, "QUERY_BLOCK", 257)  # many blocks of the neighbour search, the last one short
     t = lidar.read()
     raw = np.stack([t.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     sid, inten = t.column("scan_id").to_numpy(), t.column("intensity").to_numpy()
@@ -69,13 +93,13 @@ def test_the_streamed_map_is_the_one_shot_map_bit_for_bit(recording, monkeypatch
     assert np.array_equal(got.xyz, want.xyz) and np.array_equal(got.scan_id, want.scan_id)
     assert np.array_equal(got.point_index, want.point_index)
 
-    grid_want, grid_got = lm.voxel_grid(want, 0.05), mb.voxel_grid(got, 0.05)
+    grid_want, grid_got = one_shot_voxel_grid(want, 0.05), lm.voxel_grid(got, 0.05)
     assert grid_got.raw_points == grid_want.raw_points and len(grid_got.xyz) < len(got.xyz)
     for field in ("xyz", "n_raw", "scan_id", "point_index"):
         assert np.array_equal(getattr(grid_got, field), getattr(grid_want, field)), field
     assert np.array_equal(returns.at(grid_got.scan_id, grid_got.point_index),
                           representative_intensity(sid, inten, grid_want.scan_id, grid_want.point_index))
 
-    sor_want, sor_got = lm.remove_outliers(grid_want, 20, 2.0), mb.remove_outliers(grid_got, 20, 2.0)
+    sor_want, sor_got = one_shot_outliers(grid_want, 20, 2.0), lm.remove_outliers(grid_got, 20, 2.0)
     assert sor_got.outliers == sor_want.outliers > 0  # the strays are found
     assert np.array_equal(sor_got.xyz, sor_want.xyz) and np.array_equal(sor_got.scan_id, sor_want.scan_id)

@@ -91,35 +91,51 @@ class LidarMap:
 
 
 def voxel_grid(cloud: ScanCloud, voxel_m: float) -> LidarMap:
-    """One point per occupied cube of side ``voxel_m`` [m]: the mean of its raw points."""
+    """One point per occupied cube of side ``voxel_m`` [m]: the mean of its raw points. The keys are built and
+    the cloud summed one axis at a time, so no ``(N, 3)`` temporary of the cloud is held."""
     if not len(cloud.xyz):
         z = np.zeros(0, np.int64)
         return LidarMap(np.zeros((0, 3)), z, z, z, 0, 0)
-    cell = np.floor((cloud.xyz - cloud.xyz.min(0)) / voxel_m).astype(np.int64)
+    lo = cloud.xyz.min(0)
     # one int64 key per cell: 21 bits per axis covers 2^21 voxels (42 km at 2 cm) along each axis
-    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
+    key = np.zeros(len(cloud.xyz), np.int64)
+    for axis, shift in ((0, 42), (1, 21), (2, 0)):
+        key |= np.floor((cloud.xyz[:, axis] - lo[axis]) / voxel_m).astype(np.int64) << shift
     order = np.argsort(key, kind="stable")
     ks = key[order]
+    del key
     first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-    n = np.diff(np.r_[first, len(ks)])
-    sums = np.add.reduceat(cloud.xyz[order], first, axis=0)
+    del ks
+    n = np.diff(np.r_[first, len(order)])
+    mean = np.empty((len(first), 3), np.float64)
+    for axis in range(3):
+        mean[:, axis] = np.add.reduceat(cloud.xyz[order, axis], first) / n
     rep = order[first]
-    return LidarMap(sums / n[:, None], n.astype(np.int64), cloud.scan_id[rep], cloud.point_index[rep],
-                    len(cloud.xyz), 0)
+    return LidarMap(mean, n.astype(np.int64), cloud.scan_id[rep], cloud.point_index[rep], len(cloud.xyz), 0)
+
+
+QUERY_BLOCK = 262_144
+"""map points per block of the outlier filter's neighbour search (bounds its ``(block, k)`` arrays) [-]"""
 
 
 def remove_outliers(m: LidarMap, neighbours: int, std_ratio: float) -> LidarMap:
     """Statistical outlier removal (Rusu et al. 2008, as Open3D's ``remove_statistical_outlier``): a point
     whose mean distance to its ``neighbours`` nearest points (itself included) exceeds the map's mean by
     ``std_ratio`` sample standard deviations is dropped. SciPy's exact KD-tree keeps it the same on every
-    run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344)."""
+    run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344); the
+    distances are exact whatever the tree's layout, so it is built by the faster sliding-midpoint rule, and
+    the search runs in blocks of ``QUERY_BLOCK`` points that keep only their mean distances."""
     from scipy.spatial import cKDTree
 
     k = int(neighbours)
     if len(m.xyz) <= k:
         return m
-    dist, _ = cKDTree(m.xyz).query(m.xyz, k=k, workers=-1)
-    mean = dist.reshape(len(m.xyz), -1).mean(1)
+    tree = cKDTree(m.xyz, balanced_tree=False, compact_nodes=False)
+    mean = np.empty(len(m.xyz), np.float64)
+    for a in range(0, len(m.xyz), QUERY_BLOCK):
+        dist, _ = tree.query(m.xyz[a:a + QUERY_BLOCK], k=k, workers=-1)
+        mean[a:a + len(dist)] = dist.reshape(len(dist), -1).mean(1)
+    del tree
     mask = mean < mean.mean() + float(std_ratio) * mean.std(ddof=1)
     out = m.take(mask)
     return LidarMap(out.xyz, out.n_raw, out.scan_id, out.point_index, m.raw_points, int((~mask).sum()))

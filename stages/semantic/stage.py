@@ -24,7 +24,7 @@ from schemas.table import TableRef
 from schemas.types import Intrinsics
 from stages.common import ground as gr
 from stages.common.images import decode_frame
-from stages.common.lidarmap import LidarMap, concat, thin
+from stages.common.lidarmap import LidarMap, concat, remove_outliers, thin, voxel_grid
 from stages.common.occupancy import GroundHeight, occupancy_grid
 from stages.common.poses import Poses
 from stages.parallel import PartitionMap, chunk_ranges, serial_map
@@ -125,18 +125,18 @@ def load_map(lidar: TableRef, poses: Poses, T_cl: np.ndarray, config: SemanticCo
     """The map, its ground mask, the ground note, scans kept and dropped, and each map point's representative
     return intensity: voxel grid, CSF on it, the ground thinned to ``ground_voxel_m``, the statistical outlier
     filter on the rest (where the fusion needs clean points). The scans are streamed and each temporary freed
-    as soon as the next step has what it needs (:mod:`stages.semantic.mapbuild`)."""
+    as soon as the next step has what it needs (:mod:`stages.semantic.mapbuild`, :mod:`stages.common.lidarmap`)."""
     m = config.map
     cloud, returns = mb.enu_cloud(lidar, poses, T_cl, m.max_pose_gap_ns, m.max_range_m)
     scans_kept, scans_dropped = cloud.scans_kept, cloud.scans_dropped
-    grid = mb.voxel_grid(cloud, m.voxel_m)
+    grid = voxel_grid(cloud, m.voxel_m)
     del cloud
     is_ground, note = _ground(grid.xyz, config)
     ground = thin(grid.take(is_ground), m.ground_voxel_m)
     rest = grid.take(~is_ground)
     raw_points, n_voxels = grid.raw_points, len(grid.xyz)
     del grid
-    rest = mb.remove_outliers(rest, m.sor_neighbours, m.sor_std_ratio)
+    rest = remove_outliers(rest, m.sor_neighbours, m.sor_std_ratio)
     lm = concat(ground, rest)
     log.info("lidar map: %d raw points -> %d voxels of %.3f m (%d ground, thinned to %d), %d outliers removed",
              raw_points, n_voxels, m.voxel_m, int(is_ground.sum()), len(ground.xyz), rest.outliers)
