@@ -18,7 +18,7 @@ help:
 	@echo "make status [RUN=demo]           freshness of every stage"
 	@echo "make test                        set up (incl. GDAL/QGIS clients), check the import contracts, run the test suite"
 	@echo "make bench                       run the benchmarks in bench/"
-	@echo "make train-detect                retrain the committed apple detector (stages/detect/weights, ~45 min on 2 cores)"
+	@echo "make train-detect                retrain the committed apple detector (stages/detect/weights, ~40 min on 2 cores)"
 	@echo "make clean RUN=name              delete a run's artifacts and reports"
 
 $(STAMP): pyproject.toml scripts/system-deps.sh
@@ -57,12 +57,11 @@ bench: setup
 
 train-detect: setup
 	@# the committed model (stages/detect/weights/MODEL_CARD.md): the real training split from ../shared/data and
-	@# twin orchards 1002-1004 generated into build/detect-twin; two stages, then the calibrated export
-	@$(ORCHARD) train-detect --steps 652 --out build/detect-stage1 --export-size
-	@$(ORCHARD) train-detect --init build/detect-stage1/apple_det.pt --seed 1 --lr 1e-3 --steps 570 \
-	    --out build/detect-stage2 --export-size
-	@$(ORCHARD) train-detect --export-from build/detect-stage2/apple_det.pt
-	@cp build/detect-stage2/apple_det.pt stages/detect/weights/apple_det.pt
+	@# twin orchards 1002-1004 generated into build/detect-twin; one run of 16,000 steps (`--export-size` with no
+	@# size: the network only), then the calibrated export
+	@$(ORCHARD) train-detect --seed 0 --lr 2e-3 --steps 16000 --out build/detect-train --export-size
+	@$(ORCHARD) train-detect --export-from build/detect-train/apple_det.pt
+	@cp build/detect-train/apple_det.pt stages/detect/weights/apple_det.pt
 
 clean:
 	@test -n "$(RUN)" || { echo "usage: make clean RUN=<run>"; exit 2; }

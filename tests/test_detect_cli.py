@@ -177,3 +177,16 @@ def test_config_file_bare_section_or_run_config(yolo_set, tmp_path, capsys):
     typo.write_text("conf_treshold: 0.5\n")
     rc, _, err = _cli(capsys, "eval-detect", yolo_set, "--config", typo)
     assert rc == 1 and "conf_treshold" in err
+
+
+@pytest.mark.parametrize("run", ["demo", "calib"])
+def test_eval_detect_reads_a_run_configs_committed_model(yolo_set, tmp_path, capsys, run):
+    """The twin runs name the committed model as ${PROJECT}/...; eval-detect --config resolves it as `orchard run`
+    does (the README's `orchard eval-detect DATASET --config data/runs/demo.yaml`)."""
+    out_json = tmp_path / "m.json"
+    rc, _, err = _cli(capsys, "eval-detect", yolo_set, "--config", ROOT / "data" / "runs" / f"{run}.yaml",
+                      "--json", out_json)
+    assert rc == 0, err
+    m = json.loads(out_json.read_text())
+    assert m["backend"] == "onnx"
+    assert Path(m["config"]["onnx"]["model_path"]) == ROOT / "stages" / "detect" / "weights" / "apple_det_512x320.onnx"

@@ -31,5 +31,5 @@ detect:
     model_path: ${PROJECT}/stages/detect/weights/apple_det_640x368.onnx
     input_size: 640
     input_height: 368
-  # the trained network's best F1 on its real validation photos is at score 0.35 (stages/detect/weights/MODEL_CARD.md)
-  conf_threshold: 0.35
+  # the trained network's best F1 on its real validation photos is at score 0.39 (stages/detect/weights/MODEL_CARD.md)
+  conf_threshold: 0.39

@@ -70,6 +70,11 @@ def _config(args):
 
         # a run config (it has run-level sections) contributes its detect section; anything else is one
         data = dict(doc.get("detect") or {}) if set(doc) & set(RunConfig.model_fields) else dict(doc)
+        onnx = data.get("onnx")
+        if isinstance(onnx, dict) and isinstance(onnx.get("model_path"), str):
+            # a run config names the committed models as ${PROJECT}/..., the project root (as `orchard run` reads it)
+            root = Path(__file__).resolve().parents[2]
+            data["onnx"] = {**onnx, "model_path": onnx["model_path"].replace("${PROJECT}", str(root))}
     if args.model:
         data["backend"] = "onnx"
         data.setdefault("onnx", {})["model_path"] = args.model
