@@ -14,17 +14,23 @@ georef:
   # (camera optical frame: x right, y down, z forward; sim.params RigParams.lever_arm_m)
   lever_arm_m: [0.05, -0.55, -0.30]
 detect:
-  # the colour detector, not the trained one (stages/detect/weights, the Vacaria run's): on this twin the trained
-  # network finds more boxes (box recall 0.42 -> 0.63) but the pipeline does worse with it, on calib (seed 1):
-  # apples with a landmark 77.3 -> 79.2 %, spurious landmarks 57 -> 193, second landmarks 219 -> 265, count
-  # error -0.9 -> +15.0 %, mass error +3.9 -> -15.2 % (`backend: onnx`, model_path
-  # ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx, input_size 512, input_height 320, conf_threshold 0.4,
-  # track.points.min_query_score 0.5)
-  # the colour detector splits a partly hidden apple's blush into discs and can return two boxes on one apple
-  # that overlap by IoU 0.3-0.45, which the paper's NMS at 0.45 (made for YOLO) keeps, and the tracker then
-  # follows one apple twice. Chosen on the calibration twin (data/runs/calib.yaml, seed 1), not on this one:
-  # second landmarks of an apple 274 -> 248, apples found 1017 -> 1013; twin precision 0.933 -> 0.955 and
-  # recall 0.525 -> 0.513 at IoU 0.3 (`orchard eval-detect`)
+  # the project's trained detector (stages/detect/weights/MODEL_CARD.md, trained on twin orchards 1002-1004 and
+  # the real training photos, never on this twin), exported for the twin's 512x320 frames. Chosen on the
+  # calibration twin (seed 1, `python -m bench.samepass calib --variants ...`, identity evaluation), against the
+  # colour detector (apples with a landmark 78.9 %, second landmarks 14.2 %, spurious 0.4 %, visible count -6.6 %):
+  # conf 0.40 with the tracker's births from 0.55: 83.7 / 14.3 / 0.8 %, count -0.4 %; conf 0.44: 82.6 / 14.7 /
+  # 0.7 %; births from 0.52: 86.8 / 16.8 / 1.2 %, count +7.2 %; from 0.50: 88.7 / 18.7 / 1.5 %, count +13.3 %.
+  # More births find more apples, and more of them twice: the second landmarks are mostly the other row side's
+  # (issue 11), which merging the sides would not yet remove safely (merged at births 0.50: 82.7 % found).
+  # `backend: color` is the weights-free colour detector
+  backend: onnx
+  onnx:
+    model_path: ${PROJECT}/stages/detect/weights/apple_det_512x320.onnx
+    input_size: 512
+    input_height: 320
+  conf_threshold: 0.4
+  # the colour detector split a partly hidden apple's blush into two boxes overlapping by IoU 0.3-0.45, which
+  # the paper's NMS at 0.45 kept; the trained network's settings above were chosen with NMS at 0.3
   nms_iou: 0.3
 track:
   points:
@@ -49,16 +55,16 @@ refine:
   between_translation_sigma_m: 0.03
 yieldmap:
   size:
-    # the colour detector's boxes on the twin (issue 12, item 3): every measured view sizes the apple (the
-    # paper's 15 largest boxes favour boxes measured too large), each scaled by the detector's score response
-    # and divided by its box-to-silhouette ratio at score 1. Chosen on the calibration twin (seed 1), identity-
-    # paired radius MAE / bias (`python -m bench.sizing calib`): the run's own within-apple slope (0.84) with
-    # box_scale 1.1: 5.32 / +0.04 mm; that slope is diluted by the score's own noise, and the pair fitted on
-    # calib is steeper: slope 1.4 / 1.5 / 1.6 at box_scale 1.21 / 1.22 / 1.25 give 4.74 / 4.70 / 4.74 mm, bias
-    # -0.20 / +0.07 / -0.22 mm, visible mass -1.9 / +0.6 / -1.1 % (the paper's sizing: 7.24 / +0.09 mm, +1.65 %)
+    # the trained detector's boxes on the twin (issue 12, item 3): every measured view sizes the apple (the
+    # paper's 15 largest boxes favour boxes measured too large), each scaled to score 1 by the run's own
+    # within-apple slope of the view radius on the score (no truth; 0.38 on calib) and divided by the boxes'
+    # size over the visible silhouette at score 1. Chosen on the calibration twin (seed 1), identity-paired
+    # radius MAE / bias and visible mass (`python -m bench.sizing calib`): box_scale 1.00 / 1.04 / 1.06 / 1.08:
+    # 4.28 / 3.89 / 3.83 / 3.86 mm, bias +1.38 / -0.17 / -0.90 / -1.62 mm, mass +10.0 / -1.8 / -7.1 / -12.2 %;
+    # the 15 largest boxes at 1.06: 4.08 mm; a fixed slope 0.6 at 1.10: 4.03 mm, +1.17 mm; the paper's sizing
+    # 4.52 mm, -3.28 mm, -23.3 %; the colour detector's settings (slope 1.5, scale 1.22) +11.6 mm on these boxes
     top_views: 50
-    score_slope: 1.5
-    box_scale: 1.22
+    box_scale: 1.04
   rows:
     # the twin's planting plan numbers rows from the block's east edge (sim.layout: row r + 1 lies to the left
     # of the rows' direction, NNE at 12 deg, so westwards) and trees from the rows' south end; row 1 is a
@@ -75,6 +81,13 @@ semantic:
   # the demo's semantic settings (data/runs/demo.yaml), so that the calibration twin scores the configuration
   # the demo runs
   fusion:
+    # a detection's fruit evidence is its score clamped to [min_confidence, 0.95]: the trained detector's scores
+    # (0.40-0.85, median ~0.55) are not the colour detector's (median 0.89), so at the paper's 0.55 its boxes
+    # weighed little against the leaves. Every box above the detector's threshold counts as a confident one.
+    # Chosen on the calibration twin (seed 1; label IoU against the twin's per-return labels, fruit / mIoU
+    # after smoothing): 0.55: 29.8 / 78.3 %; 0.75: 39.4 / 81.0 %; 0.85: 44.0 / 82.3 %; 0.90: 45.0 / 82.6 %;
+    # 0.94: 45.2 / 82.7 %; boxes and fruit pixels both counting (box_excludes_pixels false): 37.3 / 80.4 %
+    min_confidence: 0.9
     frame_stride: 3
     box_mask: box
     # Chosen on the tuning twins semtune (seed 1001) and calib (seed 1), never on this one (issue 13):
