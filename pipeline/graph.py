@@ -8,7 +8,7 @@ from pathlib import Path
 from pipeline.config import RunConfig
 from pipeline.dag import Dag, Input, Output, StageSpec
 from pipeline.errors import ConfigError, InputNotFoundError
-from pipeline.runs import RunPaths
+from pipeline.runs import RunPaths, expand_project
 from schemas import branches as br
 from schemas import georef as gs
 from schemas import landmarks as ls
@@ -32,7 +32,7 @@ def _has_camera(cfg: RunConfig) -> bool:
 
 def _resolve(paths: RunPaths, p: str) -> Path:
     """A raw-input path: absolute, ``${PROJECT}/...`` (the project root), or relative to data/raw/<RUN>/."""
-    q = Path(p.replace("${PROJECT}", str(paths.root))).expanduser()
+    q = Path(expand_project(p, paths.root)).expanduser()
     return q.resolve() if q.is_absolute() else paths.raw / q
 
 

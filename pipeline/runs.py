@@ -23,6 +23,15 @@ def check_run_name(name: str) -> str:
     return name
 
 
+PROJECT = "${PROJECT}"
+"""the placeholder for the project root in a run config's paths (``${PROJECT}/stages/detect/weights/...``)"""
+
+
+def expand_project(path: str, root: Path) -> str:
+    """``path`` with :data:`PROJECT` replaced by the project ``root``."""
+    return path.replace(PROJECT, str(root))
+
+
 @dataclass(frozen=True)
 class RunPaths:
     """Where a run lives under the project root.

@@ -73,8 +73,10 @@ def _config(args):
         onnx = data.get("onnx")
         if isinstance(onnx, dict) and isinstance(onnx.get("model_path"), str):
             # a run config names the committed models as ${PROJECT}/..., the project root (as `orchard run` reads it)
+            from pipeline.runs import expand_project
+
             root = Path(__file__).resolve().parents[2]
-            data["onnx"] = {**onnx, "model_path": onnx["model_path"].replace("${PROJECT}", str(root))}
+            data["onnx"] = {**onnx, "model_path": expand_project(onnx["model_path"], root)}
     if args.model:
         data["backend"] = "onnx"
         data.setdefault("onnx", {})["model_path"] = args.model
