@@ -141,3 +141,46 @@ def test_the_command_names_a_missing_run_or_a_run_compared_with_itself_in_one_li
     assert main(["changes", "first", "later", "--root", str(tmp_path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no georef.georef" in err[0] and "first" in err[0]
+
+
+def _isolated(offsets_b: dict[int, tuple[float, float, float]], n: int = 30):
+    """``n`` apples 0.5 m apart on date A, the same on date B (3 mm more radius) but for the moved ones."""
+    a = np.c_[np.arange(n) * 0.5, np.zeros(n), np.full(n, 1.5)]
+    b = a.copy()
+    for k, off in offsets_b.items():
+        b[k] += off
+    r = np.full(n, 40.0)
+    return a, b, r, r + GROWTH_MM
+
+
+def _match(a, b, ra, rb, second):
+    from stages.changes.config import MatchConfig
+    from stages.changes.match import match
+
+    cfg = MatchConfig(second_gate_sigmas=second)
+    ones = lambda x: np.ones(len(x))
+    return match(a, b, ra, rb, ones(a), ones(b), np.tile([0.0, 1.0], (len(a), 1)), cfg)
+
+
+def test_the_second_pass_pairs_an_apple_that_one_date_placed_several_sigmas_off():
+    # the other pairs coincide, so every axis sigma is min_position_sigma_m = 1 cm: the first pass reaches
+    # 3.37 cm, the second 8 cm; apple 7 on date B lies 5 cm off (5 sigma, cost 25 < 64), apple 12 10 cm off
+    a, b, ra, rb = _isolated({7: (0.03, 0.04, 0.0), 12: (0.0, 0.1, 0.0)})
+    first = _match(a, b, ra, rb, None)
+    assert 7 not in first.ia and 12 not in first.ia and len(first.ia) == 28
+    both = _match(a, b, ra, rb, 8.0)
+    pairs = dict(zip(both.ia.tolist(), both.ib.tolist()))
+    assert pairs.get(7) == 7 and 12 not in pairs
+    assert all(i == j for i, j in pairs.items())
+
+
+def test_the_second_pass_never_takes_a_matched_apples_neighbour():
+    # date A: P at 0 and X at 6 cm (X dropped on B); date B: P, and Y (new) at 13 cm. X's least-cost apple of
+    # date B is P (6 cm), which is matched, so X and Y (7 cm apart, within 8 sigma) stay unmatched
+    a, b, ra, rb = _isolated({})
+    a = np.vstack([a, a[3] + [0.06, 0, 0]])
+    b = np.vstack([b, b[3] + [0.13, 0, 0]])
+    ra, rb = np.r_[ra, 40.0], np.r_[rb, 40.0 + GROWTH_MM]
+    m = _match(a, b, ra, rb, 8.0)
+    assert len(a) - 1 not in m.ia and len(b) - 1 not in m.ib
+    assert len(m.ia) == len(a) - 1 and np.array_equal(m.ia, m.ib)

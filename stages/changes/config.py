@@ -52,6 +52,15 @@ class MatchConfig(StageConfig):
     the calibration pair (calib, calib_d20: F1 of re-identification 0.793 at 1.0, 0.790 at 0.25, 0.783 at 0)"""
     min_radius_sd_mm: float = Field(2.0, gt=0)
     """least sigma of one radius in the size term (the Monte Carlo sd leaves out the segmentation error) [mm]"""
+    second_gate_sigmas: float | None = Field(8.0, gt=0)
+    """second pass (None: none): an apple unmatched on both dates pairs with its least-cost counterpart of
+    the other date, among all of that date's apples, when that is mutual and the cost (distance and size terms)
+    is within this [sigma]. The misses of the first pass were one date's poorly placed landmarks: on the
+    calibration pair (calib, calib_d20) the apples on both dates left unmatched lay a median 8 cm apart (depth
+    6.6, lateral 4.0, up 2.5 cm) against 1.9 cm for the correct pairs. Chosen there by F1 of re-identification
+    (precision / recall): none 0.974 / 0.839; 5: 0.970 / 0.884; 6: 0.959 / 0.899; 8: 0.952 / 0.910; 10: 0.950 /
+    0.910; 15: 0.947 / 0.910. Widening the first pass's gate instead: 5: 0.951 / 0.892; 6: 0.924 / 0.901; 8:
+    0.907 / 0.921; scaling each pair's sigmas by the landmarks' depth sd lost precision (0.84-0.94)"""
 
 
 class CoverageConfig(StageConfig):

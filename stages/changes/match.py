@@ -7,10 +7,17 @@ is its square plus a size term: its radius change against the block's median cha
 about the same amount everywhere), in units of the two radii's combined sigma. The assignment minimises the
 summed cost per connected group of candidates (Hungarian method), so a cluster of touching apples is
 resolved as a whole and no apple of either date is used twice.
+
+A second pass then takes the pairs that the gate left out because one date placed the apple poorly (a
+landmark seen in few views lies several sigmas off): an apple left unmatched on both dates is paired with
+its least-cost counterpart within the wider ``second_gate_sigmas`` when each is the other's least-cost
+counterpart among *all* apples of its date, matched or not. A neighbour that already has its own pair
+blocks the pair, so the pass cannot steal a matched apple's partner or join two apples beside a third.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +25,8 @@ import numpy as np
 from stages.changes.align import mutual_pairs
 from stages.changes.config import CoverageConfig, MatchConfig
 from stages.common.projection import project, to_camera
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -75,31 +84,90 @@ def match(a: np.ndarray, b: np.ndarray, ra_mm: np.ndarray, rb_mm: np.ndarray, sa
           sb_mm: np.ndarray, depth: np.ndarray, cfg: MatchConfig) -> Matches:
     """Match aligned apples ``a (M, 3)``, ``b (N, 3)`` [m] with radii ``ra, rb`` and their sigmas ``sa, sb``
     [mm]; ``depth (M, 2)`` date A's horizontal depth direction at each of its apples."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     z = np.zeros(0, np.int64)
     if not len(a) or not len(b):
         return Matches(z, z, np.zeros(0), 0.0, np.full(3, np.nan))
     sigma = axis_sigmas(a, b, depth, cfg)
     growth = block_growth_mm(a, b, ra_mm, rb_mm, cfg.sigma_pairs_gate_m / 2)
-    reach = min(cfg.max_gate_m, cfg.gate_sigmas * float(sigma.max()))
-    pairs = cKDTree(a).sparse_distance_matrix(cKDTree(b), reach, output_type="ndarray")
-    i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    m2 = (split(b[j] - a[i], depth[i]) / sigma) ** 2
-    keep = m2.sum(1) <= cfg.gate_sigmas ** 2
-    i, j, m2 = i[keep], j[keep], m2[keep].sum(1)
-    if not len(i):
-        return Matches(z, z, np.zeros(0), growth, sigma)
-    sd = np.hypot(np.maximum(sa_mm[i], cfg.min_radius_sd_mm), np.maximum(sb_mm[j], cfg.min_radius_sd_mm))
-    cost = m2 + cfg.size_weight * ((rb_mm[j] - ra_mm[i] - growth) / sd) ** 2
-    M = len(a)
-    graph = coo_matrix((np.ones(len(i)), (i, M + j)), shape=(M + len(b), M + len(b)))
-    _, comp = connected_components(graph, directed=False)
-    ia, ib = _assign_groups(i, j, cost, comp[i])
+    costs = Costs(a, b, ra_mm, rb_mm, sa_mm, sb_mm, depth, sigma, growth)
+    ia, ib = _first_pass(costs, cfg)
+    if cfg.second_gate_sigmas is not None:
+        ia, ib = _second_pass(ia, ib, costs, cfg)
     dist = np.linalg.norm(a[ia] - b[ib], axis=1)
     return Matches(ia, ib, dist, growth, sigma)
+
+
+def _first_pass(c: Costs, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The least-cost one-to-one pairs within ``gate_sigmas``, per connected group of candidates."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    i, j, m2, size2 = c.edges(min(cfg.max_gate_m, cfg.gate_sigmas * float(c.sigma.max())), cfg)
+    keep = m2 <= cfg.gate_sigmas ** 2
+    i, j, cost = i[keep], j[keep], m2[keep] + size2[keep]
+    if not len(i):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    M, N = len(c.a), len(c.b)
+    graph = coo_matrix((np.ones(len(i)), (i, M + j)), shape=(M + N, M + N))
+    _, comp = connected_components(graph, directed=False)
+    return _assign_groups(i, j, cost, comp[i])
+
+
+@dataclass(frozen=True)
+class Costs:
+    """What a pair's cost is computed from: both dates' apples and radii, date A's depth axes, the per-axis
+    scatter ``sigma (3,)`` [m] and the block growth [mm] (the arguments of :func:`match`)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    ra_mm: np.ndarray
+    rb_mm: np.ndarray
+    sa_mm: np.ndarray
+    sb_mm: np.ndarray
+    depth: np.ndarray
+    sigma: np.ndarray
+    growth_mm: float
+
+    def edges(self, reach_m: float, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair ``(i, j)`` within ``reach_m``, its squared per-axis distance and its weighted squared
+        size term."""
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(self.a).sparse_distance_matrix(cKDTree(self.b), reach_m, output_type="ndarray")
+        i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+        m2 = ((split(self.b[j] - self.a[i], self.depth[i]) / self.sigma) ** 2).sum(1)
+        sd = np.hypot(np.maximum(self.sa_mm[i], cfg.min_radius_sd_mm), np.maximum(self.sb_mm[j], cfg.min_radius_sd_mm))
+        return i, j, m2, cfg.size_weight * ((self.rb_mm[j] - self.ra_mm[i] - self.growth_mm) / sd) ** 2
+
+
+def _second_pass(ia: np.ndarray, ib: np.ndarray, c: Costs, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``ia, ib`` with the mutual least-cost pairs of apples unmatched on both dates added (module docstring)."""
+    gate = float(cfg.second_gate_sigmas)
+    i, j, m2, size2 = c.edges(min(cfg.max_gate_m, gate * float(c.sigma.max())), cfg)
+    cost = m2 + size2
+    if not len(i):
+        return ia, ib
+    best_of_a = _least(i, cost, len(c.a))
+    best_of_b = _least(j, cost, len(c.b))
+    e = np.arange(len(i))
+    free_a = np.ones(len(c.a), bool)
+    free_a[ia] = False
+    free_b = np.ones(len(c.b), bool)
+    free_b[ib] = False
+    take = (best_of_a[i] == e) & (best_of_b[j] == e) & free_a[i] & free_b[j] & (cost <= gate ** 2)
+    log.debug("changes: second pass adds %d pairs to %d", int(take.sum()), len(ia))
+    ia, ib = np.r_[ia, i[take]], np.r_[ib, j[take]]
+    o = np.argsort(ia, kind="stable")
+    return ia[o], ib[o]
+
+
+def _least(rows: np.ndarray, cost: np.ndarray, n: int) -> np.ndarray:
+    """For each of ``n`` rows, the index of its least-cost edge among ``rows (E,)`` (-1 without one)."""
+    order = np.lexsort((cost, rows))
+    first = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
+    out = np.full(n, -1, np.int64)
+    out[rows[first]] = first
+    return out
 
 
 def _assign_groups(i: np.ndarray, j: np.ndarray, cost: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
