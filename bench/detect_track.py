@@ -93,7 +93,7 @@ def detect_config(args):
                                                             input_size=args.input_size,
                                                             input_height=args.input_height),
                             **({"conf_threshold": args.conf} if args.conf is not None else {}))
-    return DetectConfig(**({"conf_threshold": args.conf} if args.conf is not None else {}))
+    return DetectConfig(backend="color", **({"conf_threshold": args.conf} if args.conf is not None else {}))
 
 
 def main(argv: list[str] | None = None) -> int:

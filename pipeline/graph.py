@@ -63,13 +63,12 @@ def _optional_file(paths: RunPaths, value: str | None, key: str) -> list[Path]:
 
 
 def detect_model(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:
-    """The ONNX model of the onnx backend, fingerprinted like a raw input."""
+    """The ONNX model of the onnx backend (the project's trained model when ``detect.onnx.model_path`` is unset),
+    fingerprinted like a raw input."""
     d = cfg.detect
     if d.backend != "onnx":
         return {}
-    if not d.onnx.model_path:
-        raise InputNotFoundError(f"run {paths.run!r}: detect.backend is 'onnx' but detect.onnx.model_path is unset")
-    return {"model": _optional_file(paths, d.onnx.model_path, "detect.onnx.model_path")}
+    return {"model": _optional_file(paths, str(d.onnx.model_file), "detect.onnx.model_path")}
 
 
 def semantic_sources(cfg: RunConfig, paths: RunPaths) -> dict[str, list[Path]]:

@@ -65,7 +65,7 @@ def test_the_colour_detector_finds_the_same_apples_in_a_reduced_decode(diameter)
     apples = [(80, 150, r), (260, 60, r), (150, 250, r * 0.9), (340, 230, r * 1.1)]
     img = canopy(320, 440, apples, seed=3, branch=False)
     data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
-    det = ColorDetector(DetectConfig(color=ColorConfig(apple_diameter_px=diameter)))
+    det = ColorDetector(DetectConfig(backend="color", color=ColorConfig(apple_diameter_px=diameter)))
     # the working scale is 15 / D: 0.375 for 40 px apples, which a half-size decode keeps (a quarter-size one
     # would need 1.5 times upsampling, more than decode_upscale_max = 1.1); 0.54 for 28 px apples, which the
     # half-size decode misses by 1.07 only, so the detector works on it as it is, at 0.5

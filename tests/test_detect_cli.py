@@ -156,7 +156,7 @@ def test_eval_detect_on_a_twin_folder(tmp_path, capsys):
     n_frames = int(next(line.split("=")[1] for line in (out / "truth" / "mot" / "seqinfo.ini").read_text().split()
                         if line.startswith("seqLength=")))
     out_json = tmp_path / "m.json"
-    rc, text, err = _cli(capsys, "eval-detect", out, "--json", out_json)
+    rc, text, err = _cli(capsys, "eval-detect", out, "--backend", "color", "--json", out_json)
     assert rc == 0, err
     m = json.loads(out_json.read_text())
     assert m["images"] == n_frames and m["true_boxes"] == len(gt)
@@ -166,9 +166,10 @@ def test_eval_detect_on_a_twin_folder(tmp_path, capsys):
 
 def test_config_file_bare_section_or_run_config(yolo_set, tmp_path, capsys):
     bare = tmp_path / "bare.yaml"
-    bare.write_text("conf_threshold: 0.99\ncolor:\n  apple_diameter_px: 40\n")
+    bare.write_text("backend: color\nconf_threshold: 0.99\ncolor:\n  apple_diameter_px: 40\n")
     run = tmp_path / "run.yaml"
-    run.write_text("description: x\ningest: {}\ndetect:\n  conf_threshold: 0.99\n  color:\n    apple_diameter_px: 40\n")
+    run.write_text("description: x\ningest: {}\ndetect:\n  backend: color\n  conf_threshold: 0.99\n  color:\n"
+                   "    apple_diameter_px: 40\n")
     for f in (bare, run):
         rc, out, err = _cli(capsys, "eval-detect", yolo_set, "--config", f)
         assert rc == 0, err

@@ -14,7 +14,7 @@ from tests.worlds.detect import BARK, canopy, truth
 
 
 def detector(diameter, **kw):
-    return ColorDetector(DetectConfig(color=ColorConfig(apple_diameter_px=diameter, **kw)))
+    return ColorDetector(DetectConfig(backend="color", color=ColorConfig(apple_diameter_px=diameter, **kw)))
 
 
 def iou_bound(diameter, expected, cfg: ColorConfig):
@@ -77,7 +77,7 @@ def test_apple_hanging_from_a_branch():
     img = canopy(200, 200, [(100, 100, r)], seed=6, branch=False)
     img[100 - int(r) - 30:100 - int(r) + 2, 97:103] = BARK  # a 6 px stalk/branch from above, touching the top
     cfg = ColorConfig(apple_diameter_px=d_apple)
-    d = ColorDetector(DetectConfig(color=cfg)).detect(img)
+    d = ColorDetector(DetectConfig(backend="color", color=cfg)).detect(img)
     assert len(d) == 1
     # the box may reach up the branch to the disc edge, grow * r + 1 working pixels from the centre
     q = d_apple / cfg.work_diameter_px  # full pixels per working pixel

@@ -56,8 +56,8 @@ def test_nms_threshold_is_the_configured_one(onnx_world):
 
 def test_config_errors_name_the_field(onnx_world, tmp_path):
     _, models = onnx_world
-    with pytest.raises(ConfigError, match="model_path"):
-        make_detector(DetectConfig(backend="onnx"))
+    with pytest.raises(ValueError, match="320 x 368 px needs model_path"):
+        OnnxConfig(input_size=320)  # the project's model takes 640x368: another input names another export
     with pytest.raises(InputNotFoundError, match="missing.onnx"):
         make_detector(_config(tmp_path / "missing.onnx", "opencv", "auto"))
     frame = np.zeros((720, 1280, 3), np.uint8)
@@ -146,3 +146,19 @@ def test_opencv_and_onnxruntime_agree_on_a_yolo_like_graph(tmp_path):
     assert len(dets[0]) == len(dets[1]) >= 10  # anchors all over the grid survive NMS
     np.testing.assert_allclose(dets[0].boxes, dets[1].boxes, atol=0.05)
     np.testing.assert_allclose(dets[0].scores, dets[1].scores, atol=1e-4)
+
+
+def test_the_default_detector_is_the_projects_trained_model():
+    """With no detect settings a run detects with the committed model at its own input and threshold, and the
+    colour detector is one field away (issue 12: the trained model is the default for field runs)."""
+    from stages.detect.config import PAPER_CONF, PROJECT_MODEL, PROJECT_MODEL_CONF
+
+    d = DetectConfig()
+    assert (d.backend, d.onnx.model_file, d.onnx.input_size, d.onnx.input_height) == ("onnx", PROJECT_MODEL, 640, 368)
+    assert d.conf_threshold == PROJECT_MODEL_CONF
+    assert make_detector(d).where == str(PROJECT_MODEL)
+    # the operating point follows the model: another model or the colour detector keep the paper's 0.55
+    assert DetectConfig(backend="color").conf_threshold == PAPER_CONF
+    assert DetectConfig(onnx={"model_path": "other.onnx"}).conf_threshold == PAPER_CONF
+    assert DetectConfig(onnx={"model_path": "other.onnx"}).onnx.input_height is None
+    assert DetectConfig(conf_threshold=0.5).conf_threshold == 0.5

@@ -52,7 +52,7 @@ def _frames(tmp_path, rows_per_group=3):
     return TableRef(str(path), ss.FRAMES)
 
 
-CFG = DetectConfig(color=ColorConfig(apple_diameter_px=D))
+CFG = DetectConfig(backend="color", color=ColorConfig(apple_diameter_px=D))
 
 
 def test_detect_reports_bad_and_empty_frames(tmp_path):
@@ -129,13 +129,13 @@ def test_expected_size_from_the_camera(tmp_path):
     camera = ss.CAMERA.table({"camera_frame": ["cam"], "width_px": [W], "height_px": [H], "fx_px": [875.0],
                               "fy_px": [875.0], "cx_px": [160.0], "cy_px": [120.0], "distortion_model": ["none"],
                               "distortion": [[]]})
-    out = detect(ref, camera, config=DetectConfig())
+    out = detect(ref, camera, config=DetectConfig(backend="color"))
     rep = out["detect_report"]
     # fx * fruit diameter / canopy distance = 875 * 0.080 / 1.75 = 40 px, the apples' diameter
     assert rep["apple_diameter_source"] == "camera"
     assert rep["apple_diameter_px"] == pytest.approx(875 * 0.080 / 1.75)
     assert rep["detections"] == sum(len(a) for a in APPLES.values())
-    assert detect(ref, config=DetectConfig())["detect_report"]["apple_diameter_source"] == "fallback"
+    assert detect(ref, config=DetectConfig(backend="color"))["detect_report"]["apple_diameter_source"] == "fallback"
 
 
 def test_missing_model_is_a_config_error_not_a_bad_frame(tmp_path):

@@ -113,7 +113,11 @@ def test_an_edit_to_a_shared_module_makes_every_dependent_stage_stale(tiny, tmp_
     assert main(["-q", "run", "tiny", "--root", str(tiny)]) == 0  # up to date with the config (other tests edit it)
     src = tmp_path / "src"
     for p in ("pipeline", "stages", "schemas", "sim"):
-        shutil.copytree(ROOT / p, src / p, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(ROOT / p, src / p, ignore=shutil.ignore_patterns("__pycache__", "weights"))
+    # the committed models stay where the run found them: the tiny run detects with the project's default model,
+    # a raw input recorded by its resolved path (a copy elsewhere would be a model that "now points elsewhere")
+    for weights in (ROOT / "stages").glob("*/weights"):
+        (src / weights.relative_to(ROOT)).symlink_to(weights, target_is_directory=True)
     assert set(_status(src, tiny).values()) == {"up to date"}
     shared = src / "stages" / "common" / "interp.py"
     original = shared.read_text()

@@ -12,6 +12,9 @@ ingest:
 georef:
   lever_arm_m: [0.05, -0.55, -0.30]
 detect:
+  # the semantic tuning of issue 13 was measured with the colour detector; it stays on it so that the numbers in
+  # this config and in the semantic configs' comments keep their meaning
+  backend: color
   nms_iou: 0.3
 track:
   points:

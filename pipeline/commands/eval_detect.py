@@ -8,13 +8,13 @@ from pathlib import Path
 from pipeline.argtypes import finite_float, positive_int
 
 EPILOG = """examples:
-  orchard eval-detect ../shared/data/apple_images_applebbch81
-  orchard eval-detect ../shared/data/apple_images_applebbch81 --figures /tmp/figs --json /tmp/metrics.json
+  orchard eval-detect ../shared/data/apple_images_applebbch81      (the project's trained detector, the default)
+  orchard eval-detect ../shared/data/apple_images_applebbch81 --backend color --figures /tmp/figs --json /tmp/m.json
   orchard eval-detect DATASET --backend onnx --model yolov8n-apple.onnx --runtime onnxruntime
   orchard eval-detect ../shared/data/apple_images_applebbch81 --model stages/detect/weights/apple_det_320.onnx \
       --input-size 320                     (the project's trained detector at the 640 px tiles' trained scale)
   orchard eval-detect DATASET --config data/runs/demo.yaml        (the run's detect section)
-  orchard eval-detect ../shared/data/apple_images_applebbch81_train --fit-score
+  orchard eval-detect ../shared/data/apple_images_applebbch81_train --backend color --fit-score
                                            (refit detect.color.score_weights; never on an evaluation set)
 
   orchard sim tiny --out /tmp/twin && orchard eval-detect /tmp/twin
@@ -33,18 +33,20 @@ def register(subparsers) -> None:
                               epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", metavar="DATASET", type=Path,
                    help="labelled image folder (YOLO txt, COCO, MOT) or a twin folder from `orchard sim`")
-    p.add_argument("--backend", choices=("color", "onnx"), help="detector backend (default: the config's, color)")
+    p.add_argument("--backend", choices=("color", "onnx"), help="detector backend (default: the config's; onnx, the project's trained model, "
+                   "unless --diameter-px names the color backend's apple size)")
     p.add_argument("--model", metavar="PATH", help="ONNX model file (sets --backend onnx)")
     p.add_argument("--runtime", choices=("opencv", "onnxruntime"), help="ONNX inference engine")
     p.add_argument("--class-id", type=int, metavar="N", help="class index of apples in the model and the labels")
     p.add_argument("--input-size", type=positive_int, metavar="PX",
-                   help="ONNX network input side (the model's; default: the config's, 640)")
+                   help="ONNX network input side (the model's; default: the config's, the project model's 640x368)")
     p.add_argument("--format", choices=("auto", "yolo", "coco", "mot"), default="auto", help="label format")
     p.add_argument("--frames", type=Path, metavar="PARQUET",
                    help="images of MOT ground truth from a FRAMES artifact (a run's ingest/frames.parquet)")
     p.add_argument("--iou", type=finite_float(0.0, 1.0), default=0.5, help="IoU for a hit (default 0.5: AP50)")
-    p.add_argument("--conf", type=float, metavar="T", help="operating score threshold (default: the config's, 0.55)")
-    p.add_argument("--diameter-px", type=float, metavar="PX", help="expected apple diameter for the color backend")
+    p.add_argument("--conf", type=float, metavar="T", help="operating score threshold (default: the config's; 0.39 for the project's model, "
+                   "else the paper's 0.55)")
+    p.add_argument("--diameter-px", type=float, metavar="PX", help="expected apple diameter for the color backend (sets --backend color)")
     p.add_argument("--config", type=Path, metavar="YAML", help="detect settings: a run config or a bare detect section")
     p.add_argument("--figures", type=Path, metavar="DIR", help="write one figure per image (true and predicted boxes)")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the metrics as JSON")
@@ -80,6 +82,8 @@ def _config(args):
     if args.model:
         data["backend"] = "onnx"
         data.setdefault("onnx", {})["model_path"] = args.model
+    if args.diameter_px is not None and not args.model:
+        data["backend"] = "color"
     if args.backend:
         data["backend"] = args.backend
     if args.runtime:
@@ -128,7 +132,7 @@ def _evaluate(args, tmp: Path) -> int:
           f"{np.median(diam) if len(diam) else float('nan'):.1f} px)")
     print(f"detector  {cfg.backend}" + (
         f" (expected apple diameter {expected:.1f} px, from {size['apple_diameter_source']})"
-        if cfg.backend == "color" else f" ({cfg.onnx.model_path}, {cfg.onnx.runtime})"))
+        if cfg.backend == "color" else f" ({cfg.onnx.model_file}, {cfg.onnx.runtime})"))
     print(f"at score >= {m.score_threshold:.2f}, IoU >= {m.iou_threshold:.2f}:  precision {_num(m.precision)}  "
           f"recall {_num(m.recall)}  F1 {_num(m.f1)}  (TP {m.tp}, FP {m.fp}, FN {m.fn})")
     print(f"AP{round(m.iou_threshold * 100)} {_num(m.ap)}   best F1 {_num(m.best_f1)} at score "

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
-from pydantic import Field, FiniteFloat
+from pydantic import Field, FiniteFloat, model_validator
 
 from stages.config import OrderedRange, StageConfig
 
 BackendName = Literal["color", "onnx"]
+
+PROJECT_MODEL = Path(__file__).resolve().parent / "weights" / "apple_det_640x368.onnx"
+"""the project's trained detector (``weights/MODEL_CARD.md``; Apache-2.0 code, trained here on CC BY 4.0 photos
+and twin orchards), exported for 16:9 frames such as 1280x720 at gain 0.5: the ``onnx`` backend's model when
+``detect.onnx.model_path`` is unset"""
+PROJECT_MODEL_INPUT = (640, 368)
+"""its network input, width and height [px]"""
+PROJECT_MODEL_CONF = 0.39
+"""its operating threshold: the best F1 on its real validation photos (``weights/training.json``)"""
+PAPER_CONF = 0.55
+"""the paper's tau_conf, the threshold of any other detector"""
 
 
 class ColorConfig(StageConfig):
@@ -76,10 +88,12 @@ class ColorConfig(StageConfig):
 
 
 class OnnxConfig(StageConfig):
-    """A YOLO v5 / v8 / v9 detector exported to ONNX (no model is shipped or downloaded)."""
+    """A YOLO v5 / v8 / v9 detector exported to ONNX: the project's own trained model unless ``model_path`` names
+    another (nothing is downloaded)."""
 
     model_path: str | None = None
-    """path of the .onnx file (required when detect.backend is 'onnx')"""
+    """path of the .onnx file; unset: the project's trained detector :data:`PROJECT_MODEL` (its 640x368 input
+    is then the default input size)"""
     runtime: Literal["opencv", "onnxruntime"] = "opencv"
     """inference engine: OpenCV DNN (cv2.dnn.readNetFromONNX) or onnxruntime (CPU)"""
     yolo_version: Literal["auto", "v5", "v8", "v9"] = "auto"
@@ -99,14 +113,34 @@ class OnnxConfig(StageConfig):
     """onnxruntime intra-op threads per task (tasks already run in parallel on the Dask workers); OpenCV DNN
     uses OpenCV's process-wide thread pool instead"""
 
+    @model_validator(mode="before")
+    @classmethod
+    def _project_model_input(cls, data: Any) -> Any:
+        """Without ``model_path`` the input is the project model's 640x368; another size names another export."""
+        if not isinstance(data, dict) or data.get("model_path") is not None:
+            return data
+        w, h = PROJECT_MODEL_INPUT
+        size = (data.get("input_size", w), data.get("input_height", h))
+        if size != (w, h):
+            raise ValueError(f"input {size[0]} x {size[1]} px needs model_path: the project's model "
+                             f"{PROJECT_MODEL.name} takes {w} x {h} (the other exports are in {PROJECT_MODEL.parent})")
+        return {**data, "input_size": w, "input_height": h}
+
+    @property
+    def model_file(self) -> Path:
+        """The model file this config runs: ``model_path`` (user home expanded), else :data:`PROJECT_MODEL`."""
+        return Path(self.model_path).expanduser() if self.model_path else PROJECT_MODEL
+
 
 class DetectConfig(StageConfig):
     """Detect: frames -> apple boxes (x1, y1, x2, y2, score) per frame, after threshold and NMS."""
 
-    backend: BackendName = "color"
-    """detector: 'color' (classical, embedded default, no weights) or 'onnx' (YOLO exported to ONNX)"""
-    conf_threshold: float = Field(0.55, ge=0, le=1)
-    """detections with a lower score are dropped (paper: tau_conf = 0.55)"""
+    backend: BackendName = "onnx"
+    """detector: 'onnx' (a YOLO-style network exported to ONNX, by default the project's trained model) or
+    'color' (the classical colour/shape detector, which needs no weights)"""
+    conf_threshold: float = Field(PAPER_CONF, ge=0, le=1)
+    """detections with a lower score are dropped; unset: 0.39 for the project's trained model (its validation
+    best F1), else the paper's tau_conf = 0.55"""
     nms_iou: float = Field(0.45, gt=0, le=1)
     """non-maximum suppression IoU threshold (paper: tau_nms = 0.45)"""
     max_detections: int = Field(1000, ge=1)
@@ -120,3 +154,14 @@ class DetectConfig(StageConfig):
     """parameters of the colour/shape backend"""
     onnx: OnnxConfig = OnnxConfig()
     """parameters of the ONNX (YOLO) backend"""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _operating_threshold(cls, data: Any) -> Any:
+        """An unset ``conf_threshold`` is the project model's operating point when that model runs."""
+        if not isinstance(data, dict) or "conf_threshold" in data:
+            return data
+        onnx = data.get("onnx") or {}
+        model = onnx.model_path if isinstance(onnx, OnnxConfig) else onnx.get("model_path")
+        project = data.get("backend", "onnx") == "onnx" and model is None
+        return {**data, "conf_threshold": PROJECT_MODEL_CONF if project else PAPER_CONF}

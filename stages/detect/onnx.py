@@ -3,15 +3,15 @@
 Per frame: letterbox to ``input_size`` (keep the aspect ratio, pad with grey 114), BGR -> RGB,
 scale to ``[0, 1]``, NCHW float32; run the model; decode the first output
 (:mod:`stages.detect.yolo_decode`); score threshold, NMS at IoU 0.45 and the cap of 1000
-detections in network pixels; map the boxes back to frame pixels. No model is shipped or
-downloaded: ``detect.onnx.model_path`` names a file the user exported (for example with
+detections in network pixels; map the boxes back to frame pixels. Unless ``detect.onnx.model_path``
+names another file, the model is the project's own trained detector (``stages/detect/weights``,
+``MODEL_CARD.md``); nothing is downloaded. Another model is a file the user exported (for example with
 ``yolo export format=onnx``; Ultralytics weights are AGPL and never a default of this project).
 """
 
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 import numpy as np
 
@@ -96,9 +96,7 @@ class OnnxDetector:
     def __init__(self, config: DetectConfig):
         self.config = config
         oc = config.onnx
-        if not oc.model_path:
-            raise ConfigError("detect.backend is 'onnx' but detect.onnx.model_path is not set (path of a .onnx file)")
-        path = Path(oc.model_path).expanduser()
+        path = oc.model_file
         if not path.is_file():
             raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found (or not a regular file)")
         self.where = str(path)
