@@ -24,7 +24,7 @@ def check_run_name(name: str) -> str:
 
 
 PROJECT = "${PROJECT}"
-"""the placeholder for the project root in a run config's paths (``${PROJECT}/stages/detect/weights/...``)"""
+"""the token that stands for the project root in a run config's paths (``${PROJECT}/stages/detect/weights/...``)"""
 
 
 def expand_project(path: str, root: Path) -> str:
