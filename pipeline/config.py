@@ -7,6 +7,7 @@ mistyped key is an error naming the file and the key, never a silent default.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import TypeVar
 
 import yaml
@@ -20,8 +21,8 @@ from pydantic import (
 )
 
 from pipeline.dag import STAGE_ALIASES
-from pipeline.errors import ConfigError, InputNotFoundError
-from pipeline.runs import RunPaths, available_runs
+from pipeline.errors import ConfigError, InputNotFoundError, RunNameError
+from pipeline.runs import RunPaths, available_runs, check_run_name
 from pipeline.yamlsafe import clip, excerpt, load_config_yaml, read_config_text
 from stages.branches.config import BranchesConfig
 from stages.detect.config import DetectConfig
@@ -88,23 +89,73 @@ class RunConfig(BaseModel):
         return getattr(self, name)
 
 
+EXTENDS = "extends"
+"""top-level key of a run config naming another run in the same folder whose config it starts from"""
+
+
 def load_run_config(paths: RunPaths) -> RunConfig:
-    """Load and validate the config of ``paths.run``; errors name the file and the offending key."""
+    """Load and validate the config of ``paths.run``, with the runs it ``extends`` merged under it; errors name
+    the file and the offending key."""
     f = paths.config
     if not f.is_file():
         runs = ", ".join(available_runs(paths.root)) or "none"
         raise InputNotFoundError(f"no run config {paths.rel(f)} for run {paths.run!r} (available runs: {runs})")
     where = paths.rel(f)
-    return parse_run_config(read_config_text(f, where), where=where)
+    return validate_section(RunConfig, run_config_data(f, where), where)
 
 
 def parse_run_config(text: str, where: str = "<config>") -> RunConfig:
     """Validate the YAML ``text`` of a run config; errors name ``where`` and the key, and quote at most a short,
-    escaped excerpt of a value (see :mod:`pipeline.yamlsafe`)."""
+    escaped excerpt of a value (see :mod:`pipeline.yamlsafe`). A text alone cannot ``extends`` another run:
+    :func:`load_run_config` reads that from the run's folder."""
+    data = _mapping(text, where)
+    if EXTENDS in data:
+        raise ConfigError(f"{where}: {EXTENDS} names another run config, which a config text alone cannot read; "
+                          f"load the run from its folder")
+    return validate_section(RunConfig, data, where)
+
+
+def run_config_data(path: Path, where: str, _chain: tuple[str, ...] = ()) -> dict:
+    """The mapping of the run config file ``path``: when it ``extends: BASE``, the config ``BASE.yaml`` beside it
+    (itself possibly extending another) with this file's sections merged over it, key by key (a mapping merges
+    into the base's mapping; any other value, a list included, replaces the base's)."""
+    data = _mapping(read_config_text(path, where), where)
+    base = data.pop(EXTENDS, None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{where}: {EXTENDS}: the name of another run config, got {excerpt(base)}")
+    chain = (*_chain, path.stem)
+    try:
+        check_run_name(base)
+    except RunNameError as exc:
+        raise ConfigError(f"{where}: {EXTENDS}: {exc}") from None
+    if base in chain:
+        raise ConfigError(f"{where}: {EXTENDS}: {' -> '.join((*chain, base))} is a cycle")
+    base_path = path.with_name(f"{base}.yaml")
+    base_where = str(Path(where).with_name(base_path.name))
+    if not base_path.is_file():
+        raise InputNotFoundError(f"{where}: {EXTENDS}: no run config {base_where}")
+    return _merged(run_config_data(base_path, base_where, chain), data)
+
+
+def _mapping(text: str, where: str) -> dict:
+    """A config text's top-level mapping, the stages' former section names replaced by their names."""
     data = load_config_yaml(text, where) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: a run config is a mapping of stage sections, got {type(data).__name__}")
-    return validate_section(RunConfig, data, where)
+    for old, new in STAGE_ALIASES.items():
+        if old in data and new not in data:  # both: RunConfig refuses the pair, naming them
+            data[new] = data.pop(old)
+    return data
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """``over`` merged into a copy of ``base``: mappings key by key, everything else replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def validate_section(model: type[M], data: object, where: str) -> M:

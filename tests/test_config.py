@@ -6,15 +6,15 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from pipeline.config import RunConfig, dump_config, parse_run_config
+from pipeline.config import RunConfig, dump_config, load_run_config, parse_run_config
 from pipeline.runs import RunPaths, available_runs
-from schemas.errors import ConfigError, RunNameError
+from schemas.errors import ConfigError, InputNotFoundError, RunNameError
 from tests.conftest import ROOT
 
 
 @pytest.mark.parametrize("run", available_runs(ROOT))
 def test_shipped_run_configs_parse(run):
-    cfg = parse_run_config((ROOT / "data" / "runs" / f"{run}.yaml").read_text(), where=run)
+    cfg = load_run_config(RunPaths(ROOT, run))
     assert isinstance(cfg, RunConfig)
 
 
@@ -52,6 +52,44 @@ def test_config_models_are_frozen_and_strict():
         parse_run_config("nosuchstage: {}\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         parse_run_config("georef: [\n")
+
+
+def _runs(root, **configs):
+    folder = root / "data" / "runs"
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in configs.items():
+        (folder / f"{name}.yaml").write_text(text)
+    return lambda run: load_run_config(RunPaths(root, run))
+
+
+def test_a_run_extends_another_section_by_section(tmp_path):
+    load = _runs(tmp_path,
+                 base='description: "base"\ngeoref:\n  min_status: 1\n  lever_arm_m: [0.1, 0.2, 0.3]\n'
+                      'track:\n  points:\n    query_interval_frames: 4\n    max_undetected_frames: 4\n',
+                 mid='extends: base\ntrack:\n  points:\n    max_undetected_frames: 7\n',
+                 top='description: "top"\nextends: mid\ngeoref:\n  lever_arm_m: [0.0, 0.0, 0.5]\n')
+    cfg = load("top")
+    assert cfg.description == "top"
+    # a mapping merges key by key through both levels; a list replaces the base's whole
+    assert cfg.georef.min_status == 1 and tuple(cfg.georef.lever_arm_m) == (0.0, 0.0, 0.5)
+    assert (cfg.track.points.query_interval_frames, cfg.track.points.max_undetected_frames) == (4, 7)
+    assert load("mid").description == "base"
+
+
+def test_extends_errors_name_the_file_and_the_chain(tmp_path):
+    load = _runs(tmp_path, a="extends: b\n", b="extends: a\n", lost="extends: nowhere\n", odd="extends: ../etc\n",
+                 typo="extends: a_typo_free_base\n", a_typo_free_base="georef:\n  min_statuss: 1\n")
+    with pytest.raises(ConfigError, match=r"data/runs/a.yaml: extends: b -> a -> b is a cycle"):
+        load("b")
+    with pytest.raises(InputNotFoundError, match=r"data/runs/lost.yaml: extends: no run config data/runs/nowhere.yaml"):
+        load("lost")
+    with pytest.raises(ConfigError, match=r"odd.yaml: extends: invalid run name"):
+        load("odd")
+    # an error inside the base names the run config that was loaded
+    with pytest.raises(ConfigError, match=r"typo.yaml: unknown key 'georef.min_statuss'"):
+        load("typo")
+    with pytest.raises(ConfigError, match="a config text alone cannot read"):
+        parse_run_config("extends: base\n")
 
 
 def test_run_paths_layout(tmp_path):

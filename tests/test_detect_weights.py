@@ -31,17 +31,18 @@ def test_model_card_names_every_committed_model_with_its_hash():
         assert hashlib.sha256((WEIGHTS / name).read_bytes()).hexdigest() == digest, name
 
 
-@pytest.mark.parametrize("run", ["vacaria_2025"])
+@pytest.mark.parametrize("run", ["vacaria_2025", "demo", "calib", "calib_d20", "dates2002_d0", "dates2002_d20"])
 def test_runs_use_a_committed_model_at_its_input_size(run):
-    """The field run detects with the trained model (the twins keep the colour detector: data/runs/demo.yaml)."""
-    import yaml
+    """The field run and the twins detect with the trained model, each at the input size of its export (the twins
+    through the configs they extend)."""
+    from pipeline.config import load_run_config
+    from pipeline.runs import RunPaths, expand_project
 
-    doc = yaml.safe_load((ROOT / "data" / "runs" / f"{run}.yaml").read_text())
-    d = doc["detect"]
-    assert d["backend"] == "onnx"
-    path = Path(d["onnx"]["model_path"].replace("${PROJECT}", str(ROOT)))
+    d = load_run_config(RunPaths(ROOT, run)).detect
+    assert d.backend == "onnx"
+    path = Path(expand_project(d.onnx.model_path, ROOT))
     assert path.parent == WEIGHTS and path.is_file()
-    w, h = d["onnx"]["input_size"], d["onnx"].get("input_height", d["onnx"]["input_size"])
+    w, h = d.onnx.input_size, d.onnx.input_height or d.onnx.input_size
     assert path.name == (f"apple_det_{w}.onnx" if w == h else f"apple_det_{w}x{h}.onnx")
 
 

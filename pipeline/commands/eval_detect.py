@@ -68,10 +68,14 @@ def _config(args):
         doc = load_config_yaml(read_config_text(args.config, str(args.config)), str(args.config)) or {}
         if not isinstance(doc, dict):
             raise ConfigError(f"{args.config}: a detect config is a mapping, got {type(doc).__name__}")
-        from pipeline.config import RunConfig
+        from pipeline.config import EXTENDS, RunConfig, run_config_data
 
-        # a run config (it has run-level sections) contributes its detect section; anything else is one
-        data = dict(doc.get("detect") or {}) if set(doc) & set(RunConfig.model_fields) else dict(doc)
+        # a run config (it has run-level sections) contributes its detect section, with the runs it extends;
+        # anything else is one
+        if set(doc) & {*RunConfig.model_fields, EXTENDS}:
+            data = dict(run_config_data(args.config, str(args.config)).get("detect") or {})
+        else:
+            data = dict(doc)
         onnx = data.get("onnx")
         if isinstance(onnx, dict) and isinstance(onnx.get("model_path"), str):
             # a run config names the committed models as ${PROJECT}/..., the project root (as `orchard run` reads it)
