@@ -90,25 +90,28 @@ def match(a: np.ndarray, b: np.ndarray, ra_mm: np.ndarray, rb_mm: np.ndarray, sa
     sigma = axis_sigmas(a, b, depth, cfg)
     growth = block_growth_mm(a, b, ra_mm, rb_mm, cfg.sigma_pairs_gate_m / 2)
     costs = Costs(a, b, ra_mm, rb_mm, sa_mm, sb_mm, depth, sigma, growth)
-    ia, ib = _first_pass(costs, cfg)
+    widest = max(cfg.gate_sigmas, cfg.second_gate_sigmas or 0.0)
+    # one neighbour search for both passes: the first keeps the edges within its own gate
+    i, j, m2, size2 = costs.edges(min(cfg.max_gate_m, widest * float(sigma.max())), cfg)
+    ia, ib = _first_pass(i, j, m2, size2, len(a), len(b), cfg.gate_sigmas)
     if cfg.second_gate_sigmas is not None:
-        ia, ib = _second_pass(ia, ib, costs, cfg)
+        ia, ib = _second_pass(ia, ib, i, j, m2 + size2, len(a), len(b), cfg.second_gate_sigmas)
     dist = np.linalg.norm(a[ia] - b[ib], axis=1)
     return Matches(ia, ib, dist, growth, sigma)
 
 
-def _first_pass(c: Costs, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The least-cost one-to-one pairs within ``gate_sigmas``, per connected group of candidates."""
+def _first_pass(i: np.ndarray, j: np.ndarray, m2: np.ndarray, size2: np.ndarray, n_a: int, n_b: int,
+                gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The least-cost one-to-one pairs among the edges ``(i, j)`` whose distance term ``m2`` is within ``gate``
+    sigmas, per connected group of candidates (the cost adds the size term ``size2``)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    i, j, m2, size2 = c.edges(min(cfg.max_gate_m, cfg.gate_sigmas * float(c.sigma.max())), cfg)
-    keep = m2 <= cfg.gate_sigmas ** 2
+    keep = m2 <= gate ** 2
     i, j, cost = i[keep], j[keep], m2[keep] + size2[keep]
     if not len(i):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    M, N = len(c.a), len(c.b)
-    graph = coo_matrix((np.ones(len(i)), (i, M + j)), shape=(M + N, M + N))
+    graph = coo_matrix((np.ones(len(i)), (i, n_a + j)), shape=(n_a + n_b, n_a + n_b))
     _, comp = connected_components(graph, directed=False)
     return _assign_groups(i, j, cost, comp[i])
 
@@ -140,21 +143,19 @@ class Costs:
         return i, j, m2, cfg.size_weight * ((self.rb_mm[j] - self.ra_mm[i] - self.growth_mm) / sd) ** 2
 
 
-def _second_pass(ia: np.ndarray, ib: np.ndarray, c: Costs, cfg: MatchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """``ia, ib`` with the mutual least-cost pairs of apples unmatched on both dates added (module docstring)."""
-    gate = float(cfg.second_gate_sigmas)
-    i, j, m2, size2 = c.edges(min(cfg.max_gate_m, gate * float(c.sigma.max())), cfg)
-    cost = m2 + size2
+def _second_pass(ia: np.ndarray, ib: np.ndarray, i: np.ndarray, j: np.ndarray, cost: np.ndarray, n_a: int,
+                 n_b: int, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """``ia, ib`` with the mutual least-cost pairs of apples unmatched on both dates added (module docstring),
+    among the edges ``(i, j)`` of total ``cost``."""
     if not len(i):
         return ia, ib
-    best_of_a = _least(i, cost, len(c.a))
-    best_of_b = _least(j, cost, len(c.b))
     e = np.arange(len(i))
-    free_a = np.ones(len(c.a), bool)
+    free_a = np.ones(n_a, bool)
     free_a[ia] = False
-    free_b = np.ones(len(c.b), bool)
+    free_b = np.ones(n_b, bool)
     free_b[ib] = False
-    take = (best_of_a[i] == e) & (best_of_b[j] == e) & free_a[i] & free_b[j] & (cost <= gate ** 2)
+    take = (_least(i, cost, n_a)[i] == e) & (_least(j, cost, n_b)[j] == e) & free_a[i] & free_b[j] & \
+        (cost <= gate ** 2)
     log.debug("changes: second pass adds %d pairs to %d", int(take.sum()), len(ia))
     ia, ib = np.r_[ia, i[take]], np.r_[ib, j[take]]
     o = np.argsort(ia, kind="stable")
