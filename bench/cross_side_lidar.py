@@ -71,9 +71,9 @@ def clouds(run: str):
     from schemas import sensors as ss
     from schemas.reports.georef import GeorefReport
     from schemas.table import TableRef
+    from stages.common.lidarmap import scans_to_enu
     from stages.common.poses import Poses
     from stages.semantic.extrinsic import resolve_extrinsic
-    from stages.semantic.mapbuild import enu_cloud
 
     art = ROOT / "data" / "artifacts" / run
     cfg = load_run_config(RunPaths(ROOT, run))
@@ -86,17 +86,19 @@ def clouds(run: str):
     m = cfg.semantic.map
     refined = Poses.from_table(pq.read_table(_table(art, "refine", "poses_refined")))
     truth = true_poses(art / "simulate" / "work" / "truth", geo)
+    scans = lidar.read(columns=["scan_id", "stamp_ns", "x_m", "y_m", "z_m"])  # read once, placed twice
+    scan_id, stamps = scans.column("scan_id").to_numpy(), scans.column("stamp_ns").to_numpy()
+    raw = np.stack([scans.column(c).to_numpy() for c in ("x_m", "y_m", "z_m")], 1)
     out = {}
     for name, poses in (("refined", refined), ("true", truth)):
-        cloud, _ = enu_cloud(lidar, poses, T_cl, m.max_pose_gap_ns, m.max_range_m)
+        cloud = scans_to_enu(scan_id, stamps, raw, poses, T_cl, m.max_pose_gap_ns, m.max_range_m)
         key = cloud.scan_id.astype(np.int64) * (1 << 20) + cloud.point_index
         out[name] = (key, cloud.xyz, cloud.scan_id)
     (ka, xa, sa), (kb, xb, _) = out["refined"], out["true"]
     _, ia, ib = np.intersect1d(ka, kb, assume_unique=True, return_indices=True)
     # the sensor centre of each return's scan: the LiDAR origin through the refined pose, at the scan's stamp
-    scans = lidar.read(columns=["scan_id", "stamp_ns"])
-    sid, first = np.unique(scans.column("scan_id").to_numpy(), return_index=True)
-    stamp = scans.column("stamp_ns").to_numpy()[first]
+    sid, first = np.unique(scan_id, return_index=True)
+    stamp = stamps[first]
     at_pose, ok = refined.interpolate(stamp, m.max_pose_gap_ns)
     centre = np.full((len(sid), 3), np.nan)
     centre[ok] = at_pose.R_wc @ T_cl[:3, 3] + at_pose.centre  # the LiDAR's origin in ENU
@@ -105,7 +107,7 @@ def clouds(run: str):
     return xa[ia], xb[ib], at, rows
 
 
-def windows(ref: np.ndarray, true: np.ndarray, sensor: np.ndarray, rows: pa.Table, window_m: float, band_m: float,
+def windows(ref: np.ndarray, sensor: np.ndarray, rows: pa.Table, window_m: float, band_m: float,
             heights: tuple[float, float]):
     """(row id, window index, side A returns, side B returns) of every row stretch both sides saw; returns
     between ``heights`` [m] above the stretch's ground (its 2nd percentile of height) only."""
@@ -168,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
                              f"run `orchard run {run}` first")
         ref, true, sensor, rows = clouds(run)
         mis, err = [], []
-        for row, w, a, b in windows(ref, true, sensor, rows, args.window_m, args.band_m, args.heights_m):
+        for row, w, a, b in windows(ref, sensor, rows, args.window_m, args.band_m, args.heights_m):
             m = np.median(true[b] - ref[b], 0) - np.median(true[a] - ref[a], 0)
             d, fit, rmse = icp_shift(ref[b], ref[a], args.voxel_m, args.max_corr_m)
             mis.append(np.linalg.norm(m))
