@@ -211,10 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         setup_logging(args.verbose, args.quiet)
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # inside the handlers: a reader gone before the last buffered write is seen here
+        return status
     except PipelineError as exc:
         print(f"orchard: error: {_one_line(exc)}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        return _reader_gone()
     except OSError as exc:
         if exc.errno not in STORAGE_ERRNOS:
             return _bug()
@@ -232,6 +236,18 @@ def main(argv: list[str] | None = None) -> int:
 def _one_line(exc: BaseException) -> str:
     """The message of ``exc`` on one line (a message quoting a multi-line value keeps it escaped)."""
     return " ".join(str(exc).splitlines())
+
+
+def _reader_gone() -> int:
+    """The reader of standard output went away (``orchard status RUN | head``): stop quietly, as ``cat`` does.
+
+    Standard output is pointed at the null device so that the interpreter's last flush at exit cannot raise
+    again; the status is the shell's for a command killed by SIGPIPE (128 + 13).
+    """
+    import os
+
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
 
 
 def _bug() -> int:
