@@ -25,6 +25,8 @@ import logging
 import sys
 from pathlib import Path
 
+from bench.run_inputs import refine_lidar_inputs
+
 PAPER = {"gnss": {"weighting": "fixed", "loss": "gaussian"}}
 """the paper's ENU priors: every prior at enu_translation_sigma_m (0.50 m), no robust loss (Table A2)"""
 
@@ -63,7 +65,7 @@ def run_artifacts(name: str) -> int:
         rc = RefineConfig.model_validate({**cfg.refine.model_dump(), **over})
         ref = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
                      table("triangulate", "observations_init"), truth, config=rc, georef=geo,
-                     imu=table("ingest", "imu"))
+                     imu=table("ingest", "imu"), **refine_lidar_inputs(art))
         y = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
         ev, ident = ref["refine_report"]["evaluation"]["poses"], y["yield_summary"].evaluation.identity

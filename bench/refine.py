@@ -389,10 +389,33 @@ def mot_tracks(gt_txt: Path):
                             "y2_px": y + h, "visible": np.ones(n, bool), "source": ["detected"] * n})
 
 
+def _lidar_inputs(parts: dict[str, list], tables: dict) -> dict:
+    """The ingested LiDAR chunks (whole scans each) as one lazy table in a temporary folder (removed at exit; the
+    twin's folder is left as it is), with /tf_static."""
+    import atexit
+    import shutil
+    import tempfile
+
+    import pyarrow.parquet as pq
+
+    from schemas.sensors import LIDAR
+    from schemas.table import TableRef
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-refine-lidar-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    path = tmp / "lidar.parquet"
+    with pq.ParquetWriter(str(path), LIDAR.arrow()) as w:
+        for chunk in parts["lidar"]:
+            w.write_table(LIDAR.validate(chunk))
+    return {"lidar": TableRef(str(path), LIDAR), "transforms": tables.get("transforms"),
+            "sensor_frames": tables.get("sensor_frames")}
+
+
 def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
              refine_overrides: dict | None = None, imu: bool = True) -> dict:
     """ingest -> georef (ENU origin and GNSS lever arm from the scene) -> truth tracks -> triangulate -> refine
-    with evaluation; ``imu``: the recording's IMU table goes to refine (its IMU factors, refine.imu)."""
+    with evaluation; ``imu``: the recording's IMU table goes to refine (its IMU factors, refine.imu), and its
+    LiDAR scans and /tf_static with it (the ground that levels the camera-IMU rotation, refine.imu.ground_tilt)."""
     georef_overrides = georef_overrides or {}
     import pyarrow as pa
 
@@ -423,7 +446,8 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     t2 = time.perf_counter()
     ref = refine(geo["frame_poses"], tables["camera"], tri["landmarks_init"], tri["observations_init"], truth,
                  config=RefineConfig(solver=solver, **(refine_overrides or {})), georef=geo["georef"],
-                 imu=tables.get("imu") if imu else None)
+                 imu=tables.get("imu") if imu else None,
+                 **(_lidar_inputs(parts, tables) if imu and parts.get("lidar") else {}))
     t3 = time.perf_counter()
     r = ref["refine_report"]
     # truth tracks carry their apple: MOT id = apple_id + 1, so landmark errors need no spatial matching

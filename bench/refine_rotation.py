@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     from pipeline.runs import RunPaths
     from schemas.ground_truth import read_scene, read_truth
     from schemas.reports.georef import GeorefReport
+    from bench.run_inputs import refine_lidar_inputs
     from stages.common.poses import Poses
     from stages.refine import RefineConfig, refine
     from stages.refine.evaluate import truth_to_run_enu
@@ -147,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         out = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
                      table("triangulate", "observations_init"), truth, config=rc, georef=geo,
-                     imu=table("ingest", "imu"))
+                     imu=table("ingest", "imu"), **refine_lidar_inputs(art))
         wall = time.perf_counter() - t0
         y = yield_map(out["landmarks_refined"], out["observations_refined"], out["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)

@@ -181,6 +181,16 @@ class Evaluation(Section):
     count: CountEvaluation | None = None
 
 
+class GroundTilt(Report):
+    """The first solve's tilt measured on the LiDAR's ground; it levels the estimated camera-IMU rotation."""
+
+    roll_deg: float = Field(description="tilt about the driving direction (right-hand rule) [deg]")
+    pitch_deg: float = Field(description="tilt about the vehicle's left axis (right-hand rule) [deg]")
+    scans: list[int] = Field(description="straight-driving scans fitted, one way and the other")
+    spread_deg: float = Field(description="per-scan spread (MAD-sd) of the ground's rise to the left [deg]")
+    terrain_slope_deg: list[float] = Field(description="the terrain's slope across and along the passes [deg]")
+
+
 class RefineReport(Report):
     """``refine_report.json``; everything after ``problem`` is absent when there was nothing to refine."""
 
@@ -189,6 +199,7 @@ class RefineReport(Report):
     problem: Problem
     status: str = Field(description="'refined' or why nothing was refined")
     association: Association | None = None
+    ground_tilt: GroundTilt | None = None
     gnss_priors: GnssPriors | None = None
     converged: bool | None = None
     iterations: int | None = None

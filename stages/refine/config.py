@@ -148,6 +148,49 @@ class GnssPriorsConfig(StageConfig):
     loss does not lose them"""
 
 
+class GroundTiltConfig(StageConfig):
+    """The level reference from the LiDAR's ground (:mod:`stages.refine.ground_tilt`): the first solve's tilt,
+    measured on the ground beside the vehicle, corrects the estimated camera-IMU rotation. Used only when that
+    rotation is estimated (``camera_imu_rotation`` unset), the run has LiDAR scans and /tf_static chains the
+    LiDAR to the camera. Defaults: the twins' 16-beam LiDAR, 1.9 m up, lowest beam 30 deg down (ground from
+    3.3 m out). Calibration twin (seed 1), ``python -m bench.refine_rotation calib --variant
+    'off={"imu": {"ground_tilt": {"enabled": false}}}'``: rotation APE 0.48 -> 0.33 deg (about the driving
+    direction 0.41 -> 0.25 deg; with the true camera-IMU rotation 0.28 deg), landmark error median 3.0 -> 2.8 cm;
+    the band and thresholds were set on that twin's scans."""
+
+    enabled: bool = True
+    """correct the estimated camera-IMU rotation's tilt by the ground's"""
+    across_m: tuple[float, float] = (2.5, 9.0)
+    """the ground band's distance across the driving direction, each side [m]"""
+    along_m: float = Field(4.0, gt=0)
+    """... and its half length along it [m]"""
+    low_percentile: float = Field(3.0, ge=0, lt=100)
+    """each side's ground level: this percentile of its band's heights [%] (below it: noise, ditches)"""
+    ground_band_m: float = Field(0.10, gt=0)
+    """returns within this height above the ground level are the ground [m] (grass, the plane's slope)"""
+    min_points: int = Field(40, ge=3)
+    """a scan's plane needs this many ground returns (half of them on each side) [-]"""
+    min_scans: int = Field(50, ge=1)
+    """straight scans needed in each driving direction [-]"""
+    max_heading_deg: float = Field(10.0, gt=0, le=90)
+    """a scan is straight driving when its direction is within this of the passes' axis [deg]"""
+    min_speed_m_s: float = Field(0.3, gt=0)
+    """... and the vehicle moves at least this fast [m/s]"""
+    heading_baseline_s: float = Field(0.5, gt=0)
+    """the driving direction is the pose's displacement over this much before and after the scan [s]"""
+    max_pose_gap_ns: int = Field(200_000_000, gt=0)
+    """a scan needs poses at most this far apart around its stamp [ns]"""
+    row_group_stride: int = Field(1, ge=1)
+    """every n-th row group of the LIDAR table is read (1: every scan)"""
+
+    @field_validator("across_m")
+    @classmethod
+    def _band(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0 <= v[0] < v[1]:
+            raise ValueError(f"across_m {list(v)} must be [near, far] with 0 <= near < far")
+        return v
+
+
 class ImuConfig(StageConfig):
     """The IMU in the refinement (:mod:`stages.refine.imu_align`, :mod:`stages.refine.imu_factors`): the gyro's
     rotation between consecutive frames and the AHRS's roll/pitch as factors, after the camera-IMU rotation
@@ -214,6 +257,8 @@ class ImuConfig(StageConfig):
     landmark's own median is ~1.5 px, and 3 px merged more pairs, some of two apples (calibration twin, the
     yield stage's identity before its visible-part labelling: recall 76.7 % without IMU, with IMU 76.3 % at
     3 px and 76.7 % at 2.5 px; duplicates 14.8 -> 12.8 / 13.9 %)"""
+    ground_tilt: GroundTiltConfig = GroundTiltConfig()
+    """the estimated camera-IMU rotation's tilt corrected by the LiDAR's ground"""
     attitude_huber_k: float = Field(1.345, gt=0)
     """Huber threshold of the attitude factors [sigma] (95 % efficiency on Gaussian residuals); an AHRS's tilt
     is disturbed by sustained acceleration (a turn's centripetal one)"""

@@ -14,6 +14,7 @@ import pyarrow as pa
 
 from stages.refine.config import ImuConfig
 from stages.refine.graph import pose_key
+from stages.refine.ground_tilt import GroundTilt
 from stages.refine.imu_align import ImuStream, align_camera_imu, bias_given_rotation
 from stages.refine.imu_factors import ImuFactors, attitude_factors, gyro_factors
 
@@ -25,10 +26,12 @@ def _window(stamp_ns: np.ndarray, seconds: float) -> int:
     return max(1, round(seconds / frame_s))
 
 
-def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns: np.ndarray, config: ImuConfig
-                ) -> ImuFactors | None:
+def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns: np.ndarray, config: ImuConfig,
+                tilt: GroundTilt | None = None) -> ImuFactors | None:
     """IMU factor groups for frame rows at ``stamp_ns`` whose solved camera-to-ENU poses are ``R_wc``, ``t``
-    [m] (:mod:`stages.refine.imu_factors`), or None when the IMU takes no part (reason logged)."""
+    [m] (:mod:`stages.refine.imu_factors`), or None when the IMU takes no part (reason logged). ``tilt``: those
+    poses' tilt from the LiDAR's ground (:mod:`stages.refine.ground_tilt`), which corrects an estimated
+    camera-IMU rotation (the alignment takes the poses' tilt: ``R_ci = R_b R_ci_aligned``)."""
     if not config.enabled or not (config.gyro or config.attitude):
         return None
     stream = ImuStream.from_table(imu) if imu is not None else None
@@ -55,6 +58,11 @@ def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns:
             return None
         R_ci, bias = a.R_ci, a.bias
         log.info("refine: camera-IMU rotation estimated: %s; %s", np.round(R_ci, 4).tolist(), a.summary())
+        if tilt is not None:
+            # the bias stays the alignment's: it was estimated consistently with the poses' tilt
+            R_ci = tilt.rotation() @ R_ci
+            log.info("refine: camera-IMU rotation levelled by the LiDAR's ground (%s): %s", tilt.summary(),
+                     np.round(R_ci, 4).tolist())
     if not config.estimate_bias:
         bias = np.zeros(3)
     groups: dict[str, tuple[list, np.ndarray]] = {}

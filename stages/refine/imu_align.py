@@ -15,6 +15,10 @@ orientation.
 
 The poses are the refined ones of a first solve without IMU factors: the fused poses' rotation error grows
 in the turns, which are the excitation, and tilts the turn axis by ~0.5 deg on the calibration twin.
+
+Both steps take the tilt of those poses: a constant rotation of every camera in its own axes turns the
+estimate back by as much (rates and up directions alike), and neither the gyro nor the AHRS can tell. The
+LiDAR's ground then levels it (:mod:`stages.refine.ground_tilt`, in :func:`stages.refine.imu.imu_factors`).
 """
 
 from __future__ import annotations

@@ -12,6 +12,9 @@ import pyarrow as pa
 from schemas import landmarks as ls
 from schemas.errors import StageError
 from schemas.reports.georef import GeorefReport
+from schemas.table import TableRef
+from stages.common.poses import Poses
+from stages.common.tf_tree import camera_lidar
 from stages.refine.config import CrossSideConfig, DuplicatesConfig, RefineConfig
 from stages.refine.covariance import landmark_covariances
 from stages.refine.diagnostics import observation_errors_px, summarise
@@ -19,6 +22,7 @@ from stages.refine.duplicates import Duplicates, find_duplicates, merge_landmark
 from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
 from stages.refine.graph import Closures, Graph, paper_graph
+from stages.refine.ground_tilt import GroundTilt, ground_tilt, scan_slopes
 from stages.refine.imu import imu_factors
 from stages.refine.imu_factors import ImuFactors
 from stages.refine.pairing import combine, find_cross_side, find_fragments
@@ -32,7 +36,8 @@ log = logging.getLogger(__name__)
 
 def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
            truth: Path | None, *, config: RefineConfig, georef: GeorefReport | None = None,
-           imu: pa.Table | None = None) -> dict:
+           imu: pa.Table | None = None, lidar: TableRef | None = None, transforms: pa.Table | None = None,
+           sensor_frames: pa.Table | None = None) -> dict:
     """Refine poses and landmarks jointly (paper section 3.9).
 
     Inputs: ``frame_poses`` (schemas.georef.FRAME_POSES: fused camera-to-ENU poses, ENU translation priors;
@@ -40,7 +45,9 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     ``observations`` (schemas.landmarks; accepted landmarks and their observations), ``truth`` (the synthetic
     twin's truth folder, or None) and optionally ``georef`` (the georef report, whose ENU origin places the
     truth in the run's frame), and ``imu`` (schemas.sensors.IMU, or None or empty: no IMU factors; the gyro
-    and AHRS roll/pitch factors of :mod:`stages.refine.imu` join every solve after the first).
+    and AHRS roll/pitch factors of :mod:`stages.refine.imu` join every solve after the first), with ``lidar``
+    (schemas.sensors.LIDAR, lazy), ``transforms`` and ``sensor_frames`` (ingest's /tf_static and sensor frame
+    ids) the LiDAR's ground levels an estimated camera-IMU rotation (:mod:`stages.refine.ground_tilt`).
 
     Outputs: ``poses_refined`` (every frame with a finite pose), ``landmarks_refined`` (every accepted
     landmark, with its 3x3 marginal covariance [m^2]) and ``refine_report`` (solver, convergence, timings,
@@ -63,7 +70,13 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     first = extract(result.values, problem.n_frames, problem.n_landmarks)
-    inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu)
+    tilt = _ground_tilt(lidar, transforms, sensor_frames, camera, problem, first, config)
+    if tilt is not None:
+        report["ground_tilt"] = {"roll_deg": float(np.degrees(tilt.roll_rad)),
+                                 "pitch_deg": float(np.degrees(tilt.pitch_rad)), "scans": list(tilt.scans),
+                                 "spread_deg": float(np.degrees(tilt.spread_rad)),
+                                 "terrain_slope_deg": [float(np.degrees(v)) for v in tilt.terrain_rad]}
+    inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu, tilt)
     if inertial is not None:
         # the better poses take a tighter merge threshold (RefineConfig.imu.association_max_median_px)
         config = config.model_copy(update={"association": config.association.model_copy(
@@ -112,6 +125,23 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     return {"poses_refined": poses_table(problem, before, after),
             "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
             "observations_refined": observations_table(observations, problem0, problem), "refine_report": report}
+
+
+def _ground_tilt(lidar: TableRef | None, transforms: pa.Table | None, sensor_frames: pa.Table | None,
+                 camera: pa.Table, problem: Problem, first: State, config: RefineConfig) -> GroundTilt | None:
+    """The first solve's tilt from the LiDAR's ground, when it is to level an estimated camera-IMU rotation."""
+    imu = config.imu
+    if not (imu.enabled and imu.ground_tilt.enabled and imu.camera_imu_rotation is None) or lidar is None \
+            or lidar.num_rows == 0:
+        return None
+    cam_frame = camera.column("camera_frame")[0].as_py() if camera.num_rows else ""
+    T_cl = camera_lidar(transforms, sensor_frames, cam_frame)
+    if T_cl is None:
+        log.info("refine: ground tilt: /tf_static has no chain from the LiDAR to the camera; the camera-IMU tilt "
+                 "stays the alignment's")
+        return None
+    poses = Poses.from_arrays(first.R, first.t, problem.frame_id, problem.stamp_ns)
+    return ground_tilt(scan_slopes(lidar, poses, T_cl, imu.ground_tilt), imu.ground_tilt)
 
 
 def _associate(problem: Problem, graph: Graph, result: SolveResult, config: DuplicatesConfig
