@@ -199,7 +199,7 @@ class RefineReport(Report):
     problem: Problem
     status: str = Field(description="'refined' or why nothing was refined")
     association: Association | None = None
-    ground_tilt: GroundTilt | None = None
+    ground_tilt: list[GroundTilt] | None = Field(None, description="each levelling round's measured tilt")
     gnss_priors: GnssPriors | None = None
     converged: bool | None = None
     iterations: int | None = None

@@ -154,9 +154,10 @@ class GroundTiltConfig(StageConfig):
     rotation is estimated (``camera_imu_rotation`` unset), the run has LiDAR scans and /tf_static chains the
     LiDAR to the camera. Defaults: the twins' 16-beam LiDAR, 1.9 m up, lowest beam 30 deg down (ground from
     3.3 m out). Calibration twin (seed 1), ``python -m bench.refine_rotation calib --variant
-    'off={"imu": {"ground_tilt": {"enabled": false}}}'``: rotation APE 0.48 -> 0.33 deg (about the driving
-    direction 0.41 -> 0.25 deg; with the true camera-IMU rotation 0.28 deg), landmark error median 3.0 -> 2.8 cm;
-    the band and thresholds were set on that twin's scans."""
+    'off={"imu": {"ground_tilt": {"enabled": false}}}'``: rotation APE 0.48 -> 0.33 deg with one levelling,
+    0.29 deg with two (about the driving direction 0.41 -> 0.25 -> 0.19 deg; with the true camera-IMU rotation
+    0.28 and 0.19 deg), landmark error median 3.0 -> 2.8 cm; the band and thresholds were set on that twin's
+    scans."""
 
     enabled: bool = True
     """correct the estimated camera-IMU rotation's tilt by the ground's"""
@@ -182,6 +183,11 @@ class GroundTiltConfig(StageConfig):
     """a scan needs poses at most this far apart around its stamp [ns]"""
     row_group_stride: int = Field(1, ge=1)
     """every n-th row group of the LIDAR table is read (1: every scan)"""
+    rounds: int = Field(2, ge=1)
+    """levellings: the first on the first solve's poses; each further one measures the tilt the IMU solve's poses
+    kept (the first solve's tilt varies along the run, so one constant from it is rough) and solves again"""
+    min_correction_deg: float = Field(0.05, ge=0)
+    """a further round solves again only for a tilt at least this large [deg]"""
 
     @field_validator("across_m")
     @classmethod

@@ -65,6 +65,21 @@ def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns:
                      np.round(R_ci, 4).tolist())
     if not config.estimate_bias:
         bias = np.zeros(3)
+    return _factors(stream, R_wc, t, stamp_ns, R_ci, bias, config)
+
+
+def relevelled(imu: pa.Table, previous: ImuFactors, tilt: GroundTilt, R_wc: np.ndarray, t: np.ndarray,
+               stamp_ns: np.ndarray, config: ImuConfig) -> ImuFactors:
+    """The IMU factors again with ``previous``'s camera-IMU rotation levelled by the tilt ``tilt`` that the
+    poses solved with them (``R_wc``, ``t``) still have: those poses follow the AHRS through that rotation, so
+    their tilt is its remaining error (``R_ci = R_b R_ci_previous``, as for the alignment)."""
+    R_ci = tilt.rotation() @ previous.R_ci
+    log.info("refine: camera-IMU rotation levelled again (%s): %s", tilt.summary(), np.round(R_ci, 4).tolist())
+    return _factors(ImuStream.from_table(imu), R_wc, t, stamp_ns, R_ci, previous.bias, config)
+
+
+def _factors(stream: ImuStream, R_wc: np.ndarray, t: np.ndarray, stamp_ns: np.ndarray, R_ci: np.ndarray,
+             bias: np.ndarray, config: ImuConfig) -> ImuFactors:
     groups: dict[str, tuple[list, np.ndarray]] = {}
     sigma = np.zeros(0)
     if config.gyro:
@@ -73,4 +88,4 @@ def imu_factors(imu: pa.Table | None, R_wc: np.ndarray, t: np.ndarray, stamp_ns:
     if config.attitude:
         groups["imu_attitude"] = attitude_factors(stamp_ns, stream, R_ci, config, pose_key)
     log.info("refine: IMU factors: %s", ", ".join(f"{k} {len(v[0])}" for k, v in groups.items()))
-    return ImuFactors(groups, sigma)
+    return ImuFactors(groups, sigma, R_ci, bias)

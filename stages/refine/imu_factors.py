@@ -37,11 +37,15 @@ FREE_TRANSLATION_M = 1e3
 
 @dataclass(frozen=True)
 class ImuFactors:
-    """Factor groups ``{kind: (factors, arrival rows)}`` for :func:`stages.refine.graph.assemble`, and the
-    rotation sigma of each gyro factor [rad]."""
+    """Factor groups ``{kind: (factors, arrival rows)}`` for :func:`stages.refine.graph.assemble`, the
+    rotation sigma of each gyro factor [rad], and what they were built with."""
 
     groups: dict[str, tuple[list, np.ndarray]]
     gyro_sigma_rad: np.ndarray
+    R_ci: np.ndarray
+    """the camera-IMU rotation they were built with"""
+    bias: np.ndarray
+    """... and the gyro bias [rad/s]"""
 
 
 def gyro_sigma(T: np.ndarray, period_s: float, config: ImuConfig) -> np.ndarray:

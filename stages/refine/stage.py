@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
 from stages.refine.graph import Closures, Graph, paper_graph
 from stages.refine.ground_tilt import GroundTilt, ground_tilt, scan_slopes
-from stages.refine.imu import imu_factors
+from stages.refine.imu import imu_factors, relevelled
 from stages.refine.imu_factors import ImuFactors
 from stages.refine.pairing import combine, find_cross_side, find_fragments
 from stages.refine.problem import Problem, build_problem
@@ -70,18 +71,27 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     first = extract(result.values, problem.n_frames, problem.n_landmarks)
-    tilt = _ground_tilt(lidar, transforms, sensor_frames, camera, problem, first, config)
-    if tilt is not None:
-        report["ground_tilt"] = {"roll_deg": float(np.degrees(tilt.roll_rad)),
-                                 "pitch_deg": float(np.degrees(tilt.pitch_rad)), "scans": list(tilt.scans),
-                                 "spread_deg": float(np.degrees(tilt.spread_rad)),
-                                 "terrain_slope_deg": [float(np.degrees(v)) for v in tilt.terrain_rad]}
+    level = partial(_ground_tilt, lidar, transforms, sensor_frames, camera, problem, config=config)
+    tilt = level(first)
+    tilts = [tilt] if tilt is not None else []
     inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu, tilt)
     if inertial is not None:
         # the better poses take a tighter merge threshold (RefineConfig.imu.association_max_median_px)
         config = config.model_copy(update={"association": config.association.model_copy(
             update={"max_median_px": config.imu.association_max_median_px})})
         graph, result = _solve(problem, config, solve, inertial=inertial)
+        for _ in range(config.imu.ground_tilt.rounds - 1 if tilt is not None else 0):
+            state = extract(result.values, problem.n_frames, problem.n_landmarks)
+            again = level(state)
+            if again is None:
+                break
+            tilts.append(again)
+            if np.degrees(np.hypot(again.roll_rad, again.pitch_rad)) < config.imu.ground_tilt.min_correction_deg:
+                break
+            inertial = relevelled(imu, inertial, again, state.R, state.t, problem.stamp_ns, config.imu)
+            graph, result = _solve(problem, config, solve, inertial=inertial)
+    if tilts:
+        report["ground_tilt"] = [_tilt_report(t) for t in tilts]
     closures = None
     cs = config.association.cross_side
     for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
@@ -127,9 +137,16 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
             "observations_refined": observations_table(observations, problem0, problem), "refine_report": report}
 
 
+def _tilt_report(tilt: GroundTilt) -> dict:
+    return {"roll_deg": float(np.degrees(tilt.roll_rad)), "pitch_deg": float(np.degrees(tilt.pitch_rad)),
+            "scans": list(tilt.scans), "spread_deg": float(np.degrees(tilt.spread_rad)),
+            "terrain_slope_deg": [float(np.degrees(v)) for v in tilt.terrain_rad]}
+
+
 def _ground_tilt(lidar: TableRef | None, transforms: pa.Table | None, sensor_frames: pa.Table | None,
-                 camera: pa.Table, problem: Problem, first: State, config: RefineConfig) -> GroundTilt | None:
-    """The first solve's tilt from the LiDAR's ground, when it is to level an estimated camera-IMU rotation."""
+                 camera: pa.Table, problem: Problem, first: State, *, config: RefineConfig) -> GroundTilt | None:
+    """The tilt of solved poses ``first`` from the LiDAR's ground, when it is to level an estimated camera-IMU
+    rotation."""
     imu = config.imu
     if not (imu.enabled and imu.ground_tilt.enabled and imu.camera_imu_rotation is None) or lidar is None \
             or lidar.num_rows == 0:
