@@ -90,6 +90,10 @@ def to_blob(canvas: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(rgb, dtype=np.float32)[None] / np.float32(255.0)
 
 
+_ANNOUNCED: set[tuple] = set()
+"""the detector set-ups this process has logged (each detect task loads the model again)"""
+
+
 class OnnxDetector:
     """YOLO-ONNX apple detector; ``detect(image_bgr, frame_size) -> Detections`` in frame pixels."""
 
@@ -101,8 +105,11 @@ class OnnxDetector:
             raise InputNotFoundError(f"detect.onnx.model_path: model file {path} not found (or not a regular file)")
         self.where = str(path)
         self.run = RUNTIMES[oc.runtime](str(path), oc.threads)
-        log.info("onnx detector: %s on %s, input %d x %d px, class %d", path.name, oc.runtime, oc.input_size,
-                 oc.input_height or oc.input_size, oc.class_id)
+        # every detect task loads its own network (an OpenCV net is not safe across threads): said once per model
+        what = (path.name, oc.runtime, oc.input_size, oc.input_height or oc.input_size, oc.class_id)
+        log.log(logging.DEBUG if what in _ANNOUNCED else logging.INFO,
+                "onnx detector: %s on %s, input %d x %d px, class %d", *what)
+        _ANNOUNCED.add(what)
 
     decode_reduction = 1
     """frames are decoded in full (the letterbox resizes them to the network input)"""
