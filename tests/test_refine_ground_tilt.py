@@ -103,3 +103,15 @@ def test_one_way_only_gives_no_tilt(tmp_path):
     lidar, R, c, stamps = _world(tmp_path, 1.0, 0.0, ways=(1,))
     poses = Poses.from_arrays(R, c, np.arange(len(c)), stamps)
     assert ground_tilt(scan_slopes(lidar, poses, T_CL, _config()), _config()) is None
+
+
+def test_a_tilt_beyond_the_trusted_bound_gives_no_tilt(tmp_path):
+    lidar, R, c, stamps = _world(tmp_path, 0.0, 0.0)
+
+    def measured(deg: float, bound: float):
+        R_b = Rotation.from_rotvec(np.radians(deg) * np.array([1.0, 0, 0])).as_matrix()
+        slopes = scan_slopes(lidar, Poses.from_arrays(R @ R_b, c, np.arange(len(c)), stamps), T_CL, _config())
+        return ground_tilt(slopes, _config().model_copy(update={"max_correction_deg": bound}))
+
+    assert measured(4.5, 5.0).roll_rad == pytest.approx(np.radians(4.5), abs=TOL_RAD)
+    assert measured(4.5, 4.0) is None  # beyond max_correction_deg: not trusted (warned)

@@ -188,6 +188,10 @@ class GroundTiltConfig(StageConfig):
     kept (the first solve's tilt varies along the run, so one constant from it is rough) and solves again"""
     min_correction_deg: float = Field(0.05, ge=0)
     """a further round solves again only for a tilt at least this large [deg]"""
+    max_correction_deg: float = Field(5.0, gt=0)
+    """a measured tilt larger than this is not trusted (the lowest returns are then not the ground, or the
+    extrinsic is wrong): the stage warns and keeps the alignment's tilt [deg]. The tiny CI twin's first solve,
+    the worst seen, measured 2.5 deg"""
 
     @field_validator("across_m")
     @classmethod

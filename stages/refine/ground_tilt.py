@@ -180,7 +180,14 @@ def ground_tilt(slopes: ScanSlopes, config: GroundTiltConfig) -> GroundTilt | No
     left_c = np.einsum("nji,nj->ni", slopes.R_wc[use], left_w)
     unit = lambda v: v / np.linalg.norm(v)
     res = slopes.left[use] - np.where(dirs[0][use], left[0], left[1])
-    return GroundTilt(roll_rad=(left[0] + left[1]) / 2, pitch_rad=-(ahead[0] + ahead[1]) / 2,
+    roll, pitch = (left[0] + left[1]) / 2, -(ahead[0] + ahead[1]) / 2
+    if np.degrees(np.hypot(roll, pitch)) > config.max_correction_deg:
+        log.warning("refine: ground tilt: the ground says the poses are tilted by %.2f deg (roll %.2f, pitch %.2f), "
+                    "more than refine.imu.ground_tilt.max_correction_deg %.2f: not trusted (is the ground in the "
+                    "band, is /tf_static's LiDAR extrinsic right?); the camera-IMU tilt stays the alignment's",
+                    np.degrees(np.hypot(roll, pitch)), np.degrees(roll), np.degrees(pitch), config.max_correction_deg)
+        return None
+    return GroundTilt(roll_rad=roll, pitch_rad=pitch,
                       forward_c=unit(fwd_c.mean(0)), left_c=unit(left_c.mean(0)), scans=counts,
                       terrain_rad=((left[0] - left[1]) / 2, (ahead[0] - ahead[1]) / 2),
                       spread_rad=float(1.4826 * np.median(np.abs(res))))
