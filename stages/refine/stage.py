@@ -71,7 +71,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
     first = extract(result.values, problem.n_frames, problem.n_landmarks)
-    level = partial(_ground_tilt, lidar, transforms, sensor_frames, camera, problem, config=config)
+    level = partial(_ground_tilt, imu, lidar, transforms, sensor_frames, camera, problem, config=config)
     tilt = level(first)
     tilts = [tilt] if tilt is not None else []
     inertial = imu_factors(imu, first.R, first.t, problem.stamp_ns, config.imu, tilt)
@@ -143,14 +143,15 @@ def _tilt_report(tilt: GroundTilt) -> dict:
             "terrain_slope_deg": [float(np.degrees(v)) for v in tilt.terrain_rad]}
 
 
-def _ground_tilt(lidar: TableRef | None, transforms: pa.Table | None, sensor_frames: pa.Table | None,
-                 camera: pa.Table, problem: Problem, first: State, *, config: RefineConfig) -> GroundTilt | None:
+def _ground_tilt(samples: pa.Table | None, lidar: TableRef | None, transforms: pa.Table | None,
+                 sensor_frames: pa.Table | None, camera: pa.Table, problem: Problem, first: State, *,
+                 config: RefineConfig) -> GroundTilt | None:
     """The tilt of solved poses ``first`` from the LiDAR's ground, when it is to level an estimated camera-IMU
-    rotation."""
+    rotation (``samples``: the IMU table)."""
     imu = config.imu
     if not (imu.enabled and imu.ground_tilt.enabled and imu.camera_imu_rotation is None) or lidar is None \
-            or lidar.num_rows == 0:
-        return None
+            or lidar.num_rows == 0 or samples is None or samples.num_rows == 0:
+        return None  # nothing to level: no estimated camera-IMU rotation (the LiDAR is not read)
     cam_frame = camera.column("camera_frame")[0].as_py() if camera.num_rows else ""
     T_cl = camera_lidar(transforms, sensor_frames, cam_frame)
     if T_cl is None:

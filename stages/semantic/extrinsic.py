@@ -17,7 +17,7 @@ from pydantic import ValidationError
 
 from schemas.errors import ConfigError
 from stages.common.lidarmap import extrinsic_matrix
-from stages.common.tf_tree import from_transforms, sensor_frame_ids
+from stages.common.tf_tree import camera_lidar, sensor_frame_ids
 from stages.semantic.config import ExtrinsicConfig, SemanticConfig
 
 log = logging.getLogger(__name__)
@@ -40,8 +40,7 @@ def read_extrinsic_file(path: Path) -> ExtrinsicConfig:
 def resolve_extrinsic(transforms: pa.Table | None, sensor_frames: pa.Table | None, camera_frame: str,
                       config: SemanticConfig, extrinsic_file: Path | None) -> tuple[np.ndarray, str]:
     """``T_camera_lidar (4, 4)`` and where it came from: ``tf_static``, ``config`` or ``file``."""
-    frames = sensor_frame_ids(sensor_frames)
-    T = from_transforms(transforms, frames.get("image") or camera_frame, frames.get("lidar", ""))
+    T = camera_lidar(transforms, sensor_frames, camera_frame)
     if T is not None:
         return T, "tf_static"
     if config.extrinsic is not None:
@@ -50,6 +49,7 @@ def resolve_extrinsic(transforms: pa.Table | None, sensor_frames: pa.Table | Non
     if extrinsic_file is not None:
         e = read_extrinsic_file(extrinsic_file)
         return extrinsic_matrix(e.translation_m, e.rotation_quat_xyzw), "file"
+    frames = sensor_frame_ids(sensor_frames)
     raise ConfigError("semantic: no camera-LiDAR extrinsic: the bag has no /tf_static chain from the LiDAR frame "
                       f"{frames.get('lidar')!r} to the camera frame {frames.get('image') or camera_frame!r}; set "
                       "semantic.extrinsic {translation_m, rotation_quat_xyzw} or semantic.extrinsic_file in the run "
