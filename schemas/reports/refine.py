@@ -35,8 +35,20 @@ class LandmarkMerge(Section):
     union_median_px: list[float] = Field(description="median reprojection of the union through each view [px]")
 
 
+class LandmarkSplit(Section):
+    landmark: int = Field(description="landmark id split where its track switched apples; it keeps the longer part")
+    new_landmark: int = Field(description="id of the landmark the other part became")
+    cut_frame: int = Field(description="first frame of the later part")
+    views: list[int] = Field(description="observations of the earlier and the later part")
+    part_median_px: list[float] = Field(description="median reprojection of each part at its own point [px]")
+    rise_px: float = Field(description="how much the point of both parts raises one part's median [px]")
+    apart_m: float = Field(description="distance between the two parts' points at the solved poses [m]")
+
+
 class AssociationRound(Section):
     landmarks: int = Field(description="landmarks entering the round")
+    splits: list[LandmarkSplit] = Field(default_factory=list,
+                                        description="landmarks split before the merging (refine.association.switches)")
     pairs_tested: int
     pairs_passed: int
     groups: int

@@ -47,6 +47,50 @@ class FragmentsConfig(StageConfig):
     (``python -m bench.dedup calib --rules``) [1]"""
 
 
+class SwitchesConfig(StageConfig):
+    """Splitting a landmark whose track switched from one apple to its neighbour (:mod:`stages.refine.switches`),
+    at the start of every association round, on the solved poses.
+
+    Off by default: on the calibration twin it finds lost apples, but about as many landmarks that count an
+    apple twice or are on none. After refinement 151 of 1,154 landmarks there had more than a fifth of their
+    inlier observations on another apple, and 106 visible apples without a landmark had 5 or more
+    observations inside another apple's landmark. With the split on (these defaults, ``python -m bench.dedup
+    calib --variants 'off={}' 'on={"switches": {"enabled": true}}'``) recall of visible apples went 83.5 ->
+    85.4 %, but duplicates 14.6 -> 16.7 % and spurious landmarks 0.8 -> 1.0 %; the count against the
+    visible apples -0.2 -> +4.9 %. With ``min_rise_px`` 3.0 and ``min_views`` 6: recall 84.7 %, duplicates
+    15.2 %, count +2.3 %. It pays once the second landmarks of an apple are merged."""
+
+    enabled: bool = False
+    """test every landmark with at least ``2 * min_views`` observations"""
+    min_views: int = Field(5, ge=2)
+    """observations each part keeps at least (triangulate's ``min_observations``) [views]"""
+    min_parallax_deg: float = Field(1.2, ge=0)
+    """each part's first and last rays to its point differ by at least this (triangulate's
+    ``min_parallax_deg``) [deg]"""
+    min_separation_box_ratio: float = Field(0.5, ge=0)
+    """the two parts' points project at least this times the landmark's median box size apart (median over
+    its views): two touching apples' images lie a fruit diameter apart (calibration twin: a median 1.15 for
+    splits into two apples, 0.85 for splits of one apple) [1]"""
+    max_separation_box_ratio: float = Field(2.0, gt=0)
+    """... and at most this: a tracker hands a track over to an apple whose box is beside the one it
+    followed; farther apart, a part's point is ill-placed (a few views at the run's end), not a neighbour [1]"""
+    max_part_median_px: float = Field(3.0, gt=0)
+    """each part's observations reproject at its own point with a median error of at most this (the
+    association's ``max_median_px``: one apple's landmark after a solve) [px]"""
+    min_rise_px: float = Field(2.5, gt=0)
+    """the point of both parts raises one part's median error by more than this: well above the fragment
+    rule's ``max_increase_px`` (1 px), so that it does not join the two parts again. On the calibration
+    twin the splits of one apple rose a median 2.3 px, those into two apples 3.1 px [px]"""
+    max_views: int = Field(48, ge=2)
+    """views of each part in its DLT, spread over time [views]"""
+    max_cuts: int = Field(48, ge=1)
+    """cuts tested per landmark, evenly spread over its observations (a long track is cut at this many
+    places, not at every observation) [cuts]"""
+    clip_px: float = Field(10.0, gt=0)
+    """reprojection errors count up to this in a cut's squared error (triangulate's 10 px inlier gate): a
+    few wrong boxes do not choose the cut [px]"""
+
+
 class CrossSideConfig(StageConfig):
     """Pairing the landmarks of one apple seen from both sides of its row (:mod:`stages.refine.pairing`)."""
 
@@ -116,6 +160,8 @@ class DuplicatesConfig(StageConfig):
     """mutual-best pairing of a broken track's two landmarks, after the merging above in each round"""
     cross_side: CrossSideConfig = CrossSideConfig()
     """mutual-best pairing of one apple's landmarks from the two sides of its row, in each round"""
+    switches: SwitchesConfig = SwitchesConfig()
+    """splitting landmarks whose track switched apples, before the merging of each round"""
 
 
 class GnssPriorsConfig(StageConfig):

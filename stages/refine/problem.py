@@ -44,6 +44,8 @@ class Problem:
     prior_status: np.ndarray | None = None
     box_px: np.ndarray | None = None
     """``(M,)`` each observation's box size, the geometric mean of its width and height [px] (None: unknown)"""
+    obs_row: np.ndarray | None = None
+    """``(M,)`` each observation's row in the observations table the problem was built from (None: unknown)"""
 
     @property
     def n_frames(self) -> int:
@@ -103,4 +105,4 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     }
     return Problem(Intrinsics.from_camera_table(camera), poses.frame_id, poses.stamp_ns, poses.R_wc, poses.centre,
                    prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use],
-                   sigma[poses.table_row], prior_status[poses.table_row], box[use]), dropped
+                   sigma[poses.table_row], prior_status[poses.table_row], box[use], np.flatnonzero(use)), dropped

@@ -30,6 +30,7 @@ from stages.refine.pairing import combine, find_cross_side, find_fragments
 from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
 from stages.refine.state import State, extract
+from stages.refine.switches import find_switches, split_landmarks
 from stages.refine.tables import landmarks_table, observations_table, poses_table
 
 log = logging.getLogger(__name__)
@@ -97,9 +98,18 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
         closures = _closures(problem, graph, result, cs)
         graph, result = _solve(problem, config, solve, closures, inertial)
+    new_id = _first_new_id(landmarks_init, observations)
     for _ in range(config.association.rounds):
+        entering, sw = problem.n_landmarks, config.association.switches
+        split = find_switches(problem, extract(result.values, problem.n_frames, problem.n_landmarks), sw)
+        splits = []
+        if split.records:
+            log.info("refine association: %d landmarks split where their track switched apples", len(split.records))
+            problem, ids = split_landmarks(problem, split, new_id, sw.max_views)
+            splits = [{**r, "new_landmark": int(i)} for r, i in zip(split.records, ids.tolist(), strict=True)]
+            graph, result = _solve(problem, config, solve, closures, inertial)
         assoc, _ = _associate(problem, graph, result, config.association)
-        rounds.append({"landmarks": problem.n_landmarks, "pairs_tested": assoc.tested,
+        rounds.append({"landmarks": entering, "splits": splits, "pairs_tested": assoc.tested,
                        "pairs_passed": assoc.passed, "groups": len(assoc.merges),
                        "merged": int(sum(len(m["merged"]) for m in assoc.merges)), "merges": assoc.merges})
         if not assoc.merges:
@@ -135,6 +145,13 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     return {"poses_refined": poses_table(problem, before, after),
             "landmarks_refined": landmarks_table(problem, after, cov, eb, ea),
             "observations_refined": observations_table(observations, problem0, problem), "refine_report": report}
+
+
+def _first_new_id(landmarks_init: pa.Table, observations: pa.Table) -> int:
+    """The id of the first landmark a split creates: above every track id of the run's landmarks and
+    observations (accepted or not), so that no id names two landmarks."""
+    ids = [t.column("track_id").to_numpy() for t in (landmarks_init, observations) if t.num_rows]
+    return int(max(int(a.max()) for a in ids)) + 1 if ids else 0
 
 
 def _tilt_report(tilt: GroundTilt) -> dict:

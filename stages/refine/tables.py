@@ -40,15 +40,21 @@ def landmarks_table(p: Problem, after: State, cov: np.ndarray, err_before: np.nd
 
 
 def observations_table(observations: pa.Table, before: Problem, after: Problem) -> pa.Table:
-    """``observations`` with each landmark of ``before`` that association merged under the id of the
-    landmark of ``after`` it joined (the problems share their observation rows); other rows unchanged."""
+    """``observations`` under the ids of the landmarks of ``after`` (the problems share their observation rows):
+    each row of the problem under the id of the landmark that holds it after association (merged, or split off
+    as a new landmark); the other rows of a landmark of ``before`` (RANSAC outliers, frames without a pose)
+    under its own id while a landmark has it, else under the id of the landmark its first observation joined;
+    other rows unchanged."""
     old = before.landmark_id[before.obs_landmark]
     ids, first = np.unique(old, return_index=True)
     target = after.landmark_id[after.obs_landmark][first]
+    target = np.where(np.isin(ids, after.landmark_id), ids, target)
     tid = observations.column("track_id").to_numpy()
     i = np.clip(np.searchsorted(ids, tid), 0, max(len(ids) - 1, 0))
     hit = (ids[i] == tid) if len(ids) else np.zeros(len(tid), bool)
     out = np.where(hit, target[i] if len(ids) else tid, tid)
+    if after.obs_row is not None:
+        out[after.obs_row] = after.landmark_id[after.obs_landmark]
     field = observations.schema.field("track_id")
     return observations.set_column(observations.schema.get_field_index("track_id"), field,
                                    pa.array(out, type=field.type))
