@@ -196,6 +196,19 @@ def local_offsets(xyz: np.ndarray, direction: np.ndarray, axis: np.ndarray, sear
     return 0.5 * (xyz[a] + xyz[b]), xyz[b] - xyz[a]
 
 
+def local_median(off: np.ndarray, near) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per neighbourhood ``near[k]`` (rows of ``off (K, 3)``): the median offset ``(P, 3)``, the spread about
+    it (1.4826 x the median absolute deviation) ``(P, 3)`` and the neighbourhood's size ``(P,)``; NaN where a
+    neighbourhood is empty."""
+    support = np.fromiter(map(len, near), np.int64, len(near))
+    rows = np.concatenate([np.asarray(n, np.int64) for n in near]) if support.sum() else np.zeros(0, np.int64)
+    seg = np.repeat(np.arange(len(near)), support)
+    est = np.stack([segment_median(off[rows, k], seg, len(near)) for k in range(3)], 1).reshape(-1, 3)
+    dev = np.abs(off[rows] - est[seg])
+    spread = 1.4826 * np.stack([segment_median(dev[:, k], seg, len(near)) for k in range(3)], 1).reshape(-1, 3)
+    return est, spread, support
+
+
 def row_normal(direction: np.ndarray) -> np.ndarray:
     """The dominant horizontal viewing axis (unit, ENU): rows of a block are parallel, so the cameras of
     every pass look across them, along this axis or against it."""
@@ -224,11 +237,7 @@ def find_cross_side(p: Problem, s: State, cov: np.ndarray, config: CrossSideConf
     a, b = np.where(flip, b, a), np.where(flip, a, b)
     opposite = (v.direction[a] @ axis > 0) & (v.direction[b] @ axis < 0)
     centre = 0.5 * (s.X[a] + s.X[b])
-    near = cKDTree(mid).query_ball_point(centre, config.window_m)
-    support = np.array([len(n) for n in near])
-    est = np.array([np.median(off[n], 0) if len(n) else np.full(3, np.nan) for n in near]).reshape(-1, 3)
-    spread = np.array([np.median(np.abs(off[n] - e), 0) * 1.4826 if len(n) else np.full(3, np.nan)
-                       for n, e in zip(near, est)]).reshape(-1, 3)
+    est, spread, support = local_median(off, cKDTree(mid).query_ball_point(centre, config.window_m))
     # the median of n offsets has variance (pi / 2) sigma^2 / n
     var_est = (np.pi / 2.0) * spread ** 2 / np.maximum(support, 1)[:, None]
     S = cov[a] + cov[b] + var_est[:, :, None] * np.eye(3)
@@ -255,5 +264,5 @@ def combine(p: Problem, parts: list[Duplicates]) -> Duplicates:
                       sum(d.passed for d in parts), [m for d in parts for m in d.merges])
 
 
-__all__ = ["Views", "combine", "find_cross_side", "find_fragments", "landmark_views", "local_offsets",
+__all__ = ["Views", "combine", "find_cross_side", "find_fragments", "landmark_views", "local_median", "local_offsets",
            "mahalanobis2", "mutual_best", "row_normal", "second_best", "seen_together"]

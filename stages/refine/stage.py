@@ -233,7 +233,11 @@ def _solve(problem: Problem, config: RefineConfig, solve: Solver, closures: Clos
                                            "first_pose_translation_sigma_m": config.imu.gauge_translation_sigma_m})
     graph = paper_graph(problem, config, closures, inertial.groups if inertial is not None else None)
     try:
-        return graph, solve(graph, config)
+        t0 = time.perf_counter()
+        result = solve(graph, config)
+        log.debug("refine: solve of %d landmarks: %d iterations in %.2f s, error %.6g -> %.6g", problem.n_landmarks,
+                  result.iterations, time.perf_counter() - t0, result.initial_error, result.final_error)
+        return graph, result
     except RuntimeError as exc:  # GTSAM raises RuntimeError subclasses (indeterminant system, ...)
         raise StageError(f"refine: solver {config.solver!r} failed on {problem.n_frames} frames, "
                          f"{problem.n_landmarks} landmarks, {len(problem.obs_frame)} observations: {exc}") from exc
