@@ -93,7 +93,8 @@ def run_variant(inp: RunInputs, name: str) -> dict:
     tri = triangulate(inp.tracks, inp.frame_poses, inp.camera, config=tri_cfg)
     t1 = time.perf_counter()
     ref = refine(inp.frame_poses, inp.camera, tri["landmarks_init"], tri["observations_init"], inp.truth,
-                 config=ref_cfg, georef=inp.georef, imu=inp.imu, **refine_lidar_inputs(inp.truth.parents[2]))
+                 config=ref_cfg, georef=inp.georef, imu=inp.imu, tracks=inp.tracks,
+                 **refine_lidar_inputs(inp.truth.parents[2]))
     t2 = time.perf_counter()
     ym = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"], inp.camera,
                    inp.georef, truth=inp.truth, config=inp.config.yieldmap)

@@ -65,7 +65,7 @@ def run_artifacts(name: str) -> int:
         rc = RefineConfig.model_validate({**cfg.refine.model_dump(), **over})
         ref = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
                      table("triangulate", "observations_init"), truth, config=rc, georef=geo,
-                     imu=table("ingest", "imu"), **refine_lidar_inputs(art))
+                     imu=table("ingest", "imu"), tracks=table("track", "tracks"), **refine_lidar_inputs(art))
         y = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
         ev, ident = ref["refine_report"]["evaluation"]["poses"], y["yield_summary"].evaluation.identity

@@ -446,7 +446,7 @@ def run_demo(folder: Path, solver: str, georef_overrides: dict | None = None,
     t2 = time.perf_counter()
     ref = refine(geo["frame_poses"], tables["camera"], tri["landmarks_init"], tri["observations_init"], truth,
                  config=RefineConfig(solver=solver, **(refine_overrides or {})), georef=geo["georef"],
-                 imu=tables.get("imu") if imu else None,
+                 imu=tables.get("imu") if imu else None, tracks=tracks,
                  **(_lidar_inputs(parts, tables) if imu and parts.get("lidar") else {}))
     t3 = time.perf_counter()
     r = ref["refine_report"]

@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         out = refine(table("georef", "frame_poses"), table("ingest", "camera"), table("triangulate", "landmarks_init"),
                      table("triangulate", "observations_init"), truth, config=rc, georef=geo,
-                     imu=table("ingest", "imu"), **refine_lidar_inputs(art))
+                     imu=table("ingest", "imu"), tracks=table("track", "tracks"), **refine_lidar_inputs(art))
         wall = time.perf_counter() - t0
         y = yield_map(out["landmarks_refined"], out["observations_refined"], out["poses_refined"],
                       table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)

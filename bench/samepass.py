@@ -374,7 +374,7 @@ def rerun(run: str, artifacts: Path, update: dict) -> tuple[Run, dict]:
     sec["track"] = time.perf_counter() - t0 - sec["detect"]
     tri = triangulate(tr, poses, camera, config=cfg.triangulate)
     ref = refine(poses, camera, tri["landmarks_init"], tri["observations_init"], truth, config=cfg.refine,
-                 georef=geo, imu=read("ingest", "imu"), **refine_lidar_inputs(art))
+                 georef=geo, imu=read("ingest", "imu"), tracks=tr, **refine_lidar_inputs(art))
     ym = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"], camera, geo,
                    truth=truth, config=cfg.yieldmap)
     sec["downstream"] = time.perf_counter() - t0 - sec["detect"] - sec["track"]

@@ -185,7 +185,7 @@ STAGES = [
                 Input("triangulate.observations_init", "observations"), Input("georef.georef", "georef"),
                 Input("simulate.truth", "truth", optional=True), Input("ingest.imu", "imu"),
                 Input("ingest.lidar", "lidar", lazy=True), Input("ingest.transforms", "transforms"),
-                Input("ingest.sensor_frames", "sensor_frames")),
+                Input("ingest.sensor_frames", "sensor_frames"), Input("track.tracks", "tracks")),
         outputs=(Output("poses_refined", "table", ls.POSES_REFINED),
                  Output("landmarks_refined", "table", ls.LANDMARKS_REFINED),
                  Output("observations_refined", "table", ls.OBSERVATIONS), Output("refine_report", "json", "schemas.reports.refine:RefineReport")),

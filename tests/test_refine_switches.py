@@ -4,6 +4,7 @@ touching neighbour becomes two landmarks, each on one apple; neighbours tracked 
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from stages.refine import RefineConfig, refine
@@ -25,9 +26,13 @@ def world():
     return switches_world()
 
 
-def _refined(world, enabled: bool):
+def _refined(world, enabled: bool, tracks=None):
     return refine(world.frame_poses, camera_table(), world.tri["landmarks_init"], world.tri["observations_init"],
-                  None, config=_config(enabled))
+                  None, config=_config(enabled), tracks=world.tracks if tracks is None else tracks)
+
+
+def _splits(out) -> dict[int, dict]:
+    return {s["landmark"]: s for r in out["refine_report"]["association"]["rounds"] for s in r["splits"]}
 
 
 def _purity(world, out) -> dict[int, float]:
@@ -54,8 +59,7 @@ def _apples(world, out) -> list[int]:
 
 def test_a_switched_track_becomes_two_landmarks_each_on_one_apple(world):
     out = _refined(world, True)
-    splits = [s for r in out["refine_report"]["association"]["rounds"] for s in r["splits"]]
-    by_id = {s["landmark"]: s for s in splits}
+    by_id = _splits(out)
     # the switched tracks are split where they switched. One may stay whole: its blend pulls the first
     # solve's poses, and its parts then miss their own points by more than max_part_median_px
     switched = [k for k in range(N_SWITCHED) if k in by_id]
@@ -73,9 +77,27 @@ def test_a_switched_track_becomes_two_landmarks_each_on_one_apple(world):
 
 
 def test_without_the_split_the_switched_tracks_blend_two_apples(world):
-    # the same world with the split off (the default): the switched tracks stay landmarks on two apples, an
+    # the same world with the split off: the switched tracks stay landmarks on two apples, an
     # apple counts twice and another not at all (the test above fails without stages.refine.switches)
     out = _refined(world, False)
     share = _purity(world, out)
     assert sum(v < 0.9 for v in share.values()) >= N_SWITCHED - 1
     assert len(set(_apples(world, out))) < len(world.X)
+
+
+def test_a_track_drifting_on_carried_boxes_is_not_split(world):
+    # the boxes of one switched track after its switch are ones the tracker carried on without a detection:
+    # that part is a track drifting, not a neighbour, and the landmark stays whole; without the tracker's
+    # table nothing is split
+    base = _splits(_refined(world, True))
+    k = min(base)
+    t = world.tracks
+    tid, fid = t.column("track_id").to_numpy(), t.column("frame_id").to_numpy()
+    carried = (tid == k) & (fid >= world.switch_frame[k])
+    src = np.where(carried, "propagated", np.asarray(t.column("source").to_pylist(), dtype=object))
+    tracks = t.set_column(t.schema.get_field_index("source"), "source",
+                          pa.array(src.tolist(), t.schema.field("source").type))
+    assert set(_splits(_refined(world, True, tracks))) == set(base) - {k}
+    out = refine(world.frame_poses, camera_table(), world.tri["landmarks_init"], world.tri["observations_init"],
+                 None, config=_config(True))
+    assert not _splits(out)

@@ -51,16 +51,15 @@ class SwitchesConfig(StageConfig):
     """Splitting a landmark whose track switched from one apple to its neighbour (:mod:`stages.refine.switches`),
     at the start of every association round, on the solved poses.
 
-    Off by default: on the calibration twin it finds lost apples, but about as many landmarks that count an
-    apple twice or are on none. After refinement 151 of 1,154 landmarks there had more than a fifth of their
-    inlier observations on another apple, and 106 visible apples without a landmark had 5 or more
-    observations inside another apple's landmark. With the split on (these defaults, ``python -m bench.dedup
-    calib --variants 'off={}' 'on={"switches": {"enabled": true}}'``) recall of visible apples went 83.5 ->
-    85.4 %, but duplicates 14.6 -> 16.7 % and spurious landmarks 0.8 -> 1.0 %; the count against the
-    visible apples -0.2 -> +4.9 %. With ``min_rise_px`` 3.0 and ``min_views`` 6: recall 84.7 %, duplicates
-    15.2 %, count +2.3 %. It pays once the second landmarks of an apple are merged."""
+    After refinement 151 of the calibration twin's 1,154 landmarks had more than a fifth of their inlier
+    observations on another apple, and 106 visible apples without a landmark had 5 or more observations
+    inside another apple's landmark. Split on geometry alone, such landmarks gave as many second landmarks
+    as lost apples (recall 83.5 -> 85.4 %, duplicates 14.6 -> 16.7 %, spurious 0.8 -> 1.0 %): many of the
+    parts were a track drifting on boxes the tracker carried on without a detection. Requiring detections
+    (``min_detected_share`` 0.8): recall 83.5 -> 84.3 %, duplicates 14.6 -> 14.5 %, spurious 0.8 -> 0.8 %
+    (``python -m bench.dedup calib --variants 'off={"switches": {"enabled": false}}' 'on={}'``)."""
 
-    enabled: bool = False
+    enabled: bool = True
     """test every landmark with at least ``2 * min_views`` observations"""
     min_views: int = Field(5, ge=2)
     """observations each part keeps at least (triangulate's ``min_observations``) [views]"""
@@ -74,6 +73,11 @@ class SwitchesConfig(StageConfig):
     max_separation_box_ratio: float = Field(2.0, gt=0)
     """... and at most this: a tracker hands a track over to an apple whose box is beside the one it
     followed; farther apart, a part's point is ill-placed (a few views at the run's end), not a neighbour [1]"""
+    min_detected_share: float = Field(0.8, ge=0, le=1)
+    """each part's share of boxes that are detections, not boxes the tracker carried on without one. On the
+    calibration twin the parts that became an apple's first landmark had a median share of 1.0, those that
+    became a second landmark 0.67 and those on no apple 0.47; 0.6 kept more splits of both kinds (recall
+    85.1 %, duplicates 15.3 %), 1.0 fewer (83.9 %, 14.4 %) [1]"""
     max_part_median_px: float = Field(3.0, gt=0)
     """each part's observations reproject at its own point with a median error of at most this (the
     association's ``max_median_px``: one apple's landmark after a solve) [px]"""

@@ -46,6 +46,9 @@ class Problem:
     """``(M,)`` each observation's box size, the geometric mean of its width and height [px] (None: unknown)"""
     obs_row: np.ndarray | None = None
     """``(M,)`` each observation's row in the observations table the problem was built from (None: unknown)"""
+    detected: np.ndarray | None = None
+    """``(M,)`` each observation's box came from the detector (False: the tracker carried it on without a
+    detection); None: unknown"""
 
     @property
     def n_frames(self) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
 from stages.refine.state import State, extract
 from stages.refine.switches import find_switches, split_landmarks
-from stages.refine.tables import landmarks_table, observations_table, poses_table
+from stages.refine.tables import detected_boxes, landmarks_table, observations_table, poses_table
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,7 @@ log = logging.getLogger(__name__)
 def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
            truth: Path | None, *, config: RefineConfig, georef: GeorefReport | None = None,
            imu: pa.Table | None = None, lidar: TableRef | None = None, transforms: pa.Table | None = None,
-           sensor_frames: pa.Table | None = None) -> dict:
+           sensor_frames: pa.Table | None = None, tracks: pa.Table | None = None) -> dict:
     """Refine poses and landmarks jointly (paper section 3.9).
 
     Inputs: ``frame_poses`` (schemas.georef.FRAME_POSES: fused camera-to-ENU poses, ENU translation priors;
@@ -50,6 +51,8 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     and AHRS roll/pitch factors of :mod:`stages.refine.imu` join every solve after the first), with ``lidar``
     (schemas.sensors.LIDAR, lazy), ``transforms`` and ``sensor_frames`` (ingest's /tf_static and sensor frame
     ids) the LiDAR's ground levels an estimated camera-IMU rotation (:mod:`stages.refine.ground_tilt`).
+    ``tracks`` (schemas.perception.TRACKS, or None) tells which boxes were detections and which the tracker
+    carried on without one (:mod:`stages.refine.switches` uses it).
 
     Outputs: ``poses_refined`` (every frame with a finite pose), ``landmarks_refined`` (every accepted
     landmark, with its 3x3 marginal covariance [m^2]) and ``refine_report`` (solver, convergence, timings,
@@ -58,6 +61,8 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     t0 = time.perf_counter()
     problem, dropped = build_problem(frame_poses, camera, landmarks_init, observations,
                                      inliers_only=config.observations == "inliers")
+    if tracks is not None:
+        problem = replace(problem, detected=detected_boxes(observations, tracks)[problem.obs_row])
     problem0 = problem
     report: dict = {"solver": config.solver, "dropped": dropped,
                     "problem": {"frames": problem.n_frames, "landmarks": problem.n_landmarks,

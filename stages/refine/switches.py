@@ -17,6 +17,9 @@ The test, per landmark with at least ``2 * min_views`` observations, at the solv
    offset along the direction of travel is mostly absorbed by a point at another depth.
 2. **Whether it did.** The landmark is split at that cut when
    - each part's own point explains it (median error at most ``max_part_median_px``);
+   - each part's boxes are mostly detections (a share of at least ``min_detected_share``; the tracker's
+     table says which are): a track that lost its apple and drifts on boxes the tracker carried on without
+     a detection has not found a neighbour. Without the tracker's table (or box sizes) nothing is split;
    - each part has at least ``min_parallax_deg`` between its first and last rays (its point is fixed);
    - the two points' images lie apart by ``min_separation_box_ratio`` to ``max_separation_box_ratio``
      times the median box size (median over the landmark's views). Two touching apples' images lie a
@@ -137,9 +140,9 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
     none = Switches(np.zeros(0, np.int64), [], [])
     if not config.enabled or p.n_landmarks == 0:
         return none
-    if p.box_px is None:
-        log.info("refine: no box sizes: a switch of apples cannot be told from a partly hidden apple; no landmark "
-                 "is split")
+    if p.box_px is None or p.detected is None:
+        log.info("refine: no box sizes or no tracker table: a switch of apples cannot be told from a partly "
+                 "hidden apple or a drifting track; no landmark is split")
         return none
     order, start, count = _time_ordered(p)
     cand = np.flatnonzero(count >= 2 * config.min_views)
@@ -169,6 +172,8 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
     landmark, moved, records = [], [], []
     for i, (j, (a, b)) in enumerate(zip(best, parts, strict=True)):
         if not (own_med[i].max() <= config.max_part_median_px):
+            continue
+        if min(p.detected[x].mean() for x in (a, b)) < config.min_detected_share:
             continue
         if min(_parallax_deg(p, s, x, own_X[i, q]) for q, x in enumerate((a, b))) < config.min_parallax_deg:
             continue

@@ -30,11 +30,13 @@ SWITCH_ID = 1000
 
 
 class SwitchesWorld(NamedTuple):
-    """True apples ``X (N, 3)`` [m, ENU], the fused ``frame_poses``, the triangulate outputs ``tri``, the true
+    """True apples ``X (N, 3)`` [m, ENU], the fused ``frame_poses``, the ``tracks`` (every box a detection), the
+    triangulate outputs ``tri``, the true
     apple of every observation row of ``tri["observations_init"]`` and the frame of each switch ``(N_SWITCHED,)``."""
 
     X: np.ndarray
     frame_poses: pa.Table
+    tracks: pa.Table
     tri: dict
     obs_apple: np.ndarray
     switch_frame: np.ndarray
@@ -98,4 +100,4 @@ def switches_world(seed: int = 5) -> SwitchesWorld:
     o = tri["observations_init"]
     obs_apple = np.array([key[(t, fr)] for t, fr in zip(o.column("track_id").to_pylist(),
                                                         o.column("frame_id").to_pylist())])
-    return SwitchesWorld(X, fp, tri, obs_apple, np.array(switch_frame))
+    return SwitchesWorld(X, fp, tracks, tri, obs_apple, np.array(switch_frame))
