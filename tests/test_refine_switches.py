@@ -7,6 +7,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from schemas.reports.refine import RefineReport
 from stages.refine import RefineConfig, refine
 from tests.worlds.switches import N_SWITCHED, switches_world
 from tests.worlds.triangulate import camera_table
@@ -60,6 +61,7 @@ def _apples(world, out) -> list[int]:
 def test_a_switched_track_becomes_two_landmarks_each_on_one_apple(world):
     out = _refined(world, True)
     by_id = _splits(out)
+    RefineReport.model_validate(out["refine_report"])  # the report's schema holds every split's record
     # the switched tracks are split where they switched. One may stay whole: its blend pulls the first
     # solve's poses, and its parts then miss their own points by more than max_part_median_px
     switched = [k for k in range(N_SWITCHED) if k in by_id]

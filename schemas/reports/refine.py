@@ -42,6 +42,7 @@ class LandmarkSplit(Section):
     views: list[int] = Field(description="observations of the earlier and the later part")
     part_median_px: list[float] = Field(description="median reprojection of each part at its own point [px]")
     rise_px: float = Field(description="how much the point of both parts raises one part's median [px]")
+    separation_px: float = Field(description="median distance between the two parts' points in the images [px]")
     apart_m: float = Field(description="distance between the two parts' points at the solved poses [m]")
 
 
