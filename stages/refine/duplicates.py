@@ -50,15 +50,17 @@ class Duplicates:
     merges: list[dict]
 
 
-def _by_landmark(p: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Observation rows sorted by landmark, with each landmark's start and count in that order."""
-    order = np.argsort(p.obs_landmark, kind="stable")
+def by_landmark(p: Problem, by_time: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observation rows sorted by landmark (then, with ``by_time``, by their frame's time; else in row order),
+    with each landmark's start and count in that order."""
+    order = np.lexsort((p.stamp_ns[p.obs_frame], p.obs_landmark)) if by_time else np.argsort(p.obs_landmark,
+                                                                                             kind="stable")
     count = np.bincount(p.obs_landmark, minlength=p.n_landmarks)
     start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
     return order, start, count
 
 
-def _spread(rows: np.ndarray, cap: int) -> np.ndarray:
+def spread_views(rows: np.ndarray, cap: int) -> np.ndarray:
     """At most ``cap`` of ``rows``, evenly spread over them (a track's views in time order)."""
     if len(rows) <= cap:
         return rows
@@ -73,10 +75,10 @@ def union_fit(p: Problem, s: State, groups: list[np.ndarray], max_views: int) ->
     G = len(groups)
     if G == 0:
         return np.zeros((0, 3)), np.zeros((0, 0))
-    order, start, count = _by_landmark(p)
+    order, start, count = by_landmark(p)
     rows, who = [], []
     for g in groups:
-        r = [_spread(order[start[j]:start[j] + count[j]], max_views) for j in g]
+        r = [spread_views(order[start[j]:start[j] + count[j]], max_views) for j in g]
         rows.append(np.concatenate(r))
         who.append(np.repeat(np.arange(len(g)), [len(x) for x in r]))
     V, M = max(len(r) for r in rows), max(len(g) for g in groups)
@@ -161,4 +163,4 @@ def merge_landmarks(p: Problem, a: Duplicates, max_views: int) -> Problem:
                    obs_landmark=new_row[a.survivor[p.obs_landmark]])
 
 
-__all__ = ["Duplicates", "find_duplicates", "merge_landmarks", "union_fit"]
+__all__ = ["Duplicates", "by_landmark", "find_duplicates", "merge_landmarks", "spread_views", "union_fit"]

@@ -46,6 +46,7 @@ import numpy as np
 from stages.common.projection import project, reprojection_px, to_camera
 from stages.common.triangulation import dlt, normalise
 from stages.refine.config import SwitchesConfig
+from stages.refine.duplicates import by_landmark, spread_views
 from stages.refine.problem import Problem
 from stages.refine.state import State
 
@@ -60,20 +61,6 @@ class Switches:
     landmark: np.ndarray
     moved: list[np.ndarray]
     records: list[dict]
-
-
-def _time_ordered(p: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Observation rows sorted by landmark, then by their frame's time; each landmark's start and count."""
-    order = np.lexsort((p.stamp_ns[p.obs_frame], p.obs_landmark))
-    count = np.bincount(p.obs_landmark, minlength=p.n_landmarks)
-    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-    return order, start, count
-
-
-def _spread(rows: np.ndarray, cap: int) -> np.ndarray:
-    if len(rows) <= cap:
-        return rows
-    return rows[np.round(np.linspace(0, len(rows) - 1, cap)).astype(np.int64)]
 
 
 def _median_px(p: Problem, s: State, rows: np.ndarray, X: np.ndarray) -> float:
@@ -144,7 +131,7 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
         log.info("refine: no box sizes or no tracker table: a switch of apples cannot be told from a partly "
                  "hidden apple or a drifting track; no landmark is split")
         return none
-    order, start, count = _time_ordered(p)
+    order, start, count = by_landmark(p, by_time=True)
     cand = np.flatnonzero(count >= 2 * config.min_views)
     if not len(cand):
         return none
@@ -154,7 +141,7 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
     for j, ks in cuts.items():
         rows = order[start[j]:start[j] + count[j]]
         for k in ks.tolist():
-            sets += [_spread(rows[:k], config.max_views), _spread(rows[k:], config.max_views)]
+            sets += [spread_views(rows[:k], config.max_views), spread_views(rows[k:], config.max_views)]
             owner.append((j, k))
     cost = _clipped_sse(p, s, sets, config.clip_px)
     cost = cost[0::2] + cost[1::2]
@@ -164,7 +151,7 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
             best[j] = (c, k)
     # 2. the tests on each landmark's best cut: both parts alone, both together
     parts = [(order[start[j]:start[j] + k], order[start[j] + k:start[j] + count[j]]) for j, (_, k) in best.items()]
-    spread = [(_spread(a, config.max_views), _spread(b, config.max_views)) for a, b in parts]
+    spread = [(spread_views(a, config.max_views), spread_views(b, config.max_views)) for a, b in parts]
     X, err, mask = fit_errors(p, s.R, s.t, [x for pr in spread for x in pr] + [np.concatenate(pr) for pr in spread])
     n = len(parts)
     own_X = X[:2 * n].reshape(n, 2, 3)
@@ -221,8 +208,8 @@ def split_landmarks(p: Problem, sw: Switches, first_new_id: int, max_views: int)
     q = replace(p, landmark_id=np.concatenate([p.landmark_id, base + np.arange(len(sw.landmark))]),
                 point=np.concatenate([p.point, np.full((len(sw.landmark), 3), np.nan)]), obs_landmark=obs_landmark)
     touched = np.concatenate([sw.landmark, new_rows])
-    order, start, count = _time_ordered(q)
-    sets = [_spread(order[start[j]:start[j] + count[j]], max_views) for j in touched.tolist()]
+    order, start, count = by_landmark(q, by_time=True)
+    sets = [spread_views(order[start[j]:start[j] + count[j]], max_views) for j in touched.tolist()]
     X, _, _ = fit_errors(q, p.R, p.t, sets)
     point = q.point.copy()
     ok = np.isfinite(X).all(1)

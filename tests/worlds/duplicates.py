@@ -36,6 +36,25 @@ class DuplicatesWorld(NamedTuple):
     apple_of: dict[int, int]
 
 
+def apples_along(rng, n: int, length: float, margin: float) -> np.ndarray:
+    """``n`` apples ``(n, 3)`` [m] about 2 m beside a path of ``length`` along x, away from its ends by
+    ``margin`` of it, 1-2 m up."""
+    return np.stack([rng.uniform(margin * length, (1 - margin) * length, n), 2.0 + rng.uniform(-0.2, 0.2, n),
+                     1.5 + rng.uniform(-0.5, 0.5, n)], 1)
+
+
+def drifting_fused_poses(rng, R: np.ndarray, C: np.ndarray) -> pa.Table:
+    """FRAME_POSES rows of the true poses ``R``, ``C`` with a smooth drift (8 cm, 1 deg) plus jitter (2 cm,
+    0.35 deg) over a few frames, as in the refine worlds, and ENU priors 2 cm about the true centres."""
+    n_frames = len(C)
+    s = np.linspace(0.0, 1.0, n_frames)[:, None]
+    phase = rng.uniform(0, 2 * np.pi, (1, 3))
+    dC = 0.08 * np.sin(2 * np.pi * 0.7 * s + phase) + smooth_jitter(rng, n_frames, 0.02)
+    drot = (np.radians(1.0) * np.sin(2 * np.pi * 0.5 * s + phase[:, ::-1])
+            + smooth_jitter(rng, n_frames, np.radians(0.35)))
+    return frame_poses_table(Rotation.from_rotvec(drot).as_matrix() @ R, C + dC, C + rng.normal(0, 0.02, C.shape))
+
+
 def duplicates_world(seed: int = 3) -> DuplicatesWorld:
     """90 frames along a swaying path (wavy_poses(90, 0.04, 0.15, 8.0)); 1 px pixel noise; the fused poses
     drift and jitter as in tests.worlds.refine; triangulation's de-duplication off."""
@@ -43,8 +62,7 @@ def duplicates_world(seed: int = 3) -> DuplicatesWorld:
     n_frames = 90
     R, C = wavy_poses(n_frames, 0.04, 0.15, 8.0)
     length = (n_frames - 1) * 0.04
-    X = np.stack([rng.uniform(0.15 * length, 0.85 * length, N_SINGLE), 2.0 + rng.uniform(-0.2, 0.2, N_SINGLE),
-                  1.5 + rng.uniform(-0.5, 0.5, N_SINGLE)], 1)
+    X = apples_along(rng, N_SINGLE, length, 0.15)
     # touching neighbours, centres one 8 cm fruit diameter apart: along the row, up, or behind (in depth)
     dirs = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0], [0.6, 0.8, 0]])
     X = np.vstack([X, X[:N_PARTNERS] + 0.08 * dirs[np.arange(N_PARTNERS) % len(dirs)]])
@@ -73,14 +91,7 @@ def duplicates_world(seed: int = 3) -> DuplicatesWorld:
     obs = np.vstack([obs[keep], *extra_uv])
     tid = np.concatenate([tid[keep], *extra_t])
     tracks = tracks_table(tid, f, obs, z[f, a])
-    # fused poses: smooth drift plus jitter, as in the refine worlds
-    s = np.linspace(0.0, 1.0, n_frames)[:, None]
-    phase = rng.uniform(0, 2 * np.pi, (1, 3))
-    dC = 0.08 * np.sin(2 * np.pi * 0.7 * s + phase) + smooth_jitter(rng, n_frames, 0.02)
-    drot = (np.radians(1.0) * np.sin(2 * np.pi * 0.5 * s + phase[:, ::-1])
-            + smooth_jitter(rng, n_frames, np.radians(0.35)))
-    R_f = Rotation.from_rotvec(drot).as_matrix() @ R
-    fp = frame_poses_table(R_f, C + dC, C + rng.normal(0, 0.02, C.shape))
+    fp = drifting_fused_poses(rng, R, C)
     # triangulation's own de-duplication off: this test is about refine's association
     tri = triangulate(tracks, fp, camera_table(), config=TriangulateConfig(dedup=False))
     apple_of = dict(zip(tid.tolist(), a.tolist()))

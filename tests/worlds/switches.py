@@ -13,11 +13,10 @@ from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
-from scipy.spatial.transform import Rotation
 
 from stages.triangulate import TriangulateConfig, triangulate
-from tests.worlds.refine import smooth_jitter
-from tests.worlds.triangulate import K, camera_table, frame_poses_table, project, tracks_table, wavy_poses
+from tests.worlds.duplicates import apples_along, drifting_fused_poses
+from tests.worlds.triangulate import K, camera_table, project, tracks_table, wavy_poses
 
 N_APPLES = 20
 """apples with a track of their own over all their views (the first N_SWITCHED of them lose it to a switch)"""
@@ -49,8 +48,7 @@ def switches_world(seed: int = 5) -> SwitchesWorld:
     n_frames = 90
     R, C = wavy_poses(n_frames, 0.04, 0.15, 8.0)
     length = (n_frames - 1) * 0.04
-    X = np.stack([rng.uniform(0.2 * length, 0.8 * length, N_APPLES), 2.0 + rng.uniform(-0.2, 0.2, N_APPLES),
-                  1.5 + rng.uniform(-0.5, 0.5, N_APPLES)], 1)
+    X = apples_along(rng, N_APPLES, length, 0.2)
     # a switch's neighbour lies beside or above the apple: one behind it (in depth) overlaps it in the image,
     # and no reprojection test can tell the two apart. The neighbours tracked apart lie any way
     beside = np.array([[1.0, 0, 0], [0, 0, 1.0], [0.7, 0, 0.7]])
@@ -84,12 +82,7 @@ def switches_world(seed: int = 5) -> SwitchesWorld:
     f, a, tid = (np.concatenate(x) for x in (rows_f, rows_a, rows_t))
     obs = uv[f, a] + rng.normal(0.0, 1.0, (len(f), 2))
     tracks = tracks_table(tid, f, obs, z[f, a])
-    s = np.linspace(0.0, 1.0, n_frames)[:, None]
-    phase = rng.uniform(0, 2 * np.pi, (1, 3))
-    dC = 0.08 * np.sin(2 * np.pi * 0.7 * s + phase) + smooth_jitter(rng, n_frames, 0.02)
-    drot = (np.radians(1.0) * np.sin(2 * np.pi * 0.5 * s + phase[:, ::-1])
-            + smooth_jitter(rng, n_frames, np.radians(0.35)))
-    fp = frame_poses_table(Rotation.from_rotvec(drot).as_matrix() @ R, C + dC, C + rng.normal(0, 0.02, C.shape))
+    fp = drifting_fused_poses(rng, R, C)
     # the paper's gates (10 px inlier, 20 px median) are set for the twin's fx of 256 px: at this camera's fx
     # they are as wide, so that, as on the twin, the blend of two touching apples passes them
     scale = K.fx / 256.0
