@@ -352,6 +352,10 @@ class RefineConfig(StageConfig):
     """Huber loss on projection factors (Table A2: --robust-reproj=True)"""
     huber_k: float = Field(1.345, gt=0)
     """Huber threshold of projection factors, in standard deviations (Table 2: 1.345) [sigma]"""
+    warm_start: bool = True
+    """every solve after the first starts where the solve before it left the poses and landmarks (a new
+    landmark at its prior point); False: each starts from the fused poses and the prior points, as the
+    first does. The optimum is the same; the re-solves need fewer iterations"""
     observations: Literal["all", "inliers"] = "all"
     """observations that become projection factors: every observation of an accepted landmark (the paper's
     refinement gates at 100,000 px, Table A2, i.e. keeps all and relies on the Huber loss: with fused-pose

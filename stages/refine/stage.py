@@ -23,7 +23,7 @@ from stages.refine.diagnostics import observation_errors_px, summarise
 from stages.refine.duplicates import Duplicates, find_duplicates, merge_landmarks
 from stages.refine.evaluate import evaluate
 from stages.refine.gnss import prior_report
-from stages.refine.graph import Closures, Graph, paper_graph
+from stages.refine.graph import Closures, Graph, initial_values, paper_graph
 from stages.refine.ground_tilt import GroundTilt, ground_tilt, scan_slopes
 from stages.refine.imu import imu_factors, relevelled
 from stages.refine.imu_factors import ImuFactors
@@ -85,7 +85,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
         # the better poses take a tighter merge threshold (RefineConfig.imu.association_max_median_px)
         config = config.model_copy(update={"association": config.association.model_copy(
             update={"max_median_px": config.imu.association_max_median_px})})
-        graph, result = _solve(problem, config, solve, inertial=inertial)
+        graph, result = _solve(problem, config, solve, inertial=inertial, start=first)
         for _ in range(config.imu.ground_tilt.rounds - 1 if tilt is not None else 0):
             state = extract(result.values, problem.n_frames, problem.n_landmarks)
             again = level(state)
@@ -95,24 +95,27 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
             if np.degrees(np.hypot(again.roll_rad, again.pitch_rad)) < config.imu.ground_tilt.min_correction_deg:
                 break
             inertial = relevelled(imu, inertial, again, state.R, state.t, problem.stamp_ns, config.imu)
-            graph, result = _solve(problem, config, solve, inertial=inertial)
+            graph, result = _solve(problem, config, solve, inertial=inertial, start=state)
     if tilts:
         report["ground_tilt"] = [_tilt_report(t) for t in tilts]
     closures = None
     cs = config.association.cross_side
     for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
         closures = _closures(problem, graph, result, cs)
-        graph, result = _solve(problem, config, solve, closures, inertial)
+        graph, result = _solve(problem, config, solve, closures, inertial, start=_state(problem, result))
     new_id = _first_new_id(landmarks_init, observations)
     for _ in range(config.association.rounds):
         entering, sw = problem.n_landmarks, config.association.switches
-        split = find_switches(problem, extract(result.values, problem.n_frames, problem.n_landmarks), sw)
+        state = _state(problem, result)
+        split = find_switches(problem, state, sw)
         splits = []
         if split.records:
             log.info("refine association: %d landmarks split where their track switched apples", len(split.records))
             problem, ids = split_landmarks(problem, split, new_id, sw.max_views)
             splits = [{**r, "new_landmark": int(i)} for r, i in zip(split.records, ids.tolist(), strict=True)]
-            graph, result = _solve(problem, config, solve, closures, inertial)
+            # the new landmarks start at their prior points, the others where the last solve left them
+            start = State(state.R, state.t, np.vstack([state.X, problem.point[len(state.X):]]))
+            graph, result = _solve(problem, config, solve, closures, inertial, start=start)
         assoc, _ = _associate(problem, graph, result, config.association)
         rounds.append({"landmarks": entering, "splits": splits, "pairs_tested": assoc.tested,
                        "pairs_passed": assoc.passed, "groups": len(assoc.merges),
@@ -120,8 +123,10 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
         if not assoc.merges:
             break
         closures = _remap(closures, assoc.survivor)
+        state = _state(problem, result)
         problem = merge_landmarks(problem, assoc, config.association.max_views)
-        graph, result = _solve(problem, config, solve, closures, inertial)
+        start = State(state.R, state.t, state.X[assoc.survivor == np.arange(len(assoc.survivor))])
+        graph, result = _solve(problem, config, solve, closures, inertial, start=start)
     report["problem"]["factors"] = graph.kinds
     report["association"] = {"rounds": rounds, "landmarks_in": report["problem"]["landmarks"],
                              "landmarks_out": problem.n_landmarks}
@@ -229,14 +234,21 @@ def _remap(closures: Closures | None, survivor: np.ndarray) -> Closures | None:
     return Closures(pairs[ok], closures.cov[ok], closures.loss_k)
 
 
+def _state(problem: Problem, result: SolveResult) -> State:
+    return extract(result.values, problem.n_frames, problem.n_landmarks)
+
+
 def _solve(problem: Problem, config: RefineConfig, solve: Solver, closures: Closures | None = None,
-           inertial: ImuFactors | None = None) -> tuple[Graph, SolveResult]:
+           inertial: ImuFactors | None = None, start: State | None = None) -> tuple[Graph, SolveResult]:
     """The paper's graph of ``problem`` (with the landmark ``closures`` and the IMU factors) and the solver's
-    result on it."""
+    result on it, from the fused poses and the landmarks' prior points, or (``refine.warm_start``) from the
+    state ``start`` of the solve before (rows as ``problem``'s)."""
     if inertial is not None:
         config = config.model_copy(update={"first_pose_rotation_sigma_deg": config.imu.gauge_rotation_sigma_deg,
                                            "first_pose_translation_sigma_m": config.imu.gauge_translation_sigma_m})
     graph = paper_graph(problem, config, closures, inertial.groups if inertial is not None else None)
+    if start is not None and config.warm_start:
+        graph = replace(graph, initial=initial_values(replace(problem, R=start.R, t=start.t, point=start.X)))
     try:
         t0 = time.perf_counter()
         result = solve(graph, config)
