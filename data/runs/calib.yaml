@@ -35,9 +35,12 @@ track:
   points:
     # the paper queries every 10 frames at 30 fps (0.33 s); the demo records at 12 fps
     query_interval_frames: 4
-    # and a track followed by flow alone ends after one query interval, as at the paper's 10 frames; on the
-    # calibration twin (seed 1) this took second landmarks of an apple 248 -> 226 and apples found 1013 -> 1016
-    max_undetected_frames: 4
+    # and a track followed by flow alone ends after 2 frames (0.17 s): a track that coasts longer drifts onto a
+    # neighbouring apple or a leaf, and its landmark blends them. On the calibration twin (seed 1), with the
+    # switch split of refine: 4 -> 2 frames took recall of visible apples 84.3 -> 84.8 %, second landmarks
+    # 14.5 -> 12.2 % and landmarks on no apple 0.8 -> 0.2 % (`python -m bench.samepass calib --variants stored
+    # 'u4={"track": {"points": {"max_undetected_frames": 4}}}'`; 1 frame: 84.3 %, 12.1 %, 0 %)
+    max_undetected_frames: 2
 refine:
   # the paper's 5 cm landmark prior holds each landmark at its DLT point, which was triangulated through the
   # drifting fused poses, and so holds the drift itself in place: on the twin, with ground-truth tracks, pose
