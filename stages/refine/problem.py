@@ -64,12 +64,13 @@ def _col(t: pa.Table, name: str, dtype=np.float64) -> np.ndarray:
 
 
 def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, observations: pa.Table,
-                  *, inliers_only: bool) -> tuple[Problem, dict]:
+                  *, inliers_only: bool, tracks: pa.Table | None = None) -> tuple[Problem, dict]:
     """Arrays of the refinement problem and a record of what was left out and why.
 
     Frames with a non-finite pose are left out (with their observations); landmarks are the accepted rows
     of ``landmarks_init``; observations of other landmarks, of left-out frames, non-finite ones and (with
-    ``inliers_only``) RANSAC outliers give no factor.
+    ``inliers_only``) RANSAC outliers give no factor. With the tracker's ``tracks`` (schemas.perception.TRACKS)
+    each observation knows whether its box was a detection (:attr:`Problem.detected`).
     """
     fid = _col(frame_poses, "frame_id", np.int64)
     if len(np.unique(fid)) != len(fid):
@@ -108,4 +109,20 @@ def build_problem(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Ta
     }
     return Problem(Intrinsics.from_camera_table(camera), poses.frame_id, poses.stamp_ns, poses.R_wc, poses.centre,
                    prior, lm_id, point, fi[use].astype(np.int64), li[use].astype(np.int64), uv[use],
-                   sigma[poses.table_row], prior_status[poses.table_row], box[use], np.flatnonzero(use)), dropped
+                   sigma[poses.table_row], prior_status[poses.table_row], box[use], np.flatnonzero(use),
+                   detected_boxes(observations, tracks)[use] if tracks is not None else None), dropped
+
+
+def detected_boxes(observations: pa.Table, tracks: pa.Table) -> np.ndarray:
+    """``(M,)``: each observation's box is a detection in the tracker's table (the row with the same
+    ``(track_id, frame_id)`` has ``source`` 'detected'); False where the tracker carried the box on without
+    one, or no row has it."""
+    t_tid, t_fid, o_tid, o_fid = (_col(t, c, np.int64) for t in (tracks, observations) for c in ("track_id", "frame_id"))
+    span = int(max(t_fid.max(initial=0), o_fid.max(initial=0))) + 1
+    tk, ok = t_tid * span + t_fid, o_tid * span + o_fid
+    order = np.argsort(tk, kind="stable")
+    if not len(tk):
+        return np.zeros(len(ok), bool)
+    i = np.clip(np.searchsorted(tk[order], ok), 0, len(tk) - 1)
+    src = np.asarray(tracks.column("source").to_numpy(zero_copy_only=False) == "detected")
+    return (tk[order][i] == ok) & src[order][i]

@@ -8,6 +8,7 @@ from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
+import gtsam
 import numpy as np
 import pyarrow as pa
 
@@ -32,7 +33,7 @@ from stages.refine.problem import Problem, build_problem
 from stages.refine.solvers import SOLVERS, SolveResult, Solver
 from stages.refine.state import State, extract
 from stages.refine.switches import find_switches, split_landmarks
-from stages.refine.tables import detected_boxes, landmarks_table, observations_table, poses_table
+from stages.refine.tables import landmarks_table, observations_table, poses_table
 
 log = logging.getLogger(__name__)
 
@@ -60,9 +61,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     """
     t0 = time.perf_counter()
     problem, dropped = build_problem(frame_poses, camera, landmarks_init, observations,
-                                     inliers_only=config.observations == "inliers")
-    if tracks is not None:
-        problem = replace(problem, detected=detected_boxes(observations, tracks)[problem.obs_row])
+                                     inliers_only=config.observations == "inliers", tracks=tracks)
     problem0 = problem
     report: dict = {"solver": config.solver, "dropped": dropped,
                     "problem": {"frames": problem.n_frames, "landmarks": problem.n_landmarks,
@@ -76,7 +75,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     solve = SOLVERS.lookup(config.solver)
     rounds: list[dict] = []
     graph, result = _solve(problem, config, solve)
-    first = extract(result.values, problem.n_frames, problem.n_landmarks)
+    first = _state(problem, result)
     level = partial(_ground_tilt, imu, lidar, transforms, sensor_frames, camera, problem, config=config)
     tilt = level(first)
     tilts = [tilt] if tilt is not None else []
@@ -87,7 +86,7 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
             update={"max_median_px": config.imu.association_max_median_px})})
         graph, result = _solve(problem, config, solve, inertial=inertial, start=first)
         for _ in range(config.imu.ground_tilt.rounds - 1 if tilt is not None else 0):
-            state = extract(result.values, problem.n_frames, problem.n_landmarks)
+            state = _state(problem, result)
             again = level(state)
             if again is None:
                 break
@@ -101,8 +100,9 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
     closures = None
     cs = config.association.cross_side
     for _ in range(cs.alignment_rounds if cs.enabled and cs.mode == "closure" else 0):
-        closures = _closures(problem, graph, result, cs)
-        graph, result = _solve(problem, config, solve, closures, inertial, start=_state(problem, result))
+        state = _state(problem, result)
+        closures = _closures(problem, graph, result.values, state, cs)
+        graph, result = _solve(problem, config, solve, closures, inertial, start=state)
     new_id = _first_new_id(landmarks_init, observations)
     for _ in range(config.association.rounds):
         entering, sw = problem.n_landmarks, config.association.switches
@@ -116,14 +116,14 @@ def refine(frame_poses: pa.Table, camera: pa.Table, landmarks_init: pa.Table, ob
             # the new landmarks start at their prior points, the others where the last solve left them
             start = State(state.R, state.t, np.vstack([state.X, problem.point[len(state.X):]]))
             graph, result = _solve(problem, config, solve, closures, inertial, start=start)
-        assoc, _ = _associate(problem, graph, result, config.association)
+            state = _state(problem, result)
+        assoc, _ = _associate(problem, graph, result.values, state, config.association)
         rounds.append({"landmarks": entering, "splits": splits, "pairs_tested": assoc.tested,
                        "pairs_passed": assoc.passed, "groups": len(assoc.merges),
                        "merged": int(sum(len(m["merged"]) for m in assoc.merges)), "merges": assoc.merges})
         if not assoc.merges:
             break
         closures = _remap(closures, assoc.survivor)
-        state = _state(problem, result)
         problem = merge_landmarks(problem, assoc, config.association.max_views)
         start = State(state.R, state.t, state.X[assoc.survivor == np.arange(len(assoc.survivor))])
         graph, result = _solve(problem, config, solve, closures, inertial, start=start)
@@ -189,18 +189,17 @@ def _ground_tilt(samples: pa.Table | None, lidar: TableRef | None, transforms: p
     return ground_tilt(scan_slopes(lidar, poses, T_cl, imu.ground_tilt), imu.ground_tilt)
 
 
-def _associate(problem: Problem, graph: Graph, result: SolveResult, config: DuplicatesConfig
+def _associate(problem: Problem, graph: Graph, values: gtsam.Values, state: State, config: DuplicatesConfig
                ) -> tuple[Duplicates, dict[str, int]]:
-    """One association round at the solved state: the reprojection-based merging of
-    :mod:`stages.refine.duplicates`, then fragment and cross-side pairing (:mod:`stages.refine.pairing`) of
-    the landmarks it left alone; and how many merges each rule made."""
-    state = extract(result.values, problem.n_frames, problem.n_landmarks)
+    """One association round at the solved ``state`` (``values``: the same, as the solver gave it): the
+    reprojection-based merging of :mod:`stages.refine.duplicates`, then fragment and cross-side pairing
+    (:mod:`stages.refine.pairing`) of the landmarks it left alone; and how many merges each rule made."""
     parts = {"reprojection": find_duplicates(problem, state, config)}
     rules = [(name, find, cfg) for name, find, cfg, on in (
         ("fragments", find_fragments, config.fragments, config.fragments.enabled),
         ("cross_side", find_cross_side, config.cross_side,
          config.cross_side.enabled and config.cross_side.mode == "merge")) if on]
-    cov = landmark_covariances(graph, result.values) if rules else None
+    cov = landmark_covariances(graph, values) if rules else None
     taken = np.zeros(problem.n_landmarks, bool)
     for name, find, cfg in rules:
         for g in parts[next(reversed(parts))].groups:
@@ -211,10 +210,10 @@ def _associate(problem: Problem, graph: Graph, result: SolveResult, config: Dupl
     return combine(problem, list(parts.values())), kinds
 
 
-def _closures(problem: Problem, graph: Graph, result: SolveResult, config: CrossSideConfig) -> Closures:
-    """Cross-side pairs at the solved state as loop closures (:func:`stages.refine.graph.closure_factors`)."""
-    state = extract(result.values, problem.n_frames, problem.n_landmarks)
-    cov = landmark_covariances(graph, result.values)
+def _closures(problem: Problem, graph: Graph, values: gtsam.Values, state: State, config: CrossSideConfig) -> Closures:
+    """Cross-side pairs at the solved ``state`` (``values``: the same, as the solver gave it) as loop closures
+    (:func:`stages.refine.graph.closure_factors`)."""
+    cov = landmark_covariances(graph, values)
     d = find_cross_side(problem, state, cov, config)
     pairs = np.array(d.groups, np.int64).reshape(-1, 2)
     log.info("refine: %d cross-side loop closures between landmarks", len(pairs))

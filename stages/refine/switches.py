@@ -63,13 +63,6 @@ class Switches:
     records: list[dict]
 
 
-def _median_px(p: Problem, s: State, rows: np.ndarray, X: np.ndarray) -> float:
-    if not np.isfinite(X).all():
-        return float("inf")
-    f = p.obs_frame[rows]
-    return float(np.median(reprojection_px(p.intrinsics, to_camera(X[None], s.R[f], s.t[f]), p.uv[rows])))
-
-
 def _parallax_deg(p: Problem, s: State, rows: np.ndarray, X: np.ndarray) -> float:
     """Angle between the first and the last view's ray to ``X`` [deg]."""
     a, b = X - s.t[p.obs_frame[rows[0]]], X - s.t[p.obs_frame[rows[-1]]]
@@ -169,8 +162,10 @@ def find_switches(p: Problem, s: State, config: SwitchesConfig) -> Switches:
         box = np.median(p.box_px[rows])
         if not config.min_separation_box_ratio * box <= sep <= config.max_separation_box_ratio * box:
             continue
-        union = X[2 * n + i]
-        rise = max(_median_px(p, s, x, union) - _median_px(p, s, x, own_X[i, q]) for q, x in enumerate((a, b)))
+        # each part's median error at the point of both (the union's row: part a's views, then part b's)
+        na, nb = len(spread[i][0]), len(spread[i][1])
+        union = err[2 * n + i]
+        rise = max(np.median(union[:na]) - own_med[i, 0], np.median(union[na:na + nb]) - own_med[i, 1])
         if not rise > config.min_rise_px:
             continue
         keep_first = len(a) >= len(b)

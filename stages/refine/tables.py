@@ -59,17 +59,3 @@ def observations_table(observations: pa.Table, before: Problem, after: Problem) 
     return observations.set_column(observations.schema.get_field_index("track_id"), field,
                                    pa.array(out, type=field.type))
 
-
-def detected_boxes(observations: pa.Table, tracks: pa.Table) -> np.ndarray:
-    """``(M,)``: each observation's box is a detection in the tracker's table (schemas.perception.TRACKS: the
-    row with the same ``(track_id, frame_id)`` has ``source`` 'detected'); False where the tracker carried the
-    box on without one, or no row has it."""
-    t_tid, t_fid, o_tid, o_fid = (t.column(c).to_numpy().astype(np.int64) for t in (tracks, observations)
-                                  for c in ("track_id", "frame_id"))
-    span = int(max(t_fid.max(initial=0), o_fid.max(initial=0))) + 1
-    tk, ok = t_tid * span + t_fid, o_tid * span + o_fid
-    order = np.argsort(tk, kind="stable")
-    i = np.clip(np.searchsorted(tk[order], ok), 0, max(len(tk) - 1, 0))
-    hit = tk[order][i] == ok if len(tk) else np.zeros(len(ok), bool)
-    src = np.asarray(tracks.column("source").to_numpy(zero_copy_only=False) == "detected")
-    return hit & src[order][i] if len(tk) else hit
