@@ -12,6 +12,7 @@ to an address gives up after Dask's ``distributed.comm.timeouts.connect``
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from collections.abc import Callable, Sequence
@@ -54,21 +55,39 @@ class SchedulerSpec:
         return f"{name}:{workers}" if name in LOCAL + ("local-cluster",) else name
 
 
-def _one_native_thread_per_task(name: str):
-    """BLAS and OpenMP limited to one thread while local Dask threads run partitions, as a Dask worker's nanny
-    limits them (``OMP_NUM_THREADS=1`` etc.): a partition then computes with the same native kernels and thread
-    partitioning on the threaded default and on a cluster, and two tasks do not oversubscribe the cores. The
-    limit of a pthreads-threaded BLAS (NumPy's, SciPy's) is process-wide, so it is set once around the whole
-    map and restored after. An OpenMP setting belongs to the calling thread and does not reach Dask's threads:
-    stages that call OpenMP code pin it in their own thread (``stages.common.ground``). The processes
-    scheduler's workers are separate processes and keep their own settings."""
+def _one_native_thread_per_task(name: str) -> contextlib.AbstractContextManager:
+    """BLAS, OpenMP and OpenCV limited to one thread while local Dask threads run partitions, as a Dask worker's
+    nanny limits them (``OMP_NUM_THREADS=1`` etc.): a partition then computes with the same native kernels and
+    thread partitioning on the threaded default and on a cluster, two tasks do not oversubscribe the cores, and
+    one worker uses one core. The limit of a pthreads-threaded BLAS (NumPy's, SciPy's) and OpenCV's thread
+    count are process-wide, so they are set once around the whole map and restored after. An OpenMP setting
+    belongs to the calling thread and does not reach Dask's threads: stages that call OpenMP code pin it in
+    their own thread (``stages.common.ground``). The processes scheduler's workers are separate processes and
+    keep their own settings."""
     import contextlib
 
     if name != "threads":
         return contextlib.nullcontext()
     from threadpoolctl import threadpool_limits
 
-    return threadpool_limits(limits=1)
+    stack = contextlib.ExitStack()
+    stack.enter_context(_opencv_threads(1))  # first: importing OpenCV may load a BLAS the limit must see
+    stack.enter_context(threadpool_limits(limits=1))
+    return stack
+
+
+@contextlib.contextmanager
+def _opencv_threads(n: int):
+    """OpenCV's worker threads set to ``n`` inside the block (its own pool: ``threadpoolctl`` does not see it),
+    and restored after."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 class DaskMap:

@@ -1,4 +1,5 @@
-"""The threaded default runs partitions with the native thread limits of a Dask worker (one BLAS/OpenMP thread)."""
+"""The threaded default runs partitions with the native thread limits of a Dask worker (one BLAS/OpenMP thread,
+one OpenCV thread)."""
 
 from __future__ import annotations
 
@@ -22,5 +23,25 @@ def test_threaded_partitions_see_one_blas_thread_and_the_limit_is_restored_after
     with threadpool_limits(limits=2, user_api="blas"):
         seen = DaskMap(SchedulerSpec("threads", 2))(_blas_threads, [0, 1, 2, 3])
         after = _blas_threads(0)
+    assert seen == [1, 1, 1, 1]
+    assert after == 2
+
+
+def _opencv_threads(_item: int) -> int:
+    import cv2
+
+    return cv2.getNumThreads()
+
+
+def test_threaded_partitions_see_one_opencv_thread_and_the_count_is_restored_after():
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        seen = DaskMap(SchedulerSpec("threads", 2))(_opencv_threads, [0, 1, 2, 3])
+        after = cv2.getNumThreads()
+    finally:
+        cv2.setNumThreads(before)
     assert seen == [1, 1, 1, 1]
     assert after == 2
