@@ -110,6 +110,16 @@ def assign(xy: np.ndarray, trees: Trees, along: np.ndarray, tree_radius_m: float
     return np.where((np.abs(a) <= tree_radius_m) & (np.abs(c) <= MAX_HALF_WIDTH_M), t, -1)
 
 
+def occupied_voxels(xyz: np.ndarray, voxel_m: float) -> int:
+    """How many cubes of side ``voxel_m`` [m] hold at least one of the points ``xyz (N, 3)`` (N >= 1): one integer
+    key per cube within the points' own bounding box, so that a 1-D ``unique`` counts them (several times
+    faster than ``unique`` over rows)."""
+    cell = np.floor(xyz / voxel_m).astype(np.int64)
+    cell -= cell.min(0)
+    span = cell.max(0) + 1
+    return len(np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]))
+
+
 def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, trees: Trees, along: np.ndarray,
                    tree_radius_m: float, voxel_m: float, height_pct: float = 99.9, width_pct: float = 99.5) -> Canopy:
     """Metrics of the wood, leaf and fruit points ``xyz (N, 3)`` (heights ``(N,)`` [m], ``labels (N,)``): height
@@ -132,6 +142,6 @@ def canopy_metrics(xyz: np.ndarray, height: np.ndarray, labels: np.ndarray, tree
         h[t] = np.percentile(H[s], height_pct)
         w[t] = np.subtract(*np.percentile(_dot2(d, across_dir), [width_pct, 100 - width_pct]))
         ln[t] = np.subtract(*np.percentile(_dot2(d, along), [width_pct, 100 - width_pct]))
-        vol[t] = len(np.unique(np.floor(P[s] / voxel_m).astype(np.int64), axis=0)) * voxel_m ** 3
+        vol[t] = occupied_voxels(P[s], voxel_m) * voxel_m ** 3
         leaf[t] = int((Lb[s] == MapClass.LEAF).sum())
     return Canopy(h, w, ln, vol, np.nan_to_num(leaf).astype(np.int64), tree)
