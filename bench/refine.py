@@ -18,7 +18,10 @@ stage (DLT/RANSAC/gates) like a real run, then:
   landmark priors) is also solved by each GTSAM solver (the per-frame ones, isam2-incremental and
   isam2-fixed-lag, only there), with its final cost against LM's, and the landmark marginals are timed; with
   ``--imu`` also that graph with the refine stage's IMU factors (a gyro factor per frame interval, an
-  attitude factor per frame, the widened gauge), from noise-free samples of the true rotations.
+  attitude factor per frame, the widened gauge), from noise-free samples of the true rotations; with
+  ``--closures SHARE`` also that graph with the stage's cross-side loop closures (its alignment round: a
+  first LM solve, the landmark marginals, one closure per apple seen from both corridors, the solve
+  again), on a world where SHARE more apples per face apple hang in the wall's centre plane.
 * with ``--demo DIR``, instead, the twin's run in DIR goes through ingest, georef, the truth tracks
   (truth/mot/gt/gt.txt), triangulate and refine, and the before/after evaluation is printed.
 
@@ -26,7 +29,7 @@ Every solver runs in a fresh process (peak RSS is that process's); wall and CPU 
 (graph construction is reported apart). The machine may be shared: rerun for stable numbers.
 
     python bench/refine.py [--scale 1.0] [--solvers lm isam2-batch isam2-incremental isam2-fixed-lag ceres ...]
-                           [--variants] [--paper-graph] [--dir /tmp/orchard-bench-refine]
+                           [--variants] [--paper-graph [--imu] [--closures 0.1]] [--dir /tmp/orchard-bench-refine]
     python bench/refine.py --demo /tmp/sim-demo [--georef '{"align": "none"}'] [--refine '{...}']
         (after `orchard sim demo --out /tmp/sim-demo`)
 """
@@ -59,8 +62,13 @@ def _smooth(rng, s: np.ndarray, amp: float, wavelengths=(15.0, 40.0, 110.0)) -> 
     return amp * out / np.sqrt(len(wavelengths) / 2 * 0.58)
 
 
-def make_world(scale: float = 1.0, seed: int = 0) -> dict:
-    """Camera, fused frame poses with priors, tracks (TRACKS rows) and the truth of an orchard traversal."""
+def make_world(scale: float = 1.0, seed: int = 0, shared: float = 0.0) -> dict:
+    """Camera, fused frame poses with priors, tracks (TRACKS rows) and the truth of an orchard traversal.
+
+    ``shared``: this many apples per face apple more (drawn from their own random stream, so that the world
+    without them is unchanged) hang inside the wall's centre plane, within 3 cm of it, and are seen from both
+    of its corridors. Each corridor's pass gives such an apple its own track (the two landmarks of one apple
+    that the refine stage's cross-side closures hold together); ``closure_tracks (K, 2)`` pairs their ids."""
     from scipy.spatial.transform import Rotation
 
     from schemas import georef as gs
@@ -101,6 +109,15 @@ def make_world(scale: float = 1.0, seed: int = 0) -> dict:
             face_of.append(np.full(per_face, 2 * k + (side > 0)))
     A = np.concatenate(apples)
     face = np.concatenate(face_of)
+    n_face = len(A)
+    if shared > 0:
+        srng = np.random.default_rng([seed, 1])
+        k_sh = int(round(2 * per_face * shared))
+        S = [np.stack([srng.uniform(0, wall, k_sh), wy + srng.uniform(-0.03, 0.03, k_sh),
+                       srng.uniform(0.9, 2.1, k_sh)], 1) for wy in walls]
+        A = np.concatenate([A] + S)
+        face = np.concatenate([face] + [np.full(k_sh, 2 * k) for k in range(len(walls))])
+    both = np.arange(len(A)) >= n_face
 
     rows = {k: [] for k in ("track_id", "frame_id", "u_px", "v_px", "x1_px", "y1_px", "x2_px", "y2_px")}
     for f0 in range(0, n, 256):
@@ -113,13 +130,16 @@ def make_world(scale: float = 1.0, seed: int = 0) -> dict:
         # a face is seen from its own side only: the camera and the apple on the same side of the wall centre
         wall_y = walls[face // 2]
         same = np.sign(C[f0:f1, 1, None] - wall_y[None]) == np.where(face % 2 == 1, 1, -1)[None]
+        same |= both[None]
         vis = (z > 0.3) & (z < 5.0) & (u > 5) & (u < W - 5) & (v > 5) & (v < H - 5) & same
         vis &= rng.random(vis.shape) > 0.15  # leaf occlusion
         fi, ai = np.nonzero(vis)
         r = 0.04 * FX / z[fi, ai]
         uu = u[fi, ai] + rng.normal(0, PIXEL_SIGMA, len(fi))
         vv = v[fi, ai] + rng.normal(0, PIXEL_SIGMA, len(fi))
-        rows["track_id"].append(ai)
+        # an apple seen from both corridors: one track per corridor (north of its wall: the odd id)
+        north = C[f0 + fi, 1] > wall_y[ai]
+        rows["track_id"].append(np.where(both[ai], n_face + 2 * (ai - n_face) + north, ai))
         rows["frame_id"].append(fi + f0)
         rows["u_px"].append(uu)
         rows["v_px"].append(vv)
@@ -146,19 +166,22 @@ def make_world(scale: float = 1.0, seed: int = 0) -> dict:
     camera = ss.CAMERA.table({"camera_frame": ["cam"], "width_px": [W], "height_px": [H], "fx_px": [FX],
                               "fy_px": [FX], "cx_px": [CX], "cy_px": [CY], "distortion_model": ["none"],
                               "distortion": [[]]})
-    return {"tracks": tracks, "frame_poses": frame_poses, "camera": camera, "true_R": R, "true_C": C, "apples": A}
+    sh = np.arange(len(A) - n_face)
+    return {"tracks": tracks, "frame_poses": frame_poses, "camera": camera, "true_R": R, "true_C": C, "apples": A,
+            "closure_tracks": np.stack([n_face + 2 * sh, n_face + 2 * sh + 1], 1)}
 
 
 # ---------------------------------------------------------------- problem files
 
 
-def build_problem_file(path: Path, scale: float, seed: int) -> dict:
-    """World -> triangulate stage -> refine Problem, saved as ``.npz``; returns timings and sizes."""
+def build_problem_file(path: Path, scale: float, seed: int, shared: float = 0.0) -> dict:
+    """World -> triangulate stage -> refine Problem, saved as ``.npz`` with the track pairs of the apples seen
+    from both corridors (``closure_tracks``); returns timings and sizes."""
     from stages.refine.problem import build_problem
     from stages.triangulate import TriangulateConfig, triangulate
 
     t0 = time.perf_counter()
-    w = make_world(scale, seed)
+    w = make_world(scale, seed, shared)
     t1 = time.perf_counter()
     tri = triangulate(w["tracks"], w["frame_poses"], w["camera"], config=TriangulateConfig())
     t2 = time.perf_counter()
@@ -167,9 +190,10 @@ def build_problem_file(path: Path, scale: float, seed: int) -> dict:
                                          "obs_frame", "obs_landmark", "uv")}
     i = p.intrinsics
     np.savez(path, **arrays, K=np.array([i.fx, i.fy, i.cx, i.cy, i.width, i.height]), true_R=w["true_R"],
-             true_C=w["true_C"])
+             true_C=w["true_C"], closure_tracks=w["closure_tracks"])
     return {"world_s": t1 - t0, "triangulate_s": t2 - t1, "frames": p.n_frames, "landmarks": p.n_landmarks,
-            "observations": len(p.obs_frame), "tracks": tri["triangulate_report"]["tracks"]}
+            "observations": len(p.obs_frame), "tracks": tri["triangulate_report"]["tracks"],
+            "closure_track_pairs": len(w["closure_tracks"])}
 
 
 def load_problem(path: Path):
@@ -247,6 +271,7 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
     p = load_problem(problem)
     cfg = RefineConfig(solver=solver, **overrides)
     t0 = time.perf_counter()
+    extra_out: dict = {}
     if graph_kind == "reduced":
         p = reduce(p)
         g = assemble(p, {"projection": projection_factors(p, 1.0, None),
@@ -262,13 +287,16 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
         g = paper_graph(p, cfg.model_copy(update={"first_pose_rotation_sigma_deg": cfg.imu.gauge_rotation_sigma_deg,
                                                   "first_pose_translation_sigma_m": cfg.imu.gauge_translation_sigma_m}),
                         None, extra)
+    elif graph_kind == "paper-closures":  # the stage's alignment round: solve, marginals, closures, solve again
+        g, extra_out = closure_graph(p, cfg, np.load(problem)["closure_tracks"])
     else:
         g = paper_graph(p, cfg)
     build_s = time.perf_counter() - t0
     w0, c0 = time.perf_counter(), time.process_time()
     res = SOLVERS.lookup(solver)(g, cfg)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-    out = {"solver": solver, "graph": graph_kind, **overrides, "build_s": build_s, "wall_s": wall, "cpu_s": cpu,
+    out = {"solver": solver, "graph": graph_kind, **overrides, **extra_out,
+           "build_s": build_s, "wall_s": wall, "cpu_s": cpu,
            "iterations": res.iterations, "converged": res.converged, "gtsam_initial": res.initial_error,
            "gtsam_final": res.final_error, "frames": p.n_frames, "landmarks": p.n_landmarks,
            "factors": int(g.graph.size()), **{f"phase_{k}": v for k, v in res.phases.items()}}
@@ -288,6 +316,33 @@ def child_gtsam(solver: str, problem: Path, graph_kind: str, overrides: dict) ->
         out["marginal_sigma_median_m"] = float(np.median(np.sqrt(np.trace(cov, axis1=1, axis2=2) / 3)))
     out["peak_rss_mb"] = _peak_rss_mb()
     return out
+
+
+def closure_graph(p, cfg, closure_tracks: np.ndarray):
+    """The paper graph with the refine stage's cross-side closures, built as its alignment round builds them:
+    an LM solve of the paper graph, the landmark marginals there, one closure per apple seen from both
+    corridors (both tracks triangulated; the bench's world knows the pairs, which the stage finds by
+    :func:`stages.refine.pairing.find_cross_side`) with the summed covariance and the stage's Cauchy loss, and
+    the graph again with them, starting where the first solve ended (``refine.warm_start``)."""
+    from dataclasses import replace
+
+    from stages.refine.covariance import landmark_covariances
+    from stages.refine.graph import Closures, initial_values, paper_graph
+    from stages.refine.solvers import SOLVERS
+    from stages.refine.state import extract
+
+    t0 = time.perf_counter()
+    g0 = paper_graph(p, cfg)
+    first = SOLVERS.lookup("lm")(g0, cfg)
+    cov = landmark_covariances(g0, first.values)
+    row = {int(k): i for i, k in enumerate(p.landmark_id.tolist())}
+    pairs = np.array([(row[a], row[b]) for a, b in closure_tracks.tolist() if a in row and b in row],
+                     np.int64).reshape(-1, 2)
+    closures = Closures(pairs, cov[pairs[:, 0]] + cov[pairs[:, 1]], cfg.association.cross_side.closure_loss_k)
+    s = extract(first.values, p.n_frames, p.n_landmarks)
+    g = paper_graph(p, cfg, closures)
+    g = replace(g, initial=initial_values(replace(p, R=s.R, t=s.t, point=s.X)))
+    return g, {"closures": len(pairs), "first_solve_and_marginals_s": time.perf_counter() - t0}
 
 
 PER_FRAME = ("isam2-incremental", "isam2-fixed-lag")
@@ -541,6 +596,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--paper-graph", action="store_true", help="also solve the full paper graph (GTSAM solvers)")
     ap.add_argument("--imu", action="store_true", help="with --paper-graph: also the paper graph with the refine "
                     "stage's IMU factors (gyro and attitude, from noise-free samples of the true rotations)")
+    ap.add_argument("--closures", type=float, default=0.0, metavar="SHARE",
+                    help="with --paper-graph: also the paper graph with the stage's cross-side loop closures, on a "
+                    "world with SHARE apples per face apple more seen from both corridors (0.1: 10 %%)")
     ap.add_argument("--variants", action="store_true", help="LM orderings and linear solvers on the reduced problem")
     ap.add_argument("--default", default="lm", help="the refine stage's default solver, compared with Ceres "
                     "(with --demo: the solver run)")
@@ -570,9 +628,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     a.dir.mkdir(parents=True, exist_ok=True)
-    problem = a.dir / f"problem_s{a.scale:g}_seed{a.seed}.npz"
+    tag = f"_shared{a.closures:g}" if a.closures > 0 else ""
+    problem = a.dir / f"problem_s{a.scale:g}_seed{a.seed}{tag}.npz"
     if not problem.exists():
-        info = build_problem_file(problem, a.scale, a.seed)
+        info = build_problem_file(problem, a.scale, a.seed, a.closures)
         print(f"problem: {json.dumps(info)}")
     rows, notes = [], []
     for s in a.solvers:
@@ -611,7 +670,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.paper_graph:
         full = []
         for s in [x for x in a.solvers if x not in CERES_VARIANTS]:
-            for kind in ("paper", "paper-imu") if a.imu else ("paper",):
+            kinds = ["paper"] + ["paper-imu"] * a.imu + ["paper-closures"] * (a.closures > 0 and s not in PER_FRAME)
+            for kind in kinds:
                 full.append(_run_child(["--child", kind, str(problem), s], a.timeout))
                 print(json.dumps(full[-1]), flush=True)
         done = [r for r in full if "error" not in r]
@@ -623,10 +683,11 @@ def main(argv: list[str] | None = None) -> int:
               "scored by GTSAM's error of this graph; Ceres is not in it: pycolmap's bundle adjuster has no "
               "between factors, landmark priors or full-covariance pose priors, so it runs the reduced problem "
               "only (the table above):")
-        print(_table(done, ["solver", "graph", "factors", "wall_s", "cpu_s", "iterations", "converged",
+        print(_table(done, ["solver", "graph", "factors", "closures", "wall_s", "cpu_s", "iterations", "converged",
                             "gtsam_initial", "gtsam_final", "cost_vs_lm_%", "pose_rmse_before_m",
                             "pose_rmse_after_m", "marginals_s", "peak_rss_mb", "build_s"]))
-        print("(peak_rss_mb is the child's: the graph, the solve and the landmark marginals after it)")
+        print("(peak_rss_mb is the child's: the graph, the solve and the landmark marginals after it; for "
+              "paper-closures also the first LM solve and its marginals, which make the closures)")
     for n in notes:
         print(f"note: {n}")
     for r in rows:
