@@ -224,34 +224,78 @@ def quantised_logodds(confidence: np.ndarray, cfg: FusionConfig) -> np.ndarray:
     return np.rint(np.log(s / (1.0 - s)) / cfg.logodds_quantum).astype(np.int64)
 
 
-def box_members(v: FrameView, box: np.ndarray, K: Intrinsics, cfg: FusionConfig, constrain: bool,
-                by_column: np.ndarray, column_sorted: np.ndarray) -> np.ndarray:
-    """Rows of ``v`` inside the 2D box ``(x1, y1, x2, y2)`` [px] and, with ``constrain``, inside its 3D box
-    (Eq. 7-10). ``by_column`` sorts the rows by their pixel column ``floor(u)`` and ``column_sorted`` holds the
-    sorted columns (:func:`pixel_columns`), so a box reads the strip of its columns and tests u exactly (in
-    float64, as a search of the sorted u would). The rows come in column order; what is made of them (a
-    median, boolean marks, exact integer sums) does not depend on their order."""
-    x1, y1, x2, y2 = (float(b) for b in box)
-    lo, hi = (min(max(int(np.floor(x)), -1), K.width) for x in (x1, x2))  # searched in the columns' own dtype
-    strip = by_column[np.searchsorted(column_sorted, lo, "left"):np.searchsorted(column_sorted, hi, "right")]
+def box_members(v: FrameView, boxes: np.ndarray, K: Intrinsics, cfg: FusionConfig, constrain: bool,
+                by_column: np.ndarray, column_sorted: np.ndarray) -> list[np.ndarray]:
+    """Rows of ``v`` inside each 2D box ``(x1, y1, x2, y2)`` [px] of ``boxes (B, 4)`` and, with ``constrain``,
+    inside its 3D box (Eq. 7-10), one array per box. ``by_column`` sorts the rows by their pixel column
+    ``floor(u)`` and ``column_sorted`` holds the sorted columns (:func:`pixel_columns`), so a box reads the strip
+    of its columns and tests u exactly (in float64, as a search of the sorted u would). Every box is tested at
+    once over the concatenation of their strips, with each box's bounds in the dtype a test of one box
+    against Python floats takes (float32 for the float32 ``v``, :class:`FrameView`). A box's rows come in
+    column order; what is made of them (a median, boolean marks, exact integer sums) does not depend on their
+    order."""
+    b = np.asarray(boxes, np.float64).reshape(-1, 4)
+    n = len(b)
+    if n == 0:
+        return []
+    x1, y1, x2, y2 = b.T
+    f32 = v.uv.dtype.type
+    # each box's strip of columns, searched in the columns' own dtype
+    lo, hi = (np.clip(np.floor(x).astype(np.int64), -1, K.width).astype(column_sorted.dtype) for x in (x1, x2))
+    first = np.searchsorted(column_sorted, lo, "left")
+    length = np.maximum(np.searchsorted(column_sorted, hi, "right") - first, 0)
+    box = np.repeat(np.arange(n), length)
+    strip = by_column[np.arange(int(length.sum())) + np.repeat(first - (np.cumsum(length) - length), length)]
     u = v.uv[strip, 0].astype(np.float64)
-    rows = strip[(u >= x1) & (u <= x2) & (v.uv[strip, 1] >= y1) & (v.uv[strip, 1] <= y2)]
-    if not constrain or not len(rows):
-        return rows
+    vv = v.uv[strip, 1]
+    keep = (u >= x1[box]) & (u <= x2[box]) & (vv >= y1.astype(f32)[box]) & (vv <= y2.astype(f32)[box])
+    rows, box = strip[keep], box[keep]
+    if constrain and len(rows):
+        rows, box = _inside_3d(v, rows, box, b, K, cfg)
+    return np.split(rows, np.cumsum(np.bincount(box, minlength=n))[:-1])
+
+
+def _inside_3d(v: FrameView, rows: np.ndarray, box: np.ndarray, b: np.ndarray, K: Intrinsics, cfg: FusionConfig
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``rows`` (of boxes ``box``, ascending) inside their box's 3D box: the depth is the median depth of the
+    rows in the box's central ``box_centre_fraction`` (no central row: no row kept), the box's width and height
+    at that depth, its depth extent the width or ``min_box_depth_m``."""
+    n = len(b)
+    f32 = v.uv.dtype.type
+    x1, y1, x2, y2 = b.T
     w, h = x2 - x1, y2 - y1
     f = cfg.box_centre_fraction / 2
     cu, cv = (x1 + x2) / 2, (y1 + y2) / 2
     uv = v.uv[rows]
-    central = (np.abs(uv[:, 0] - cu) <= f * w) & (np.abs(uv[:, 1] - cv) <= f * h)
-    if not central.any():
-        return rows[:0]
-    zc = float(np.median(v.Xc[rows[central], 2]))
+    central = (np.abs(uv[:, 0] - cu.astype(f32)[box]) <= (f * w).astype(f32)[box]) & \
+        (np.abs(uv[:, 1] - cv.astype(f32)[box]) <= (f * h).astype(f32)[box])
+    zc, has = _segment_median(v.Xc[rows[central], 2], box[central], n)
     w3, h3 = zc * w / K.fx, zc * h / K.fy
-    d3 = max(w3, cfg.min_box_depth_m)
+    d3 = np.maximum(w3, cfg.min_box_depth_m)
     xc, yc = zc * (cu - K.cx) / K.fx, zc * (cv - K.cy) / K.fy
     X = v.Xc[rows]
-    inside = (np.abs(X[:, 0] - xc) <= w3 / 2) & (np.abs(X[:, 1] - yc) <= h3 / 2) & (np.abs(X[:, 2] - zc) <= d3 / 2)
-    return rows[inside]
+    inside = has[box] & (np.abs(X[:, 0] - xc.astype(f32)[box]) <= (w3 / 2).astype(f32)[box]) & \
+        (np.abs(X[:, 1] - yc.astype(f32)[box]) <= (h3 / 2).astype(f32)[box]) & \
+        (np.abs(X[:, 2] - zc.astype(f32)[box]) <= (d3 / 2).astype(f32)[box])
+    return rows[inside], box[inside]
+
+
+def _segment_median(values: np.ndarray, seg: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.median`` of the ``values`` of each segment ``seg`` in ``range(n)`` (float64 of the values' dtype's
+    median: the middle value, or the mean of the two middle ones in that dtype) and which segments have any."""
+    count = np.bincount(seg, minlength=n)
+    order = np.lexsort((values, seg))
+    s = values[order]
+    start = np.cumsum(count) - count
+    has = count > 0
+    mid = start + count // 2
+    out = np.zeros(n, np.float64)
+    odd = has & (count % 2 == 1)
+    even = has & ~odd
+    out[odd] = s[mid[odd]]
+    pair = (s[mid[even] - 1] + s[mid[even]]) / s.dtype.type(2)
+    out[even] = pair
+    return out, has
 
 
 def pixel_columns(v: FrameView, K: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
@@ -278,8 +322,7 @@ def frame_evidence(v: FrameView, masks: Masks, boxes: np.ndarray, scores: np.nda
         by_column, column_sorted = pixel_columns(v, K) if columns is None else columns
         fruit_px = cls == MapClass.FRUIT
         box_inc = quantised_logodds(scores, cfg)
-        for j in range(len(boxes)):
-            r = box_members(v, boxes[j], K, cfg, steps.box_constraint, by_column, column_sorted)
+        for j, r in enumerate(box_members(v, boxes, K, cfg, steps.box_constraint, by_column, column_sorted)):
             if cfg.box_mask == "fruit_pixels":
                 r = r[fruit_px[r]]
             in_box[r] = True
