@@ -96,7 +96,13 @@ class StageCost:
 
 def run_config(args) -> tuple[str, dict]:
     """The bench run's label and config: a committed run's, or the demo's with another sim preset and length."""
-    base = yaml.safe_load((ROOT / "data" / "runs" / f"{args.run}.yaml").read_text())
+    from pipeline.config import run_config_data
+    from pipeline.runs import expand_project
+
+    # the committed config with the runs it extends merged in, and its project paths pointing at this checkout
+    # (the bench folder holds the config alone: no base config beside it, no weights under it)
+    merged = run_config_data(ROOT / "data" / "runs" / f"{args.run}.yaml", f"data/runs/{args.run}.yaml")
+    base = _expanded(merged, lambda v: expand_project(v, ROOT))
     label = args.run
     if args.preset:
         base["simulate"] = {**base.get("simulate", {}), "preset": args.preset}
@@ -114,6 +120,15 @@ def run_config(args) -> tuple[str, dict]:
     if duration is not None:
         base["simulate"] = {**base.get("simulate", {}), "max_duration_s": round(duration, 3)}
     return (args.label or label), base
+
+
+def _expanded(value, fn):
+    """``value`` (a config's mappings, lists and scalars) with ``fn`` applied to every string in it."""
+    if isinstance(value, dict):
+        return {k: _expanded(v, fn) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_expanded(v, fn) for v in value]
+    return fn(value) if isinstance(value, str) else value
 
 
 def traversal_s(preset_name: str, seed: int) -> float:
