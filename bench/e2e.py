@@ -132,11 +132,15 @@ def _expanded(value, fn):
 
 
 def traversal_s(preset_name: str, seed: int) -> float:
-    """The length of a preset's whole drive [s] (the trajectory alone, nothing rendered)."""
-    from sim import preset
-    from sim.world import build_world
-
-    return float(build_world(preset(preset_name), seed).traj.duration_s)
+    """The length of a preset's whole drive [s] (the trajectory alone, nothing rendered), computed in a child
+    process: on Linux a child's peak RSS (``ru_maxrss``) starts at its parent's at the fork, so a bench process
+    that had built the paper block's world would lend its ~1.4 GB to every stage it measures."""
+    code = ("import sys; from sim import preset; from sim.world import build_world; "
+            "print(build_world(preset(sys.argv[1]), int(sys.argv[2])).traj.duration_s)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code, preset_name, str(seed)], cwd=ROOT, check=True,
+                         capture_output=True, text=True, env=env)
+    return float(out.stdout.strip().splitlines()[-1])
 
 
 def stage_order(root: Path, run: str) -> tuple[list[str], set[str]]:
