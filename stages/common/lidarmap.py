@@ -118,19 +118,25 @@ QUERY_BLOCK = 262_144
 """map points per block of the outlier filter's neighbour search (bounds its ``(block, k)`` arrays) [-]"""
 
 
+SOR_LEAF_SIZE = 32
+"""points per leaf of the outlier filter's KD-tree: 20-neighbour queries on 2 M map points of the quarter paper-lite
+block took 5.4 / 4.9 / 5.0 s at leaves of 16 (SciPy's default) / 32 / 64, the same distances [-]"""
+
+
 def remove_outliers(m: LidarMap, neighbours: int, std_ratio: float) -> LidarMap:
     """Statistical outlier removal (Rusu et al. 2008, as Open3D's ``remove_statistical_outlier``): a point
     whose mean distance to its ``neighbours`` nearest points (itself included) exceeds the map's mean by
     ``std_ratio`` sample standard deviations is dropped. SciPy's exact KD-tree keeps it the same on every
     run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344); the
-    distances are exact whatever the tree's layout, so it is built by the faster sliding-midpoint rule, and
-    the search runs in blocks of ``QUERY_BLOCK`` points that keep only their mean distances."""
+    distances are exact whatever the tree's layout, so it is built by the faster sliding-midpoint rule with
+    leaves of ``SOR_LEAF_SIZE`` points, and the search runs in blocks of ``QUERY_BLOCK`` points that keep only
+    their mean distances."""
     from scipy.spatial import cKDTree
 
     k = int(neighbours)
     if len(m.xyz) <= k:
         return m
-    tree = cKDTree(m.xyz, balanced_tree=False, compact_nodes=False)
+    tree = cKDTree(m.xyz, leafsize=SOR_LEAF_SIZE, balanced_tree=False, compact_nodes=False)
     mean = np.empty(len(m.xyz), np.float64)
     for a in range(0, len(m.xyz), QUERY_BLOCK):
         dist, _ = tree.query(m.xyz[a:a + QUERY_BLOCK], k=k, workers=-1)
