@@ -25,6 +25,17 @@ spurious landmarks (most observations on no labelled box):
   fragment, or spanning two apples);
 - ``background``: most observations touch no apple (a leaf, a branch, a trunk).
 
+missed apples (visible, no landmark: as the product's evaluation counts them), by what became of the detector's boxes on them (a detection whose box
+has IoU >= 0.5 with the apple's truth box in its frame):
+
+- ``detected_under_min_views``: detected in fewer frames than a track needs to be triangulated (5);
+- ``never_tracked``: detected often enough, but most of those detections are in no track (below the
+  tracker's birth score, or within the duplicate radius of a live track); the detections' scores are
+  summarised;
+- ``in_another_landmark``: most are observations of a landmark of another apple (or of no apple);
+- ``not_triangulated``: most are in tracks that triangulate rejected;
+- ``dropped_by_refine``: most are in triangulated tracks whose observations refine left out.
+
 For each spurious landmark the apple most of its observations overlap (any truth box with a visible part) is
 named too: when that apple has a landmark of its own, the spurious one is in effect a duplicate; when it is
 a visible apple without one, the landmark is a find that the labelling rule does not credit.
@@ -61,6 +72,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DUP_CAUSES = ("split_detections", "split_propagated", "together_other", "break_unseen", "break_missed",
               "break_detected")
 SPURIOUS_CAUSES = ("unlabelled_apple", "apple_edge", "background")
+MISSED_CAUSES = ("detected_under_min_views", "never_tracked", "in_another_landmark", "not_triangulated",
+                 "dropped_by_refine")
+MIN_VIEWS = 5
+"""frames a track needs for its landmark (``triangulate.min_views``, the run configs' value)"""
 
 
 @dataclass(frozen=True)
@@ -81,6 +96,10 @@ class Run:
     truth: object
     evaluation: dict
     """the yield summary's evaluation section"""
+    tracks: dict | None = None
+    """track rows: track_id, frame_id, xyxy; and ``triangulated``, the track ids triangulate kept"""
+    found: np.ndarray | None = None
+    """truth apples with a landmark as the product's evaluation labels them (boxes of the visible parts)"""
 
 
 def _cols(t: pa.Table, names) -> dict:
@@ -99,12 +118,15 @@ def load(run: str, artifacts: Path = ROOT / "data" / "artifacts") -> Run:
               (("refine", "landmarks_refined"), ("refine", "observations_refined"), ("refine", "poses_refined"),
                ("detect", "detections"))}
     ys = json.loads(next((art / "yieldmap").rglob("yield_summary.json")).read_text())
-    return label(art, tables, ys["evaluation"])
+    return label(art, tables, ys["evaluation"], pq.read_table(art / "track" / "tracks.parquet"),
+                 pq.read_table(art / "triangulate" / "landmarks_init.parquet"))
 
 
-def label(art: Path, tables: dict[str, pa.Table], evaluation: dict) -> Run:
+def label(art: Path, tables: dict[str, pa.Table], evaluation: dict, tracks: pa.Table | None = None,
+          landmarks_init: pa.Table | None = None) -> Run:
     """A run's landmarks (``tables``: landmarks_refined, observations_refined, poses_refined, detections)
-    labelled by box identity against the truth of the run folder ``art``, as its ``evaluation`` was."""
+    labelled by box identity against the truth of the run folder ``art``, as its ``evaluation`` was; with the
+    run's ``tracks`` and triangulated ``landmarks_init``, the missed apples can be diagnosed too."""
     from schemas.reports.georef import GeorefReport
     from stages.common.frames import RunFrames
     from stages.yieldmap import identity as idn
@@ -137,8 +159,18 @@ def label(art: Path, tables: dict[str, pa.Table], evaluation: dict) -> Run:
     all_boxes = {"frame_id": tc["frame_id"][seen][s], "apple": apple[seen][s],
                  "xyxy": np.column_stack([tc[k][seen] for k in ("x1_px", "y1_px", "x2_px", "y2_px")])[s],
                  "labelled": tc["labelled"][seen][s].astype(bool)}
+    shown = idn.label_landmarks(idn.read_visible_boxes(truth_dir, t.apple_id), obs_t, ids, cam, t.row, t.lines,
+                                min_iou)
+    found = np.zeros(len(t.apple_id), bool)
+    found[shown.apple[shown.apple != idn.NONE]] = True
+    trk = None
+    if tracks is not None and landmarks_init is not None:
+        tcol = _cols(tracks, ("track_id", "frame_id", "x1_px", "y1_px", "x2_px", "y2_px"))
+        trk = {"track_id": tcol["track_id"], "frame_id": tcol["frame_id"].astype(np.int64),
+               "xyxy": np.column_stack([tcol[k] for k in ("x1_px", "y1_px", "x2_px", "y2_px")]).astype(np.float64),
+               "triangulated": np.unique(landmarks_init.column("track_id").to_numpy())}
     return Run(art, ids, obs, lab, boxes, all_boxes, {"frame_id": dc["frame_id"], "xyxy": dxy,
-                                                                         "score": dc["score"]}, t, evaluation)
+                                                                         "score": dc["score"]}, t, evaluation, trk, found)
 
 
 def _is_detection(fid: np.ndarray, xyxy: np.ndarray, det_fid: np.ndarray, det_xyxy: np.ndarray) -> np.ndarray:
@@ -258,13 +290,63 @@ def spurious_causes(run: Run, min_iou: float) -> list[dict]:
     return out
 
 
+def _box_in(fid: np.ndarray, xyxy: np.ndarray, table_fid: np.ndarray, table_xyxy: np.ndarray,
+            min_iou: float) -> np.ndarray:
+    """Index ``(n,)`` into the table (rows ``table_fid``, ``table_xyxy``) of the box of the same frame that
+    overlaps each box ``xyxy (n, 4)`` most, where that IoU reaches ``min_iou``; else -1."""
+    order = np.argsort(table_fid, kind="stable")
+    tf = table_fid[order]
+    out = np.full(len(fid), -1, np.int64)
+    for i, (f, b) in enumerate(zip(fid.tolist(), xyxy)):
+        lo, hi = np.searchsorted(tf, f, "left"), np.searchsorted(tf, f, "right")
+        if hi > lo:
+            iou = _iou(b[None], table_xyxy[order[lo:hi]])[0]
+            j = int(np.argmax(iou))
+            if iou[j] >= min_iou:
+                out[i] = order[lo + j]
+    return out
+
+
+def missed_causes(run: Run) -> list[dict]:
+    """One record per visible apple without a landmark: the cause (see the module docstring), the frames its
+    detections were in, and their scores."""
+    if run.tracks is None:
+        return []
+    ab, tr, found = run.all_boxes, run.tracks, run.found
+    apple_of_landmark = dict(zip(run.landmark_id.tolist(), run.lab.apple.tolist()))
+    triangulated = set(tr["triangulated"].tolist())
+    out = []
+    for a in np.flatnonzero(run.truth.visible & ~found).tolist():
+        m = ab["apple"] == a
+        d = _box_in(ab["frame_id"][m], ab["xyxy"][m], run.det["frame_id"], run.det["xyxy"], 0.5)
+        d = d[d >= 0]
+        fid, dxy = run.det["frame_id"][d].astype(np.int64), run.det["xyxy"][d]
+        # a track row or an observation that is this detection: the same box (IoU >= 0.9) in its frame
+        t = _box_in(fid, dxy, tr["frame_id"], tr["xyxy"], 0.9)
+        o = _box_in(fid, dxy, run.obs["frame_id"], run.obs["xyxy"], 0.9)
+        fate = np.where(t < 0, 1, np.where(o >= 0, 2, np.where(np.isin(tr["track_id"][np.maximum(t, 0)],
+                                                                    list(triangulated)), 4, 3)))
+        votes = np.bincount(fate, minlength=5)
+        if len(d) < MIN_VIEWS:
+            cause = MISSED_CAUSES[0]
+        else:
+            cause = MISSED_CAUSES[int(np.argmax(votes[1:])) + 1]
+        lm = [apple_of_landmark.get(int(run.obs["track_id"][i])) for i in o[o >= 0]]
+        out.append({"apple": int(a), "cause": cause, "detected_frames": int(len(d)),
+                    "scores": run.det["score"][d].astype(float).round(3).tolist(),
+                    "landmarks_of": sorted({int(x) for x in lm if x is not None})})
+    return out
+
+
 def summary(run: Run) -> tuple[dict, list[dict], list[dict]]:
     """The yield summary's identity numbers and the causes' counts; the duplicate and spurious records."""
     ys = run.evaluation
     i, v, m = ys["identity"], ys["visible"], ys.get("matched", {})
     dups = duplicate_causes(run)
     spur = spurious_causes(run, i["box_iou"])
+    missed = missed_causes(run)
     count = lambda recs, names: {c: sum(r["cause"] == c for r in recs) for c in names}
+    untracked = [x for r in missed if r["cause"] == "never_tracked" for x in r["scores"]]
     q = lambda x: [round(float(p), 3) for p in np.percentile(x, [10, 50, 90])] if len(x) else None
     return {
         "landmarks": i["landmarks"], "recall": round(i["recall"], 4), "apples_found": i["apples_found"],
@@ -280,6 +362,8 @@ def summary(run: Run) -> tuple[dict, list[dict], list[dict]]:
         "split_iou_p10_50_90": q([r["iou"] for r in dups if "iou" in r]),
         "break_gap_frames_p10_50_90": q([r["gap"] for r in dups if r["cause"].startswith("break")]),
         "spurious_observations_p10_50_90": q([r["observations"] for r in spur]),
+        "missed": len(missed), "missed_causes": count(missed, MISSED_CAUSES),
+        "never_tracked_scores_p10_50_90": q(untracked),
     }, dups, spur
 
 
@@ -382,7 +466,7 @@ def rerun(run: str, artifacts: Path, update: dict) -> tuple[Run, dict]:
     ev = (ev.model_dump() if hasattr(ev, "model_dump") else ev)["evaluation"]
     tables = {"landmarks_refined": ref["landmarks_refined"], "observations_refined": ref["observations_refined"],
               "poses_refined": ref["poses_refined"], "detections": dets}
-    return label(art, tables, ev), {k: round(v, 1) for k, v in sec.items()}
+    return label(art, tables, ev, tr, tri["landmarks_init"]), {k: round(v, 1) for k, v in sec.items()}
 
 
 def main(argv: list[str] | None = None) -> None:

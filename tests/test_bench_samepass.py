@@ -19,7 +19,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from bench.samepass import Run, duplicate_causes, spurious_causes
+from bench.samepass import Run, duplicate_causes, missed_causes, spurious_causes
 from stages.yieldmap.identity import NONE, Boxes, Labelled
 
 MIN_IOU = 0.1
@@ -77,3 +77,43 @@ def test_spurious_landmarks_get_their_cause_and_the_apple_under_them():
     assert recs[6]["cause"] == "unlabelled_apple" and recs[6]["apple_under"] == 1
     assert recs[6]["apple_under_visible"] and not recs[6]["apple_under_has_landmark"]
     assert recs[8]["cause"] == "background" and recs[8]["apple_under"] == NONE and recs[8]["detected_share"] == 0.0
+
+
+def _missed_run() -> Run:
+    """Six visible apples, each at its own x (10 px boxes, frames 0-5), and what became of their detections:
+    0 detected in 3 frames only; 1 detected in 6, in no track; 2 detected in 6, its track's observations in
+    landmark 1, which is apple 3's; 3 has landmark 1 (found); 4 in track 60, which triangulate rejected;
+    5 in track 70, triangulated, whose observations refine left out."""
+    x = {a: 10.0 + 40 * a for a in range(6)}
+    frames = {0: range(3), 1: range(6), 2: range(6), 3: range(6), 4: range(6), 5: range(6)}
+    truth = sorted((f, a, _box(x[a])) for a, fr in frames.items() for f in fr)
+    tf, ta, tx = (np.array(c) for c in zip(*truth, strict=True))
+    dets = sorted((f, _box(x[a])) for a, fr in frames.items() for f in fr)
+    df, dx = (np.array(c) for c in zip(*dets, strict=True))
+    track_rows = ([(50, f, _box(x[2])) for f in range(6)] + [(51, f, _box(x[3])) for f in range(6)]
+                  + [(60, f, _box(x[4])) for f in range(6)] + [(70, f, _box(x[5])) for f in range(6)])
+    rid, rf, rx = (np.array(c) for c in zip(*track_rows, strict=True))
+    # landmark 1 holds track 51's boxes on apple 3 (its majority) and track 50's on apple 2
+    obs = [(1, f, _box(x[3])) for f in range(6)] + [(1, f, _box(x[2])) for f in range(4)]
+    oid, of, ox = (np.array(c) for c in zip(*obs, strict=True))
+    found = np.array([False, False, False, True, False, False])
+    return Run(art=None, landmark_id=np.array([1]),
+               obs={"track_id": oid, "frame_id": of, "xyxy": ox.astype(float), "apple": np.full(len(oid), NONE),
+                    "detected": np.ones(len(oid), bool)},
+               lab=Labelled(apple=np.array([3]), share=np.ones(1), votes=np.array([6]), side=np.ones(1, np.int64)),
+               boxes=Boxes(tf, ta, tx.astype(float)),
+               all_boxes={"frame_id": tf, "apple": ta, "xyxy": tx.astype(float), "labelled": np.ones(len(tf), bool)},
+               det={"frame_id": df, "xyxy": dx.astype(float), "score": np.full(len(df), 0.5)},
+               truth=SimpleNamespace(visible=np.ones(6, bool), apple_id=np.arange(6)), evaluation={},
+               tracks={"track_id": rid, "frame_id": rf, "xyxy": rx.astype(float),
+                       "triangulated": np.array([50, 51, 70])},
+               found=found)
+
+
+def test_missed_apples_get_the_fate_of_their_detections():
+    recs = {r["apple"]: r for r in missed_causes(_missed_run())}
+    assert {a: r["cause"] for a, r in recs.items()} == {
+        0: "detected_under_min_views", 1: "never_tracked", 2: "in_another_landmark", 4: "not_triangulated",
+        5: "dropped_by_refine"}
+    assert recs[0]["detected_frames"] == 3 and recs[2]["landmarks_of"] == [3]
+    assert recs[1]["scores"] == [0.5] * 6
