@@ -16,7 +16,7 @@ YOLO-ONNX detector instead of the colour one (the tracker then follows its detec
     python -m bench.detect_track [--cache /tmp/bench-cache] [--preset demo] [--width 1280 --height 720]
                                  [--fps 30] [--duration 30] [--frames 0] [--workers 1 2]
                                  [--scheduler threads] [--backend color|onnx] [--model PATH]
-                                 [--runtime opencv|onnxruntime] [--input-size 640 --input-height 368]
+                                 [--runtime onnxruntime|opencv] [--input-size 640 --input-height 368]
                                  [--repeats 1] [--json out.json]
 
 Against main's code (its stages on the path, this file as the script), in the same session:
@@ -110,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scheduler", default="threads", help="threads, processes or local-cluster")
     ap.add_argument("--backend", choices=("color", "onnx"), default="color", help="detect backend")
     ap.add_argument("--model", type=Path, help="ONNX model file (sets --backend onnx)")
-    ap.add_argument("--runtime", choices=("opencv", "onnxruntime"), default="opencv", help="ONNX inference engine")
+    ap.add_argument("--runtime", choices=("opencv", "onnxruntime"), default="onnxruntime",
+                    help="ONNX inference engine (default: the product's, detect.onnx.runtime)")
     ap.add_argument("--input-size", type=int, default=640, help="ONNX input width (detect.onnx.input_size)")
     ap.add_argument("--input-height", type=int, default=None,
                     help="ONNX input height (detect.onnx.input_height; default: square)")

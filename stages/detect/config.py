@@ -94,8 +94,11 @@ class OnnxConfig(StageConfig):
     model_path: str | None = None
     """path of the .onnx file; unset: the project's trained detector :data:`PROJECT_MODEL` (its 640x368 input
     is then the default input size)"""
-    runtime: Literal["opencv", "onnxruntime"] = "opencv"
-    """inference engine: OpenCV DNN (cv2.dnn.readNetFromONNX) or onnxruntime (CPU)"""
+    runtime: Literal["opencv", "onnxruntime"] = "onnxruntime"
+    """inference engine: onnxruntime (CPU) or OpenCV DNN (cv2.dnn.readNetFromONNX). onnxruntime by default: on
+    the project's model it needs 0.75x OpenCV DNN's CPU per frame, one thread each (AMD EPYC: the demo's 1,492
+    frames 18.6 s against 25.0 s; 1280x720 at 2 workers 92.9 against 72.6 frames/s, ``bench.detect_track``),
+    and the two runtimes' boxes agree within 1e-4 px and their scores within 1e-6"""
     yolo_version: Literal["auto", "v5", "v8", "v9"] = "auto"
     """output layout: v5 (1, N, 5 + nc) with objectness; v8/v9 (1, 4 + nc, N) without; auto: from the shape"""
     class_id: int = Field(0, ge=0)
