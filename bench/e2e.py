@@ -122,6 +122,11 @@ def run_config(args) -> tuple[str, dict]:
     return (args.label or label), base
 
 
+def _child_env() -> dict[str, str]:
+    """The environment of a child process: this one's, with the checkout first on ``PYTHONPATH``."""
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
 def _expanded(value, fn):
     """``value`` (a config's mappings, lists and scalars) with ``fn`` applied to every string in it."""
     if isinstance(value, dict):
@@ -137,7 +142,7 @@ def traversal_s(preset_name: str, seed: int) -> float:
     that had built the paper block's world would lend its ~1.4 GB to every stage it measures."""
     code = ("import sys; from sim import preset; from sim.world import build_world; "
             "print(build_world(preset(sys.argv[1]), int(sys.argv[2])).traj.duration_s)")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = _child_env()
     out = subprocess.run([sys.executable, "-c", code, preset_name, str(seed)], cwd=ROOT, check=True,
                          capture_output=True, text=True, env=env)
     return float(out.stdout.strip().splitlines()[-1])
@@ -158,7 +163,7 @@ def run_stage(root: Path, run: str, stage: str, workers: int, log) -> StageCost:
     """``orchard run RUN --only STAGE --force --workers N`` in its own process, measured."""
     cmd = [sys.executable, "-m", "pipeline.cli", "-q", "run", run, "--root", str(root), "--only", stage, "--force",
            "--workers", str(workers), "--no-progress"]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = _child_env()
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT)
     _, status, usage = os.wait4(proc.pid, 0)

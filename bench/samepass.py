@@ -292,19 +292,16 @@ def spurious_causes(run: Run, min_iou: float) -> list[dict]:
 
 def _box_in(fid: np.ndarray, xyxy: np.ndarray, table_fid: np.ndarray, table_xyxy: np.ndarray,
             min_iou: float) -> np.ndarray:
-    """Index ``(n,)`` into the table (rows ``table_fid``, ``table_xyxy``) of the box of the same frame that
-    overlaps each box ``xyxy (n, 4)`` most, where that IoU reaches ``min_iou``; else -1."""
+    """Index ``(n,)`` into the table (rows ``table_fid``, ``table_xyxy``, any order) of the box of the same frame
+    that overlaps each box ``xyxy (n, 4)`` most, where that IoU reaches ``min_iou``; else -1
+    (:func:`stages.yieldmap.identity.best_boxes` on the table sorted by frame)."""
+    from stages.yieldmap.identity import best_boxes
+
+    if not len(table_fid):
+        return np.full(len(fid), -1, np.int64)
     order = np.argsort(table_fid, kind="stable")
-    tf = table_fid[order]
-    out = np.full(len(fid), -1, np.int64)
-    for i, (f, b) in enumerate(zip(fid.tolist(), xyxy)):
-        lo, hi = np.searchsorted(tf, f, "left"), np.searchsorted(tf, f, "right")
-        if hi > lo:
-            iou = _iou(b[None], table_xyxy[order[lo:hi]])[0]
-            j = int(np.argmax(iou))
-            if iou[j] >= min_iou:
-                out[i] = order[lo + j]
-    return out
+    best = best_boxes(table_fid[order], table_xyxy[order], np.asarray(fid), xyxy, min_iou)
+    return np.where(best >= 0, order[np.maximum(best, 0)], -1)
 
 
 def missed_causes(run: Run) -> list[dict]:

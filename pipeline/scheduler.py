@@ -64,8 +64,6 @@ def _one_native_thread_per_task(name: str) -> contextlib.AbstractContextManager:
     belongs to the calling thread and does not reach Dask's threads: stages that call OpenMP code pin it in
     their own thread (``stages.common.ground``). The processes scheduler's workers are separate processes and
     keep their own settings."""
-    import contextlib
-
     if name != "threads":
         return contextlib.nullcontext()
     from threadpoolctl import threadpool_limits

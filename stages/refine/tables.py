@@ -58,4 +58,3 @@ def observations_table(observations: pa.Table, before: Problem, after: Problem) 
     field = observations.schema.field("track_id")
     return observations.set_column(observations.schema.get_field_index("track_id"), field,
                                    pa.array(out, type=field.type))
-

@@ -274,9 +274,10 @@ def _inside_3d(v: FrameView, rows: np.ndarray, box: np.ndarray, b: np.ndarray, K
     d3 = np.maximum(w3, cfg.min_box_depth_m)
     xc, yc = zc * (cu - K.cx) / K.fx, zc * (cv - K.cy) / K.fy
     X = v.Xc[rows]
-    inside = has[box] & (np.abs(X[:, 0] - xc.astype(f32)[box]) <= (w3 / 2).astype(f32)[box]) & \
-        (np.abs(X[:, 1] - yc.astype(f32)[box]) <= (h3 / 2).astype(f32)[box]) & \
-        (np.abs(X[:, 2] - zc.astype(f32)[box]) <= (d3 / 2).astype(f32)[box])
+    fx = X.dtype.type
+    inside = has[box] & (np.abs(X[:, 0] - xc.astype(fx)[box]) <= (w3 / 2).astype(fx)[box]) & \
+        (np.abs(X[:, 1] - yc.astype(fx)[box]) <= (h3 / 2).astype(fx)[box]) & \
+        (np.abs(X[:, 2] - zc.astype(fx)[box]) <= (d3 / 2).astype(fx)[box])
     return rows[inside], box[inside]
 
 

@@ -81,26 +81,35 @@ def read_visible_boxes(truth: Path, apple_ids: np.ndarray) -> Boxes:
 def observation_apples(boxes: Boxes, frame_id: np.ndarray, xyxy: np.ndarray, min_iou: float) -> np.ndarray:
     """Apple index ``(M,)`` of each observation box ``xyxy (M, 4)`` [px] in frame ``frame_id (M,)``: the truth
     box of its frame with the largest IoU, if at least ``min_iou``; else :data:`NONE`."""
-    lo = np.searchsorted(boxes.frame_id, frame_id, "left")
-    n = np.searchsorted(boxes.frame_id, frame_id, "right") - lo
+    if not len(boxes.apple):
+        return np.full(len(frame_id), NONE, np.int64)
+    best = best_boxes(boxes.frame_id, boxes.xyxy, frame_id, xyxy, min_iou)
+    return np.where(best >= 0, boxes.apple[np.maximum(best, 0)], NONE).astype(np.int64)
+
+
+def best_boxes(table_frame: np.ndarray, table_xyxy: np.ndarray, frame_id: np.ndarray, xyxy: np.ndarray,
+               min_iou: float) -> np.ndarray:
+    """Row ``(M,)`` of the table (``table_frame (T,)`` ascending, ``table_xyxy (T, 4)`` [px]) holding, in the same
+    frame as each box ``xyxy (M, 4)`` of frame ``frame_id (M,)``, the box of largest IoU with it, if at least
+    ``min_iou`` (ties: the later row); else -1."""
+    lo = np.searchsorted(table_frame, frame_id, "left")
+    n = np.searchsorted(table_frame, frame_id, "right") - lo
     obs = np.repeat(np.arange(len(frame_id)), n)
     cand = np.repeat(lo - np.r_[0, np.cumsum(n)[:-1]], n) + np.arange(int(n.sum()))
-    a, b = xyxy[obs], boxes.xyxy[cand]
+    a, b = xyxy[obs], table_xyxy[cand]
     iw = np.clip(np.minimum(a[:, 2], b[:, 2]) - np.maximum(a[:, 0], b[:, 0]), 0, None)
     ih = np.clip(np.minimum(a[:, 3], b[:, 3]) - np.maximum(a[:, 1], b[:, 1]), 0, None)
     inter = iw * ih
     area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])
     with np.errstate(invalid="ignore", divide="ignore"):
         iou = np.nan_to_num(inter / (area(a) + area(b) - inter))
-    out = np.full(len(frame_id), NONE, np.int64)
-    best = np.full(len(frame_id), -1.0)
-    # the best candidate per observation: sort by (observation, iou) and keep each observation's last
+    out = np.full(len(frame_id), -1, np.int64)
+    # the best candidate per box: sort by (box, iou) and keep each box's last
     order = np.lexsort((iou, obs))
     last = np.r_[obs[order][1:] != obs[order][:-1], True] if len(order) else np.zeros(0, bool)
     sel = order[last]
-    best[obs[sel]] = iou[sel]
-    ok = best >= min_iou
-    out[obs[sel][ok[obs[sel]]]] = boxes.apple[cand[sel]][ok[obs[sel]]]
+    ok = iou[sel] >= min_iou
+    out[obs[sel][ok]] = cand[sel][ok]
     return out
 
 
