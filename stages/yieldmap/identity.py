@@ -185,7 +185,7 @@ def label_landmarks(boxes: Boxes, observations: pa.Table, landmark_ids: np.ndarr
     return Labelled(apple, share, votes, side)
 
 
-def _first_per_apple(lab: Labelled) -> np.ndarray:
+def first_per_apple(lab: Labelled) -> np.ndarray:
     """Landmark rows ``(N,)``: True for the first landmark of its apple (most votes, then lowest row)."""
     rows = np.flatnonzero(lab.apple != NONE)
     order = rows[np.lexsort((rows, -lab.votes[rows], lab.apple[rows]))]
@@ -199,7 +199,7 @@ def _first_per_apple(lab: Labelled) -> np.ndarray:
 def summarise(lab: Labelled, xyz: np.ndarray, truth_xyz: np.ndarray, visible: np.ndarray, min_iou: float) -> dict:
     """The ``identity`` section of the evaluation (schemas.reports.yield_summary.Identity)."""
     n = len(lab.apple)
-    first = _first_per_apple(lab)
+    first = first_per_apple(lab)
     on = lab.apple != NONE
     dup = on & ~first
     first_of = np.full(len(truth_xyz), -1, np.int64)
@@ -208,7 +208,7 @@ def summarise(lab: Labelled, xyz: np.ndarray, truth_xyz: np.ndarray, visible: np
     found = np.zeros(len(truth_xyz), bool)
     found[lab.apple[on]] = True
     err = np.linalg.norm(xyz[first] - truth_xyz[lab.apple[first]], axis=1)
-    cross = _cross_side(lab, xyz)
+    cross = cross_side_distances(lab, xyz)
     share = lambda k: float(k / n) if n else None
     q = lambda v, p: float(np.percentile(v, p)) if len(v) else None
     n_vis = int(visible.sum())
@@ -246,7 +246,7 @@ def radius_errors(lab: Labelled, apples, truth) -> dict:
     section, schemas.reports.yield_summary.IdentityRadius). ``apples``: the map's apples
     (:class:`stages.yieldmap.evaluate.MapApples`, landmark order as ``lab``); ``truth``: the twin's apples
     (:class:`stages.yieldmap.evaluate.Truth`)."""
-    first = np.flatnonzero(_first_per_apple(lab))
+    first = np.flatnonzero(first_per_apple(lab))
     true = lab.apple[first]
     dr = apples.radius_m[first] * 1000.0 - truth.radius_mm[true]
     dm = (apples.mass_kg[first] - truth.mass_kg[true]) * 1000.0
@@ -269,9 +269,10 @@ def radius_errors(lab: Labelled, apples, truth) -> dict:
     return out
 
 
-def _cross_side(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
-    """For apples with landmarks from both row sides: the distance between each side's first landmark [m]."""
-    rows = np.flatnonzero((lab.apple != NONE) & (lab.side != 0))
+def cross_side_distances(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
+    """For apples with landmarks from both row sides: the distance between each side's first landmark [m]
+    (landmarks without a finite point take no part)."""
+    rows = np.flatnonzero((lab.apple != NONE) & (lab.side != 0) & np.isfinite(xyz).all(1))
     order = rows[np.lexsort((rows, -lab.votes[rows], lab.side[rows], lab.apple[rows]))]
     key = np.stack([lab.apple[order], lab.side[order]], 1)
     head = order[np.r_[True, (key[1:] != key[:-1]).any(1)]] if len(order) else order
@@ -280,5 +281,5 @@ def _cross_side(lab: Labelled, xyz: np.ndarray) -> np.ndarray:
     return np.linalg.norm(xyz[head[both]] - xyz[head[both + 1]], axis=1)
 
 
-__all__ = ["NONE", "SIZE_VIEW_BINS", "VISIBILITY_BINS", "Boxes", "Labelled", "label_landmarks", "majority",
-           "observation_apples", "radius_errors", "read_boxes", "read_visible_boxes", "row_side", "summarise"]
+__all__ = ["NONE", "SIZE_VIEW_BINS", "VISIBILITY_BINS", "Boxes", "Labelled", "cross_side_distances",
+           "first_per_apple", "label_landmarks", "majority", "observation_apples", "radius_errors", "read_boxes", "read_visible_boxes", "row_side", "summarise"]
