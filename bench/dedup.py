@@ -97,7 +97,7 @@ def run_variant(inp: RunInputs, name: str) -> dict:
                  **refine_lidar_inputs(inp.truth.parents[2]))
     t2 = time.perf_counter()
     ym = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"], inp.camera,
-                   inp.georef, truth=inp.truth, config=inp.config.yieldmap)
+                   inp.georef, truth=inp.truth, tracks=inp.tracks, config=inp.config.yieldmap)
     t3 = time.perf_counter()
     return {"tri": tri, "ref": ref, "yield": ym, "seconds": {"triangulate": t1 - t0, "refine": t2 - t1,
                                                               "yieldmap": t3 - t2}}

@@ -67,7 +67,7 @@ def run_artifacts(name: str) -> int:
                      table("triangulate", "observations_init"), truth, config=rc, georef=geo,
                      imu=table("ingest", "imu"), tracks=table("track", "tracks"), **refine_lidar_inputs(art))
         y = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"],
-                      table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
+                      table("ingest", "camera"), geo, truth=truth, tracks=table("track", "tracks"), config=cfg.yieldmap)
         ev, ident = ref["refine_report"]["evaluation"]["poses"], y["yield_summary"].evaluation.identity
         rows.append({"priors": label,
                      "APE t fused [m]": ev["fused"]["translation_m"]["rmse"],

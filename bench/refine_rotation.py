@@ -151,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
                      imu=table("ingest", "imu"), tracks=table("track", "tracks"), **refine_lidar_inputs(art))
         wall = time.perf_counter() - t0
         y = yield_map(out["landmarks_refined"], out["observations_refined"], out["poses_refined"],
-                      table("ingest", "camera"), geo, truth=truth, config=cfg.yieldmap)
+                      table("ingest", "camera"), geo, truth=truth, tracks=table("track", "tracks"),
+                      config=cfg.yieldmap)
         results.append((name, out, y["yield_summary"].evaluation.identity, wall))
 
     # the frames' observation counts come from the first refinement's landmarks (all variants share the tracks)

@@ -456,8 +456,9 @@ def rerun(run: str, artifacts: Path, update: dict) -> tuple[Run, dict]:
     tri = triangulate(tr, poses, camera, config=cfg.triangulate)
     ref = refine(poses, camera, tri["landmarks_init"], tri["observations_init"], truth, config=cfg.refine,
                  georef=geo, imu=read("ingest", "imu"), tracks=tr, **refine_lidar_inputs(art))
+    # the tracks carry each box's detection score, which sizing's views use, as in a pipeline run
     ym = yield_map(ref["landmarks_refined"], ref["observations_refined"], ref["poses_refined"], camera, geo,
-                   truth=truth, config=cfg.yieldmap)
+                   truth=truth, tracks=tr, config=cfg.yieldmap)
     sec["downstream"] = time.perf_counter() - t0 - sec["detect"] - sec["track"]
     ev = ym["yield_summary"]
     ev = (ev.model_dump() if hasattr(ev, "model_dump") else ev)["evaluation"]
