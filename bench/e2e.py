@@ -247,12 +247,13 @@ def markdown(doc: dict) -> str:
     if sim:
         total += f"; simulate: wall {sim[0]['wall_s']:.1f} s, CPU {sim[0]['cpu_s']:.1f} s"
     out += ["", total]
-    if len(doc["workers"]) > 1:
+    # the partitioned stages this bench measured (a --stages subset may have none)
+    part = [s for s in doc["partitioned"] if any(c["stage"] == s for c in doc["stages"])]
+    if len(doc["workers"]) > 1 and part:
         title = f"partitioned stages by worker count (wall [s]; speed-up against {first} worker(s), same bench):"
         out += ["", title, "",
                 "| stage | " + " | ".join(f"{k} worker(s)" for k in doc["workers"]) + " | speed-up |",
                 "| --- | " + " | ".join("---:" for _ in doc["workers"]) + " | ---: |"]
-        part = doc["partitioned"]
         total = {k: 0.0 for k in doc["workers"]}
         for s in part:
             walls = {c["workers"]: c["wall_s"] for c in doc["stages"] if c["stage"] == s}
