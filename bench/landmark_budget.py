@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from bench.samepass import ROOT, Run, load
+from schemas.types import Intrinsics
 
 log = logging.getLogger("bench.landmark_budget")
 CENTRES = ("detected", "visible box", "amodal box")
@@ -54,11 +55,12 @@ def ray_points(origin: np.ndarray, direction: np.ndarray, seg: np.ndarray, n: in
     return out
 
 
-def pixel_rays(uv: np.ndarray, K: dict, R_wc: np.ndarray) -> np.ndarray:
-    """Unit world directions ``(M, 3)`` of pixels ``uv (M, 2)`` through cameras ``R_wc (M, 3, 3)``."""
-    d = np.column_stack([(uv[:, 0] - K["cx_px"]) / K["fx_px"], (uv[:, 1] - K["cy_px"]) / K["fy_px"],
-                         np.ones(len(uv))])
-    r = np.einsum("mij,mj->mi", R_wc, d)
+def world_rays(K, uv: np.ndarray, R_wc: np.ndarray) -> np.ndarray:
+    """Unit ENU directions ``(M, 3)`` through pixels ``uv (M, 2)`` of cameras ``R_wc (M, 3, 3)`` (one each;
+    :func:`stages.common.projection.world_rays` takes one camera for all), ``K`` an ``Intrinsics``."""
+    from stages.common.projection import pixel_rays
+
+    r = np.einsum("mij,mj->mi", R_wc, pixel_rays(K, uv))
     return r / np.linalg.norm(r, axis=1, keepdims=True)
 
 
@@ -77,8 +79,9 @@ class Views:
 def _truth_centres(truth_dir: Path, frame_id: np.ndarray, apple_id: np.ndarray) -> tuple[dict, np.ndarray]:
     """Centres ``(M, 2)`` of the visible-part and amodal truth boxes of ``apple_id`` in ``frame_id``, and
     which observations have one."""
-    tb = pq.read_table(truth_dir / "boxes.parquet").to_pydict()
-    tb = {k: np.asarray(v) for k, v in tb.items()}
+    cols = ["frame_id", "apple_id", *(f"{p}{c}_px" for p in ("", "full_") for c in ("x1", "y1", "x2", "y2"))]
+    tb = {k: v.to_numpy(zero_copy_only=False) for k, v in
+          zip(cols, pq.read_table(truth_dir / "boxes.parquet", columns=cols).columns)}
     seen = np.isfinite(tb["x1_px"].astype(np.float64))
     key_t = tb["frame_id"][seen].astype(np.int64) * (1 << 32) + tb["apple_id"][seen].astype(np.int64)
     order = np.argsort(key_t)
@@ -91,38 +94,33 @@ def _truth_centres(truth_dir: Path, frame_id: np.ndarray, apple_id: np.ndarray) 
     return {"visible box": centre(""), "amodal box": centre("full_")}, hit
 
 
-def _poses_at(frame_id: np.ndarray, table, origin=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``R_wc``, centre and found-mask of ``frame_id`` in a poses table (centres moved by ``origin``: a
-    ``(src, dst)`` pair for :func:`stages.common.frames.reframe`)."""
-    from stages.common.frames import reframe
-    from stages.common.poses import Poses
-
-    P = Poses.from_table(table)
-    centre = reframe(P.centre, *origin) if origin is not None else P.centre
-    order = np.argsort(P.frame_id)
-    pos = np.clip(np.searchsorted(P.frame_id[order], frame_id), 0, max(len(order) - 1, 0))
-    found = P.frame_id[order][pos] == frame_id if len(order) else np.zeros(len(frame_id), bool)
-    row = order[pos]
-    return P.R_wc[row], centre[row], found
+def _poses_at(frame_id: np.ndarray, poses) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``R_wc``, centre and found-mask of every ``frame_id`` in ``poses`` (:class:`stages.common.poses.Poses`)."""
+    row, found = poses.rows(frame_id)
+    row = np.maximum(row, 0)
+    return poses.R_wc[row], poses.centre[row], found
 
 
 def views(run: Run) -> Views:
     """The observations every combination uses, with their box centres and poses."""
-    from schemas.ground_truth import read_scene
+    from schemas.ground_truth import read_scene, read_truth
     from schemas.reports.georef import GeorefReport
-    from stages.common.frames import RunFrames, parse_origin
+    from stages.common.poses import Poses
+    from stages.refine.evaluate import truth_to_run_enu
     from stages.yieldmap.identity import NONE
 
     truth_dir = run.art / "simulate" / "work" / "truth"
-    row_of = {int(k): i for i, k in enumerate(run.landmark_id.tolist())}
-    seg = np.array([row_of.get(int(k), -1) for k in run.obs["track_id"].tolist()], np.int64)
+    order = np.argsort(run.landmark_id)
+    pos = np.clip(np.searchsorted(run.landmark_id[order], run.obs["track_id"]), 0, len(order) - 1)
+    seg = np.where(run.landmark_id[order][pos] == run.obs["track_id"], order[pos], -1)
     apple = np.where(seg >= 0, run.lab.apple[np.maximum(seg, 0)], NONE)
     fid = run.obs["frame_id"]
     geo = GeorefReport.model_validate(json.loads((run.art / "georef" / "georef.json").read_text()))
-    frames = RunFrames.from_origin(geo.origin, geo.crs_epsg)
-    scene = parse_origin(read_scene(truth_dir)["origin"], "scene.json")
-    R_t, c_t, ok_t = _poses_at(fid, pq.read_table(truth_dir / "camera_poses.parquet"), (scene, frames.origin))
-    R_r, c_r, ok_r = _poses_at(fid, pq.read_table(run.art / "refine" / "poses_refined.parquet"))
+    true = Poses.from_table(read_truth(truth_dir, "camera_poses"))
+    true = Poses.from_arrays(true.R_wc, truth_to_run_enu(true.centre, read_scene(truth_dir), geo.origin),
+                             true.frame_id, true.stamp_ns)
+    R_t, c_t, ok_t = _poses_at(fid, true)
+    R_r, c_r, ok_r = _poses_at(fid, Poses.from_table(pq.read_table(run.art / "refine" / "poses_refined.parquet")))
     truth_uv, hit = _truth_centres(truth_dir, fid, run.truth.apple_id[np.maximum(apple, 0)])
     xyxy = run.obs["xyxy"]
     use = (apple != NONE) & (run.obs["apple"] == apple) & hit & ok_t & ok_r
@@ -131,7 +129,7 @@ def views(run: Run) -> Views:
                  {"true": c_t[use], "refined": c_r[use]})
 
 
-def budget(run: Run, K: dict) -> dict:
+def budget(run: Run, K: Intrinsics) -> dict:
     """Landmark error and cross-side distance [m] of every combination of box centres and poses."""
     from stages.yieldmap.identity import cross_side_distances, first_per_apple
 
@@ -142,7 +140,7 @@ def budget(run: Run, K: dict) -> dict:
     out: dict = {"observations": len(v.seg), "landmarks": int(len(np.unique(v.seg))), "rows": []}
     for c in CENTRES:
         for p in POSES:
-            xyz = ray_points(v.centre[p], pixel_rays(v.uv[c], K, v.R_wc[p]), v.seg, n)
+            xyz = ray_points(v.centre[p], world_rays(K, v.uv[c], v.R_wc[p]), v.seg, n)
             err = np.linalg.norm(xyz[first] - run.truth.xyz[run.lab.apple[first]], axis=1)
             err = err[np.isfinite(err)]
             cross = cross_side_distances(run.lab, xyz)
@@ -168,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
     results = {}
     for name in args.runs:
         run = load(name, args.artifacts)
-        K = pq.read_table(run.art / "ingest" / "camera.parquet").to_pylist()[0]
+        K = Intrinsics.from_camera_table(pq.read_table(run.art / "ingest" / "camera.parquet"))
         r = results[name] = budget(run, K)
         print(f"{name}: {r['landmarks']} landmarks, {r['observations']} own-apple observations; detected box centre "
               f"to the visible box's: {r['detected_vs_visible_box_px_p50_90'][0]:.2f} px median, "

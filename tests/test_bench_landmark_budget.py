@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.landmark_budget import pixel_rays, ray_points
+from bench.landmark_budget import ray_points, world_rays
+from schemas.types import Intrinsics
 from stages.yieldmap.identity import Labelled, cross_side_distances
 
-K = {"fx_px": 256.0, "fy_px": 256.0, "cx_px": 256.0, "cy_px": 160.0}
+K = Intrinsics(fx=256.0, fy=256.0, cx=256.0, cy=160.0, width=512, height=320)
 
 
 def _world(n_views: int = 12):
@@ -23,7 +24,7 @@ def _world(n_views: int = 12):
     for j, X in enumerate(apples):
         for c in centres:
             Xc = R_wc.T @ (X - c)
-            uv.append([K["fx_px"] * Xc[0] / Xc[2] + K["cx_px"], K["fy_px"] * Xc[1] / Xc[2] + K["cy_px"]])
+            uv.append([K.fx * Xc[0] / Xc[2] + K.cx, K.fy * Xc[1] / Xc[2] + K.cy])
             origin.append(c)
             seg.append(j)
     R = np.repeat(R_wc[None], len(seg), 0)
@@ -32,7 +33,7 @@ def _world(n_views: int = 12):
 
 def test_exact_pixels_give_the_apples_back():
     apples, origin, uv, R, seg = _world()
-    X = ray_points(origin, pixel_rays(uv, K, R), seg, len(apples))
+    X = ray_points(origin, world_rays(K, uv, R), seg, len(apples))
     # exact projections: only float64 round-off remains (metres, a few operations per ray)
     assert np.abs(X - apples).max() < 1e-9
 
@@ -40,7 +41,7 @@ def test_exact_pixels_give_the_apples_back():
 def test_a_shift_of_every_camera_shifts_every_landmark_by_it():
     apples, origin, uv, R, seg = _world()
     shift = np.array([0.02, -0.01, 0.005])
-    X = ray_points(origin + shift, pixel_rays(uv, K, R), seg, len(apples))
+    X = ray_points(origin + shift, world_rays(K, uv, R), seg, len(apples))
     assert np.abs(X - (apples + shift)).max() < 1e-9
 
 
