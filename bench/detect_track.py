@@ -17,6 +17,7 @@ YOLO-ONNX detector instead of the colour one (the tracker then follows its detec
                                  [--fps 30] [--duration 30] [--frames 0] [--workers 1 2]
                                  [--scheduler threads] [--backend color|onnx] [--model PATH]
                                  [--runtime onnxruntime|opencv] [--input-size 640 --input-height 368]
+                                 [--decode-upscale-max X]
                                  [--repeats 1] [--json out.json]
 
 Against main's code (its stages on the path, this file as the script), in the same session:
@@ -91,7 +92,8 @@ def detect_config(args):
             raise SystemExit("--backend onnx needs --model PATH (an exported YOLO .onnx file)")
         return DetectConfig(backend="onnx", onnx=OnnxConfig(model_path=str(args.model), runtime=args.runtime,
                                                             input_size=args.input_size,
-                                                            input_height=args.input_height),
+                                                            input_height=args.input_height,
+                                                            decode_upscale_max=args.decode_upscale_max),
                             **({"conf_threshold": args.conf} if args.conf is not None else {}))
     return DetectConfig(backend="color", **({"conf_threshold": args.conf} if args.conf is not None else {}))
 
@@ -116,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--input-height", type=int, default=None,
                     help="ONNX input height (detect.onnx.input_height; default: square)")
     ap.add_argument("--conf", type=float, default=None, help="detect.conf_threshold (default: the config's)")
+    ap.add_argument("--decode-upscale-max", type=float, default=None,
+                    help="detect.onnx.decode_upscale_max (default unset: frames decoded in full)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
@@ -198,7 +202,7 @@ def cpu_split(frames, twin, det, dcfg, tcfg, n, detect, track, serial_map) -> di
                     strict=True))
     # main's code before issue 18 decoded every frame in full colour in both stages: run with it on the path
     # (PYTHONPATH=<main checkout> python <this file>), this bench measures the old path the same way
-    r_det = getattr(make_detector(with_expected_size(dcfg, twin.camera)[0]), "decode_reduction", 1)
+    r_det = make_detector(with_expected_size(dcfg, twin.camera)[0]).reduction_for(*twin.size)
     req = getattr(make_tracker(tcfg, Intrinsics.from_camera_table(twin.camera)), "image_request", None)
     r_trk, grey = (req.reduction, req.grey) if req is not None else (1, False)
 

@@ -40,6 +40,44 @@ def test_known_boxes_come_back_within_one_pixel(onnx_world, runtime, layout, ver
     np.testing.assert_allclose(d.boxes, want, atol=1.0)
 
 
+def test_a_jpeg_frame_is_decoded_as_small_as_the_network_input_takes_it(onnx_world):
+    """With ``onnx.decode_upscale_max`` 1, 1280x720 into the 640 px input is decoded at 1/2 (the letterbox's
+    own 640x360), 1000x563 (gain 0.64) in full; the boxes found in the reduced decode come back in frame
+    pixels, as from the whole frame."""
+    import cv2
+
+    from stages.detect.stage import decode_for
+
+    pytest.importorskip("onnxruntime")
+    frame, models = onnx_world
+    h, w = frame.shape[:2]
+    cfg = _config(models["v8"], "onnxruntime", "v8")
+    assert make_detector(cfg).reduction_for(w, h) == 1  # by default every frame is decoded in full
+    det = make_detector(cfg.model_copy(update={"onnx": cfg.onnx.model_copy(update={"decode_upscale_max": 1.0})}))
+    r = 2 if (w, h) == (1280, 720) else 1
+    assert det.reduction_for(w, h) == r
+    ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    image, size = decode_for(det, "jpeg", w, h, jpeg.tobytes(), None)
+    assert image.shape[:2] == (-(-h // r), -(-w // r)) and size == (w, h)
+    d = det.detect(image, size)
+    assert len(d) == len(TRUE), f"kept {d.boxes.round(1).tolist()}"
+    # a reduced pixel covers r frame pixels: the boxes come back on the frame's grid
+    np.testing.assert_allclose(d.boxes, np.array([b for b, _ in TRUE], float), atol=1.0)
+
+
+def test_the_decode_reduction_keeps_the_network_input_resolution():
+    """The project's 640x368 model: with ``decode_upscale_max`` 1 a frame decodes smaller only by factors that keep
+    it at least the letterbox's size, and by more when the network may see it upsampled."""
+    pytest.importorskip("onnxruntime")
+    det = make_detector(DetectConfig(onnx=OnnxConfig(decode_upscale_max=1.0)))
+    assert [det.reduction_for(w, h) for w, h in ((512, 320), (1280, 720), (1279, 720), (2560, 1440), (5120, 2880),
+                                                  (10240, 5760))] == [1, 2, 1, 4, 8, 8]
+    loose = make_detector(DetectConfig(onnx=OnnxConfig(decode_upscale_max=2.0)))
+    # 1024x640 has gain 0.575: halved, the network would see it upsampled 1.15 times
+    assert [det.reduction_for(1024, 640)] + [loose.reduction_for(w, h) for w, h in ((1024, 640), (1280, 720))] == \
+        [1, 2, 4]
+
+
 def test_detection_cap_keeps_the_best(onnx_world):
     frame, models = onnx_world
     d = make_detector(_config(models["v8"], "opencv", "v8", max_detections=2)).detect(frame)

@@ -2,7 +2,7 @@
 
 A backend is a class constructed from the :class:`~stages.detect.config.DetectConfig` whose
 ``detect(image, frame_size)`` takes a BGR uint8 frame ``(H, W, 3)`` (or the frame decoded
-``decode_reduction`` times smaller, with the frame's size) and returns
+``reduction_for(width, height)`` times smaller, with the frame's size) and returns
 :class:`~stages.detect.boxes.Detections` in the frame's pixels, already thresholded at
 ``conf_threshold``, NMS-filtered and capped at ``max_detections``, best first.
 """
@@ -22,9 +22,10 @@ from stages.detect.config import DetectConfig
 class Detector(Protocol):
     """What every backend provides."""
 
-    decode_reduction: int
-    """the detector takes a JPEG frame decoded this many times smaller (one of
-    :data:`stages.common.images.JPEG_REDUCTIONS`; 1: in full)"""
+    def reduction_for(self, width: int, height: int) -> int:
+        """The detector takes a JPEG frame of ``width x height`` [px] decoded this many times smaller (one of
+        :data:`stages.common.images.JPEG_REDUCTIONS`; 1: in full)."""
+        ...
 
     def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
         """Detections in the pixels of the frame: ``image`` itself, or the frame of ``frame_size =

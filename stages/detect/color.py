@@ -55,6 +55,10 @@ class ColorDetector:
         """frames may be decoded this many times smaller: the decoded image is then at most ``decode_upscale_max``
         times smaller than the working image, and is worked on as it is when smaller"""
 
+    def reduction_for(self, width: int, height: int) -> int:
+        """:attr:`decode_reduction`, whatever the frame's size (the working scale follows the apples' size)."""
+        return self.decode_reduction
+
     def candidates(self, image: np.ndarray, frame_size: tuple[int, int] | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
         """All candidates of a BGR uint8 frame before scoring: ``boxes (K, 4)`` [frame px] and design ``(K, 6)``.

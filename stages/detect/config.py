@@ -112,6 +112,15 @@ class OnnxConfig(StageConfig):
     apple_det_512x320.onnx for the twin's 512x320 frames: no padding to compute); unset: square"""
     pad_value: int = Field(114, ge=0, le=255)
     """grey level of the letterbox padding (the YOLO convention)"""
+    decode_upscale_max: float | None = Field(None, ge=1)
+    """unset: every frame is decoded in full and the letterbox resizes it (bilinear, as the network was trained);
+    set: a JPEG frame is decoded straight at 1/2, 1/4 or 1/8 of its size (libjpeg's DCT scaling) when that is at
+    most this many times smaller than its letterboxed size in the network input [-]. At 1 a 1280x720 frame into
+    the 640x368 input is decoded at 1/2 (640x360, the letterbox's own size: no resize). It saves CPU for some
+    accuracy, since the DCT's low-pass is not the bilinear resampling the network learned from. The project's
+    model on 1280x720 frames (one thread of an AMD EPYC): 3.3 ms for a full decode and 0.5 ms for the halving,
+    2.0 ms for the 1/2 decode; AP50 at 1 on a twin orchard never trained on (seed 1005, 361 frames) 0.536 ->
+    0.523 (precision 0.598 -> 0.573 at 0.39), on the 1,178 real training tiles at 320 px 0.888 -> 0.887"""
     threads: int = Field(1, ge=1)
     """onnxruntime intra-op threads per task (tasks already run in parallel on the Dask workers); OpenCV DNN
     uses OpenCV's process-wide thread pool instead"""

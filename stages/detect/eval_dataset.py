@@ -60,7 +60,8 @@ def evaluate_dataset(items: Sequence[LabelledImage], config: DetectConfig, *,
             truths.append(np.zeros((len(item.boxes), 4)))
             continue
         # the detector sees the image as the detect stage decodes it (smaller, when it takes that)
-        small = read_image(item, detector.decode_reduction)[0] if detector.decode_reduction > 1 else image
+        r = detector.reduction_for(image.shape[1], image.shape[0])
+        small = read_image(item, r)[0] if r > 1 else image
         t0 = time.perf_counter()
         d = detector.detect(small, (image.shape[1], image.shape[0]))
         seconds += time.perf_counter() - t0

@@ -1,6 +1,7 @@
 """Backend ``onnx``: a YOLO v5 / v8 / v9 model exported to ONNX, run by OpenCV DNN or onnxruntime.
 
-Per frame: letterbox to ``input_size`` (keep the aspect ratio, pad with grey 114), BGR -> RGB,
+Per frame (decoded in full, or straight at 1/2, 1/4 or 1/8 with ``onnx.decode_upscale_max``): letterbox
+to ``input_size`` (keep the aspect ratio, pad with grey 114), BGR -> RGB,
 scale to ``[0, 1]``, NCHW float32; run the model; decode the first output
 (:mod:`stages.detect.yolo_decode`); score threshold, NMS at IoU 0.45 and the cap of 1000
 detections in network pixels; map the boxes back to frame pixels. Unless ``detect.onnx.model_path``
@@ -16,9 +17,10 @@ import logging
 import numpy as np
 
 from schemas.errors import ConfigError, InputNotFoundError, StageError
+from stages.common.images import JPEG_REDUCTIONS
 from stages.detect.boxes import Detections, finalize, to_frame
 from stages.detect.config import DetectConfig
-from stages.detect.letterbox import letterbox
+from stages.detect.letterbox import Letterbox, letterbox
 from stages.detect.yolo_decode import decode_yolo
 
 log = logging.getLogger(__name__)
@@ -111,8 +113,14 @@ class OnnxDetector:
                 "onnx detector: %s on %s, input %d x %d px, class %d", *what)
         _ANNOUNCED.add(what)
 
-    decode_reduction = 1
-    """frames are decoded in full (the letterbox resizes them to the network input)"""
+    def reduction_for(self, width: int, height: int) -> int:
+        """The largest JPEG reduction that leaves the frame at most ``onnx.decode_upscale_max`` times smaller
+        than its letterboxed size in the network input (1: in full, always when that is unset)."""
+        oc = self.config.onnx
+        if oc.decode_upscale_max is None:
+            return 1
+        gain = Letterbox.fit(width, height, oc.input_size, oc.input_height).gain
+        return max(r for r in JPEG_REDUCTIONS if r == 1 or r * gain <= oc.decode_upscale_max)
 
     def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
         oc, cfg = self.config.onnx, self.config

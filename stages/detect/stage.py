@@ -101,7 +101,7 @@ def decode_for(detector: Detector, encoding: str, width: int, height: int, data:
     A reduced decode is sized by the frame's record (ingest reads it from the image header); a frame
     whose record has no size (``0 x 0``) is decoded in full and sized by its image.
     """
-    r = detector.decode_reduction if width > 0 and height > 0 else 1
+    r = detector.reduction_for(int(width), int(height)) if width > 0 and height > 0 else 1
     image = decode_frame(encoding, width, height, data, path, reduction=r)
     if image is None or r == 1:
         return image, (image.shape[1], image.shape[0]) if image is not None else (width, height)
