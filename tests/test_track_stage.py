@@ -78,15 +78,19 @@ def test_parallel_partitions_give_the_serial_result(row):
 
 def test_window_plan_covers_every_frame_once():
     ids = np.arange(0, 103)
-    # 103 frames in windows of at most 25: five windows of 20.6 frames, rounded
+    # 103 frames in windows of at most 25: five windows; the later four also track the 10 frames before their
+    # own, so the boundaries move past the equal split (20.6 frames) until every window tracks 28.6, rounded
     ws = plan_windows(ids, 25, 10)
-    assert [(x.begin, x.start, x.stop) for x in ws] == [(0, 0, 21), (11, 21, 41), (31, 41, 62), (52, 62, 82),
-                                                        (72, 82, 103)]
+    assert [(x.begin, x.start, x.stop) for x in ws] == [(0, 0, 29), (19, 29, 47), (37, 47, 66), (56, 66, 84),
+                                                        (74, 84, 103)]
+    assert [x.stop - x.begin for x in ws] == [29, 28, 29, 28, 29]
+    # an overlap as long as the windows: the equal split
+    assert [(x.start, x.stop) for x in plan_windows(ids, 25, 30)] == [(0, 21), (21, 41), (41, 62), (62, 82), (82, 103)]
     assert plan_windows(ids, 0, 10) == [plan_windows(ids, 0, 10)[0]] and plan_windows(ids, 0, 10)[0].stop == 103
     assert plan_windows(np.array([], int), 25, 10) == []
     # frame ids need not start at 0 or be contiguous: bounds are ids, coverage is by position
     sparse = np.array([5, 6, 9, 12, 13, 20])
-    assert [(x.begin, x.start, x.stop) for x in plan_windows(sparse, 3, 1)] == [(5, 5, 12), (9, 12, 21)]
+    assert [(x.begin, x.start, x.stop) for x in plan_windows(sparse, 3, 1)] == [(5, 5, 13), (12, 13, 21)]
 
 
 @pytest.mark.parametrize("tracker", ["points", "hungarian", "sort", "bytetrack"])

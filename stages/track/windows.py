@@ -51,12 +51,19 @@ class Window:
 
 def plan_windows(frame_ids: np.ndarray, size: int, overlap: int) -> list[Window]:
     """Windows of at most ``size`` frames (0: one window) over the sorted ``frame_ids``, each starting
-    ``overlap`` frames earlier; the run is split into equal windows so parallel tasks take equal time."""
+    ``overlap`` frames earlier.
+
+    Parallel tasks should take equal time, so every window tracks the same number of frames: each after the
+    first also tracks the ``overlap`` frames before its own, so the first owns ``overlap`` frames more and
+    each later boundary moves ``overlap * (count - k) / count`` frames past the equal split (on the 901-frame
+    1280x720 twin: windows of 466 and 435 + 30 frames, not 450 and 451 + 30). With an overlap as long as
+    the windows themselves the split stays equal."""
     n = len(frame_ids)
     if n == 0:
         return []
     count = 1 if size <= 0 else -(-n // size)
-    bounds = [round(k * n / count) for k in range(count + 1)]
+    shift = overlap if overlap < n / count else 0
+    bounds = [0] + [round(k * n / count + shift * (count - k) / count) for k in range(1, count)] + [n]
     out = []
     for k, (s, e) in enumerate(zip(bounds[:-1], bounds[1:])):
         stop = int(frame_ids[e]) if e < n else int(frame_ids[-1]) + 1
