@@ -119,27 +119,30 @@ QUERY_BLOCK = 262_144
 
 
 SOR_LEAF_SIZE = 32
-"""points per leaf of the outlier filter's KD-tree: 20-neighbour queries on 2 M map points of the quarter paper-lite
-block took 5.4 / 4.9 / 5.0 s at leaves of 16 (SciPy's default) / 32 / 64, the same distances [-]"""
+"""points per leaf of the outlier filter's KD-tree: with SciPy's cKDTree, 20-neighbour queries on 2 M map points of
+the quarter paper-lite block took 5.4 / 4.9 / 5.0 s at leaves of 16 (its default) / 32 / 64; pykdtree at 16 / 32,
+1 M of its 7.5 M points: 1.70 / 1.56 s (the same distances) [-]"""
 
 
 def remove_outliers(m: LidarMap, neighbours: int, std_ratio: float) -> LidarMap:
     """Statistical outlier removal (Rusu et al. 2008, as Open3D's ``remove_statistical_outlier``): a point
     whose mean distance to its ``neighbours`` nearest points (itself included) exceeds the map's mean by
-    ``std_ratio`` sample standard deviations is dropped. SciPy's exact KD-tree keeps it the same on every
-    run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344); the
-    distances are exact whatever the tree's layout, so it is built by the faster sliding-midpoint rule with
-    leaves of ``SOR_LEAF_SIZE`` points, and the search runs in blocks of ``QUERY_BLOCK`` points that keep only
-    their mean distances."""
-    from scipy.spatial import cKDTree
+    ``std_ratio`` sample standard deviations is dropped. An exact KD-tree search keeps it the same on every
+    run, whatever the thread count (Open3D's search depends on its OpenMP threads, isl-org/Open3D#2344):
+    pykdtree's (OpenMP threads over the query points), whose distances are SciPy's cKDTree's bit for bit
+    (``tests/test_semantic_mapbuild.py``) in 0.69 of its time on one thread (the quarter paper-lite block's
+    map, AMD EPYC). The tree has leaves of ``SOR_LEAF_SIZE`` points, and the search runs in blocks of
+    ``QUERY_BLOCK`` points that keep only their mean distances."""
+    from pykdtree.kdtree import KDTree
 
     k = int(neighbours)
     if len(m.xyz) <= k:
         return m
-    tree = cKDTree(m.xyz, leafsize=SOR_LEAF_SIZE, balanced_tree=False, compact_nodes=False)
-    mean = np.empty(len(m.xyz), np.float64)
-    for a in range(0, len(m.xyz), QUERY_BLOCK):
-        dist, _ = tree.query(m.xyz[a:a + QUERY_BLOCK], k=k, workers=-1)
+    xyz = np.ascontiguousarray(m.xyz, np.float64)
+    tree = KDTree(xyz, leafsize=SOR_LEAF_SIZE)
+    mean = np.empty(len(xyz), np.float64)
+    for a in range(0, len(xyz), QUERY_BLOCK):
+        dist, _ = tree.query(xyz[a:a + QUERY_BLOCK], k=k)
         mean[a:a + len(dist)] = dist.reshape(len(dist), -1).mean(1)
     del tree
     mask = mean < mean.mean() + float(std_ratio) * mean.std(ddof=1)
