@@ -81,7 +81,8 @@ def trunk_distance(xy: np.ndarray, trees: Trees) -> np.ndarray:
 
     if not len(trees.base):
         return np.full(len(xy), np.inf)
-    return cKDTree(trees.base[:, :2]).query(xy)[0]
+    # every point of the map asks: all cores (each query exact and independent, so the same distances)
+    return cKDTree(trees.base[:, :2]).query(xy, workers=-1)[0]
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ def assign(xy: np.ndarray, trees: Trees, along: np.ndarray, tree_radius_m: float
 
     if not len(trees.base):
         return np.full(len(xy), -1, np.int64)
-    _, t = cKDTree(trees.base[:, :2]).query(xy)
+    _, t = cKDTree(trees.base[:, :2]).query(xy, workers=-1)  # as trunk_distance: the same answer on any cores
     d = xy - trees.base[t, :2]
     a = _dot2(d, along)
     c = _dot2(d, np.array([-along[1], along[0]]))
