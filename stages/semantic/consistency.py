@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.semantic import UNLABELLED
+from stages.common.lidarmap import SOR_LEAF_SIZE
 
 N_CLASSES = 4
 """MapClass values 0-3"""
@@ -73,7 +74,10 @@ def knn_smooth(xyz: np.ndarray, labels: np.ndarray, k: int, majority: float, wor
     todo = np.flatnonzero(~interior(xyz, labels, k))
     if not len(todo):
         return labels.copy()
-    tree = cKDTree(xyz)
+    # the outlier filter's layout (sliding midpoint, no node compaction): built in 0.45 of the balanced tree's
+    # time on the quarter paper-lite block's 7.5 M points. The neighbours are exact in any layout; only which of
+    # two equidistant k-th neighbours is taken could differ, and on that block every one was the same
+    tree = cKDTree(xyz, leafsize=SOR_LEAF_SIZE, balanced_tree=False, compact_nodes=False)
     out = labels.copy()
     for a in range(0, len(todo), QUERY_BLOCK):  # each query is independent: blocks bound the (n, k) arrays
         block = todo[a:a + QUERY_BLOCK]
