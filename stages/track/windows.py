@@ -50,8 +50,9 @@ class Window:
 
 
 def plan_windows(frame_ids: np.ndarray, size: int, overlap: int) -> list[Window]:
-    """Windows of at most ``size`` frames (0: one window) over the sorted ``frame_ids``, each starting
-    ``overlap`` frames earlier.
+    """Windows over the sorted ``frame_ids``, as many as it takes windows of ``size`` frames to cover them (0: one
+    window), each starting ``overlap`` frames earlier (so each tracks at most ``size + overlap`` frames, give or
+    take the rounding).
 
     Parallel tasks should take equal time, so every window tracks the same number of frames: each after the
     first also tracks the ``overlap`` frames before its own, so the first owns ``overlap`` frames more and
