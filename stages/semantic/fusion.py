@@ -363,20 +363,25 @@ def accumulate(seen: list[np.ndarray], hits: list[tuple[np.ndarray, np.ndarray, 
     """The sums of per-frame evidence: ``seen`` map indices per frame (each point at most once a frame),
     ``hits`` ``(idx, column, increment)``; ``n_points`` the map's size (default: the largest index seen + 1).
 
-    Counted over the map (a bincount, no sort of the indices seen); the increments are summed by a float64
-    bincount, exact for integers (every partial sum is far below 2^53: an increment is at most
+    Counted over the span of map indices the partition saw (a bincount from the smallest to the largest, no
+    sort of the indices seen): the map is in voxel-key order, so a stretch of frames sees a stretch of it, and
+    the count no longer sweeps the whole map once a partition (full paper-lite block: 33.5 M points, 75 ms a
+    sweep, against 9 ms for 2 M indices over their span). The increments are summed by a float64 bincount,
+    exact for integers (every partial sum is far below 2^53: an increment is at most
     ``log(max_confidence / (1 - max_confidence)) / logodds_quantum``, about 2e5, per observation)."""
     all_seen = np.concatenate(seen) if seen else np.zeros(0, np.int64)
     if n_points is None:
         n_points = int(all_seen.max()) + 1 if len(all_seen) else 0
-    count = np.bincount(all_seen, minlength=n_points)
+    lo = int(all_seen.min()) if len(all_seen) else 0
+    count = np.bincount(all_seen - lo)
     del all_seen
-    idx = np.flatnonzero(count)
-    n_obs = count[idx].astype(np.int32)  # frames of one partition
+    span_idx = np.flatnonzero(count)
+    n_obs = count[span_idx].astype(np.int32)  # frames of one partition
+    idx = span_idx + lo
     L = np.zeros((len(idx), N_FUSED), np.int32)
     if hits:
-        count[idx] = np.arange(len(idx))  # the map's counts become each touched point's row in the partial
-        hi = np.concatenate([h[0] for h in hits])
+        count[span_idx] = np.arange(len(idx))  # the span's counts become each touched point's row in the partial
+        hi = np.concatenate([h[0] for h in hits]) - lo  # every hit is a point the partition saw
         flat = count[hi] * N_FUSED + np.concatenate([h[1] for h in hits])
         hv = np.concatenate([h[2] for h in hits]).astype(np.float64)
         sums = np.rint(np.bincount(flat, weights=hv, minlength=len(idx) * N_FUSED)).reshape(-1, N_FUSED)
