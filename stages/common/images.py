@@ -18,6 +18,12 @@ JPEG_REDUCTIONS = (1, 2, 4, 8)
 _JPEG_MAGIC = b"\xff\xd8"
 
 
+def coarsest_reduction(scale: float, upscale_max: float) -> int:
+    """The largest of :data:`JPEG_REDUCTIONS` whose decode is at most ``upscale_max`` times smaller than the
+    image a consumer works on, ``scale`` times the frame's size (``r * scale <= upscale_max``; 1 always)."""
+    return max(r for r in JPEG_REDUCTIONS if r == 1 or r * scale <= upscale_max)
+
+
 def decode_frame(encoding: str, width: int, height: int, image: bytes | None, path: str | None, *,
                  reduction: int = 1, grey: bool = False) -> np.ndarray | None:
     """The frame as a BGR ``uint8`` array ``(H, W, 3)`` (``(H, W)`` grey with ``grey``), or ``None`` when

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.common.images import JPEG_REDUCTIONS
+from stages.common.images import coarsest_reduction
 from stages.detect.boxes import Detections, clip_boxes, finalize
 from stages.detect.color_mask import fruit_mask
 from stages.detect.color_score import design, logit, sigmoid
@@ -51,7 +51,7 @@ class ColorDetector:
         """expected apple diameter in the full image [px]"""
         self.scale = min(c.work_diameter_px / self.expected_px, c.max_scale)
         """working-image pixels per frame pixel: the expected apple spans work_diameter_px"""
-        self.decode_reduction = max(r for r in JPEG_REDUCTIONS if r == 1 or r * self.scale <= c.decode_upscale_max)
+        self.decode_reduction = coarsest_reduction(self.scale, c.decode_upscale_max)
         """frames may be decoded this many times smaller: the decoded image is then at most ``decode_upscale_max``
         times smaller than the working image, and is worked on as it is when smaller"""
 

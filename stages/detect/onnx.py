@@ -17,7 +17,7 @@ import logging
 import numpy as np
 
 from schemas.errors import ConfigError, InputNotFoundError, StageError
-from stages.common.images import JPEG_REDUCTIONS
+from stages.common.images import coarsest_reduction
 from stages.detect.boxes import Detections, finalize, to_frame
 from stages.detect.config import DetectConfig
 from stages.detect.letterbox import Letterbox, letterbox
@@ -120,7 +120,7 @@ class OnnxDetector:
         if oc.decode_upscale_max is None:
             return 1
         gain = Letterbox.fit(width, height, oc.input_size, oc.input_height).gain
-        return max(r for r in JPEG_REDUCTIONS if r == 1 or r * gain <= oc.decode_upscale_max)
+        return coarsest_reduction(gain, oc.decode_upscale_max)
 
     def detect(self, image: np.ndarray, frame_size: tuple[int, int] | None = None) -> Detections:
         oc, cfg = self.config.onnx, self.config
